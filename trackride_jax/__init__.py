@@ -1,0 +1,37 @@
+"""trackride_jax: exact, differentiable stationary ride response of tracked vehicles.
+
+Importing the package switches JAX to float64 (``jax_enable_x64``); every public function
+refuses to run if it is switched off again.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from ._covariance import check_stationary as check_stationary
+from ._covariance import forcing_matrix as forcing_matrix
+from ._covariance import stationary_covariance as stationary_covariance
+from ._errors import Float64Required as Float64Required
+from ._errors import InvalidParameterError as InvalidParameterError
+from ._errors import NotStationaryError as NotStationaryError
+from ._forcing import FORMULATIONS as FORMULATIONS
+from ._lyapunov import BartelsStewart as BartelsStewart
+from ._lyapunov import Kronecker as Kronecker
+from ._lyapunov import solve_continuous_lyapunov as solve_continuous_lyapunov
+from ._response import HullAccelerations as HullAccelerations
+from ._response import rms_hull_accelerations as rms_hull_accelerations
+from ._response import rms_outputs as rms_outputs
+from ._statespace import StateSpace as StateSpace
+from ._statespace import augmented_system as augmented_system
+from ._statespace import hull_acceleration_rows as hull_acceleration_rows
+from ._statespace import mass_damping_stiffness as mass_damping_stiffness
+from ._statespace import state_labels as state_labels
+from ._statespace import static_wheel_loads as static_wheel_loads
+from ._statespace import vehicle_state_space as vehicle_state_space
+from ._terrain import Terrain as Terrain
+from ._terrain import paper_terrain as paper_terrain
+from ._vehicle import VEHICLE_FIELDS as VEHICLE_FIELDS
+from ._vehicle import Vehicle as Vehicle
+from ._vehicle import paper_vehicle as paper_vehicle
+
+__version__ = "0.1.0"

@@ -1,0 +1,165 @@
+"""Stationary covariance of the augmented state X_a = [X; h] for one or many speeds.
+
+The augmented F = [[F_X, D_X], [0, -beta I]] (beta = alpha V) is block triangular, and the
+forcing has G_xx = 0 (see ``_forcing``), so F Z + Z F^T + G = 0 splits into
+
+    Z_hh = G_hh / (2 beta)                                     (terrain-terrain)
+    (F_X - beta I) Z_xh = -(D_X Z_hh + G_xh)                   (vehicle-terrain)
+    F_X Z_xx + Z_xx F_X^T + (D_X Z_xh^T + Z_xh D_X^T) = 0      (vehicle-vehicle)
+
+The last is a Lyapunov equation in the speed-independent vehicle block F_X: it is factored
+once per vehicle and solved for every speed with that one factorisation. The result is exact
+(identical to solving the full n x n equation; tests check it against scipy).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import InvalidParameterError, NotStationaryError, format_value, is_concrete, require_x64
+from ._forcing import FORMULATIONS, assemble_forcing, forcing_blocks
+from ._lyapunov import _solve_stack, get_solver
+from ._statespace import vehicle_state_space
+from ._terrain import Terrain
+from ._vehicle import Vehicle
+
+
+def check_formulation(formulation) -> str:
+    """Return ``formulation`` if it is one of ``FORMULATIONS``, else raise InvalidParameterError."""
+    if formulation not in FORMULATIONS:
+        raise InvalidParameterError(
+            f"unknown formulation {formulation!r}; valid choices are {list(FORMULATIONS)}")
+    return formulation
+
+
+def check_speeds(speeds) -> jax.Array:
+    """Speeds [m/s] as a float64 array; raise InvalidParameterError if any is <= 0 or not finite."""
+    speeds = jnp.asarray(speeds, dtype=jnp.float64)
+    if is_concrete(speeds):
+        arr = np.asarray(speeds)
+        if arr.size == 0:
+            raise InvalidParameterError("speeds must contain at least one speed [m/s], got an empty array")
+        if not np.all(np.isfinite(arr) & (arr > 0)):
+            raise InvalidParameterError(f"speeds must be positive and finite [m/s], got {format_value(arr)}")
+    return speeds
+
+
+def check_stationary(vehicle: Vehicle) -> None:
+    """Raise :class:`NotStationaryError` unless every mode of the vehicle is damped.
+
+    A stationary response exists only when all eigenvalues of F_X lie strictly in the left
+    half-plane. It fails for a vehicle with no damping at all (c_s = 0 everywhere: undamped
+    modes), a free rigid-body mode (e.g. k_w = 0: the vehicle floats) or an unstable one.
+    Eager only (needs concrete values); inside ``jit`` call it beforehand on concrete values.
+    """
+    if not is_concrete(vehicle):
+        raise InvalidParameterError("check_stationary needs a concrete vehicle (call it outside jit)")
+    fx = np.asarray(vehicle_state_space(vehicle).F_X)
+    lam = np.linalg.eigvals(fx)
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    worst = lam[np.argmax(lam.real)]
+    if not np.all(np.isfinite(lam)) or worst.real >= -1e-9 * scale:
+        freq = abs(worst) / (2 * np.pi)
+        zeta = -worst.real / abs(worst) if abs(worst) > 0 else 0.0
+        raise NotStationaryError(
+            "vehicle has no stationary response: its mode with eigenvalue "
+            f"{worst.real:.4g}{worst.imag:+.4g}j (|f| = {freq:.4g} Hz, damping ratio {zeta:.3g}) is "
+            "undamped, free or unstable. Check c_s (all zero: no damping), k_w and k_s (zero: a free "
+            f"rigid-body mode). k_s={format_value(vehicle.k_s)}, c_s={format_value(vehicle.c_s)}, "
+            f"k_w={format_value(vehicle.k_w)}")
+
+
+def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="kronecker"):
+    """Eager checks shared by the public functions; returns (speeds, solver object).
+
+    Names are always checked; values only when concrete (inside jit nothing can be raised:
+    an undamped vehicle then gives meaningless numbers, so call :func:`check_stationary` first).
+    """
+    require_x64()
+    if not isinstance(vehicle, Vehicle):
+        raise InvalidParameterError(f"vehicle must be a trackride_jax.Vehicle, got {type(vehicle).__name__}")
+    if not isinstance(terrain, Terrain):
+        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
+    check_formulation(formulation)
+    solver = get_solver(solver)
+    speeds = check_speeds(speeds)
+    if is_concrete(vehicle):
+        check_stationary(vehicle)
+    return speeds, solver
+
+
+def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
+    """Z for unit sigma2 at each speed of the 1-D array ``speeds``: shape (S, n, n)."""
+    fx, dx = vehicle_state_space(vehicle)
+    nx, n = fx.shape[0], vehicle.n_wheels
+    lags = vehicle.lag_distances
+
+    def per_speed(v):
+        beta = alpha * v
+        g_xh, g_hh = forcing_blocks(formulation, fx, dx, beta, lags / v)
+        z_hh = g_hh / (2.0 * beta)
+        z_xh = -jnp.linalg.solve(fx - beta * jnp.eye(nx), dx @ z_hh + g_xh)
+        return z_xh, z_hh, dx @ z_xh.T + z_xh @ dx.T
+
+    z_xh, z_hh, rhs = jax.vmap(per_speed)(speeds)
+    z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of F_X for all speeds
+    z_xx = 0.5 * (z_xx + jnp.swapaxes(z_xx, -1, -2))
+    top = jnp.concatenate([z_xx, z_xh], axis=-1)
+    bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
+    return jnp.concatenate([top, bottom], axis=-2)
+
+
+@functools.partial(jax.jit, static_argnames=("formulation", "solver"))
+def _covariance_kernel(vehicle, terrain, speeds, formulation, solver):
+    flat = speeds.reshape(-1)
+    z = terrain.sigma2 * _covariance_unit(vehicle, terrain.alpha, flat, formulation, solver)
+    return z.reshape(speeds.shape + z.shape[-2:])
+
+
+def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+                          solver="kronecker") -> jax.Array:
+    """Stationary covariance Z = E[X_a X_a^T] of the augmented state at each speed.
+
+    X_a = [y_h, y_h', theta_h, theta_h', y_1, y_1', ..., y_N, y_N', h_1, ..., h_N] in SI
+    units (m, m/s, rad, rad/s); see :func:`state_labels`. For any linear output y = c X_a
+    (c a row vector), var(y) = c Z c^T: this is the way to get outputs the package does not
+    name (e.g. the rows of :func:`hull_acceleration_rows`).
+
+    Args:
+        vehicle: the design.
+        terrain: the random profile (sigma2 [m^2], alpha [rad/m]).
+        speeds: vehicle speed(s) V [m/s], > 0, any shape.
+        formulation: ``"exact"`` (default): all wheel pairs, each with its own lag (the true
+            stationary covariance); ``"paper"``: eq. (12) as printed (adjacent pairs only, lags
+            measured from the leading wheel), kept to reproduce the paper.
+        solver: Lyapunov solver for the vehicle block: ``"kronecker"`` (default,
+            accelerator-ready) or ``"bartels-stewart"`` (Schur, CPU).
+
+    Returns:
+        Z, shape ``speeds.shape + (3N+4, 3N+4)`` [SI units squared], float64.
+
+    Raises:
+        InvalidParameterError: bad speeds, unknown formulation or solver.
+        NotStationaryError: the vehicle has an undamped, free or unstable mode (eager only).
+    """
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
+    return _covariance_kernel(vehicle, terrain, speeds, formulation, solver)
+
+
+def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str = "exact") -> jax.Array:
+    """The full forcing G of F Z + Z F^T + G = 0 at one speed V [m/s], shape (3N+4, 3N+4).
+
+    With F from :func:`augmented_system`, ``scipy.linalg.solve_continuous_lyapunov(F, -G)``
+    reproduces :func:`stationary_covariance` (an independent check of the solvers).
+    """
+    speed, _ = check_inputs(vehicle, terrain, speed, formulation)
+    if speed.ndim != 0:
+        raise InvalidParameterError(f"speed must be a scalar [m/s], got shape {speed.shape}")
+    fx, dx = vehicle_state_space(vehicle)
+    beta = terrain.alpha * speed
+    g_xh, g_hh = forcing_blocks(formulation, fx, dx, beta, vehicle.lag_distances / speed)
+    return terrain.sigma2 * assemble_forcing(g_xh, g_hh)

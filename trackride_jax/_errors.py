@@ -1,0 +1,55 @@
+"""Exceptions raised by trackride_jax, and the helpers that decide when a value can be checked.
+
+Every error about bad input is a :class:`ValueError` (or a subclass) whose message names the
+parameter and the offending value, so callers can catch one type.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+
+class InvalidParameterError(ValueError):
+    """A parameter has a value that has no physical meaning (wrong sign, length, NaN, ...)."""
+
+
+class NotStationaryError(ValueError):
+    """The vehicle has no stationary random response (undamped, free or unstable mode)."""
+
+
+class Float64Required(RuntimeError):
+    """JAX is running with 64-bit floats disabled; trackride_jax refuses to compute in float32."""
+
+
+def require_x64() -> None:
+    """Raise :class:`Float64Required` unless ``jax_enable_x64`` is on.
+
+    ``import trackride_jax`` switches it on; this check catches a user who switched it off
+    again afterwards, so that no result is ever silently computed in float32.
+    """
+    if not jax.config.jax_enable_x64:
+        raise Float64Required(
+            "trackride_jax computes in float64 only, but jax_enable_x64 is False. "
+            "Call jax.config.update('jax_enable_x64', True) (import trackride_jax does this) "
+            "and do not switch it off again."
+        )
+
+
+def is_concrete(*trees) -> bool:
+    """True when no leaf of the given PyTrees is a JAX tracer (so its value can be checked)."""
+    for tree in trees:
+        for leaf in jax.tree_util.tree_leaves(tree):
+            if isinstance(leaf, jax.core.Tracer):
+                return False
+    return True
+
+
+def format_value(value) -> str:
+    """A short text form of a value for an error message."""
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        return repr(arr.item())
+    if arr.size <= 12:
+        return np.array2string(arr, separator=", ", max_line_width=200)
+    return f"array of shape {arr.shape}"

@@ -1,0 +1,127 @@
+"""Frequency-domain view: transfer functions with exact delays, output PSDs, and the
+frequency-domain variance integral used as an independent check of the Lyapunov result.
+
+Conventions: circular frequency omega [rad/s]; two-sided PSDs (integrate over -inf..inf, or
+twice over 0..inf). Wheel i sees the leading wheel's profile delayed by tau_i = lag_i / V, so
+with h_1(omega) the leading wheel's input, h_i = e^{-j omega tau_i} h_1 and
+
+    y(omega) = [c_x (j omega I - F_X)^{-1} D_X + c_h] e(omega) h_1(omega),
+    S_y(omega) = |H_y(omega)|^2 S_h(omega),       var(y) = int S_y d omega
+
+(theory notes, s.4). Nothing here uses the Lyapunov solvers.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy import integrate
+
+from ._covariance import check_inputs
+from ._errors import InvalidParameterError, format_value
+from ._statespace import vehicle_state_space
+
+
+def _check_rows(vehicle, rows):
+    rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
+    n = 3 * vehicle.n_wheels + 4
+    if rows.ndim != 2 or rows.shape[1] != n:
+        raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
+    return rows
+
+
+def _check_omega(omega):
+    omega = jnp.asarray(omega, dtype=jnp.float64)
+    if omega.ndim != 1 or omega.shape[0] == 0:
+        raise InvalidParameterError(f"omega must be a non-empty 1-D frequency grid [rad/s], got shape {omega.shape}")
+    arr = np.asarray(omega) if not isinstance(omega, jax.core.Tracer) else None
+    if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):
+        raise InvalidParameterError(f"omega must be finite and >= 0 [rad/s], got {format_value(arr)}")
+    return omega
+
+
+def frequency_response(vehicle, speed, omega, rows):
+    """Complex transfer function from the leading wheel's terrain input to the outputs.
+
+    Args:
+        vehicle: the design.
+        speed: V [m/s], scalar, > 0.
+        omega: circular frequencies [rad/s], shape (F,).
+        rows: output rows (n_outputs, 3N+4) on the augmented state [X; h].
+
+    Returns:
+        H, complex, shape (F, n_outputs) [output units per m of terrain].
+    """
+    fx, dx = vehicle_state_space(vehicle)
+    nx = fx.shape[0]
+    tau = vehicle.lag_distances / speed
+    c_x, c_h = rows[:, :nx], rows[:, nx:]
+
+    def one(w):
+        e = jnp.exp(-1j * w * tau)
+        x = jnp.linalg.solve(1j * w * jnp.eye(nx) - fx, dx @ e)
+        return c_x @ x + c_h @ e
+
+    return jax.vmap(one)(omega)
+
+
+def output_psd(vehicle, terrain, speed, omega, rows, formulation="exact"):
+    """Two-sided PSD of each output on a frequency grid [output units^2 s/rad], shape (F, n_outputs).
+
+    Exact with the delays (only the exact formulation has a PSD: eq. (12) is not the
+    covariance of any process, so ``formulation="paper"`` is refused).
+    """
+    speed, _ = check_inputs(vehicle, terrain, speed, formulation)
+    if formulation != "exact":
+        raise InvalidParameterError(f"output_psd exists for formulation='exact' only, got {formulation!r}")
+    rows = _check_rows(vehicle, rows)
+    omega = _check_omega(omega)
+    h = frequency_response(vehicle, speed, omega, rows)
+    return jnp.abs(h) ** 2 * terrain.psd(omega, speed)[:, None]
+
+
+def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10):
+    """var(y) = 2 int_0^inf S_y(omega) d omega by adaptive quadrature (numpy/scipy only).
+
+    The independent check of :func:`stationary_covariance`: it shares only the model
+    (F_X, D_X, lags) with it, no solver. Slow (an adaptive integral per output); meant for
+    verification, not for sweeps.
+
+    Args:
+        vehicle, terrain: as elsewhere; speed: V [m/s], scalar.
+        rows: output rows (n_outputs, 3N+4) on the augmented state [X; h]. Outputs that feel
+            the terrain directly (c_h != 0) converge slowly (their PSD decays like omega^-2).
+        rtol: relative tolerance asked of ``scipy.integrate.quad``.
+
+    Returns:
+        numpy array of variances, shape (n_outputs,) [output units^2].
+    """
+    speed, _ = check_inputs(vehicle, terrain, speed)
+    rows = np.asarray(_check_rows(vehicle, rows))
+    fx, dx = (np.asarray(m) for m in vehicle_state_space(vehicle))
+    nx = fx.shape[0]
+    tau = np.asarray(vehicle.lag_distances) / float(speed)
+    beta = float(terrain.alpha) * float(speed)
+    q = 2.0 * float(terrain.sigma2) * beta
+    lam = np.linalg.eigvals(fx)
+    w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
+    w_top = 50.0 * max(float(np.max(np.abs(lam))), beta)
+    eye = np.eye(nx)
+
+    def integrand(w, c):
+        e = np.exp(-1j * w * tau)
+        x = np.linalg.solve(1j * w * eye - fx, dx @ e)
+        y = c[:nx] @ x + c[nx:] @ e
+        return (abs(y) ** 2) * q / (2 * np.pi) / (w**2 + beta**2)
+
+    out = []
+    for c in rows:
+        breaks = np.unique(np.concatenate([[0.0], w_modes, [beta], np.linspace(0, w_top, 400), [w_top]]))
+        total = 0.0
+        for lo, hi in zip(breaks[:-1], breaks[1:]):
+            val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)
+            total += val
+        tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=0.0, epsrel=1e-8, limit=400)
+        out.append(2.0 * (total + tail))
+    return np.array(out)

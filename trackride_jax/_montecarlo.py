@@ -1,0 +1,180 @@
+"""Monte-Carlo time-domain simulation: the second independent check of the stationary response.
+
+One terrain realisation per run is drawn in *space*: the profile with correlation
+sigma2 e^{-alpha |ds|} is an Ornstein-Uhlenbeck process in distance, sampled exactly on a grid
+of step ds = V dt (h_{k+1} = rho h_k + sqrt(1 - rho^2) sigma xi, rho = e^{-alpha ds}). Every
+wheel reads the same profile at its own offset behind the leading wheel; offsets are rounded
+to the grid (``lags_used`` reports them, and an exact comparison should use those lags). The
+vehicle block is integrated with its exact first-order-hold (FOH) discretisation
+(one matrix exponential), i.e. exact for a profile linear between grid points, in a
+``lax.scan``. Independent realisations (vmapped) give a confidence interval.
+Shares only the model matrices (F_X, D_X) with the Lyapunov path.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import expm
+from scipy import stats
+
+from ._covariance import check_inputs
+from ._errors import InvalidParameterError, format_value
+from ._statespace import hull_acceleration_rows, vehicle_state_space
+
+
+class MonteCarloEstimate(NamedTuple):
+    """rms of each output estimated from independent simulated runs.
+
+    Attributes:
+        rms: point estimate sqrt(mean over runs of the mean square), shape (n_outputs,).
+        ci_low, ci_high: two-sided confidence interval of the rms (Student t over runs).
+        per_run_mean_square: mean square of each output in each run, shape (runs, n_outputs).
+        lags_used: wheel lags actually simulated [m] (rounded to the distance grid).
+        confidence: confidence level of the interval.
+    """
+
+    rms: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    per_run_mean_square: np.ndarray
+    lags_used: np.ndarray
+    confidence: float
+
+
+def foh_discretisation(fx, dx, dt):
+    """Exact FOH step x_{n+1} = Phi x_n + G0 u_n + G1 u_{n+1} for x' = F_X x + D_X u, u linear in t."""
+    nx, n = dx.shape
+    m = jnp.zeros((nx + 2 * n, nx + 2 * n))
+    m = m.at[:nx, :nx].set(fx).at[:nx, nx:nx + n].set(dx).at[nx:nx + n, nx + n:].set(jnp.eye(n) / dt)
+    e = expm(m * dt)
+    phi, g_a, g_b = e[:nx, :nx], e[:nx, nx:nx + n], e[:nx, nx + n:]
+    return phi, g_a - g_b, g_b
+
+
+def _terrain_profile(key, n_points, sigma, rho):
+    xi = jax.random.normal(key, (n_points,))
+    first = sigma * xi[0]
+    gain = sigma * jnp.sqrt(1.0 - rho**2)
+
+    def step(h, z):
+        h = rho * h + gain * z
+        return h, h
+
+    _, rest = jax.lax.scan(step, first, xi[1:])
+    return jnp.concatenate([first[None], rest])
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "n_burn", "max_offset", "store"))
+def _simulate(keys, phi, g0, g1, rows, offsets, sigma, rho, n_steps, n_burn, max_offset, store):
+    nx = phi.shape[0]
+
+    def one_run(key):
+        profile = _terrain_profile(key, n_steps + max_offset + 1, sigma, rho)
+        idx = jnp.arange(n_steps + 1)[:, None] + (max_offset - offsets)[None, :]
+        u = profile[idx]  # (n_steps + 1, N): wheel inputs at each time step
+
+        def step(carry, un):
+            x, acc = carry
+            u_now, u_next = un
+            y = rows[:, :nx] @ x + rows[:, nx:] @ u_now
+            x = phi @ x + g0 @ u_now + g1 @ u_next
+            return (x, acc), (y if store else None)
+
+        x0 = jnp.zeros(nx)
+        (x, _), _ = jax.lax.scan(step, (x0, 0.0), (u[:n_burn], u[1:n_burn + 1]))
+
+        def step_acc(carry, un):
+            x, acc = carry
+            u_now, u_next = un
+            y = rows[:, :nx] @ x + rows[:, nx:] @ u_now
+            x = phi @ x + g0 @ u_now + g1 @ u_next
+            return (x, acc + y**2), (y if store else None)
+
+        acc0 = jnp.zeros(rows.shape[0])
+        (x, acc), ys = jax.lax.scan(step_acc, (x, acc0), (u[n_burn:n_steps], u[n_burn + 1:n_steps + 1]))
+        return acc / (n_steps - n_burn), ys, u[n_burn:n_steps]
+
+    return jax.vmap(one_run)(keys)
+
+
+def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
+    speed, _ = check_inputs(vehicle, terrain, speed)
+    for name, value in (("dt", dt), ("duration", duration), ("burn_in", burn_in)):
+        if not (np.isfinite(value) and value > (0 if name != "burn_in" else -1e-300)):
+            raise InvalidParameterError(f"{name} must be positive and finite [s], got {format_value(value)}")
+    speed = float(speed)
+    ds = speed * dt
+    fx, dx = vehicle_state_space(vehicle)
+    if rows is None:
+        rows = hull_acceleration_rows(vehicle)
+    rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
+    if rows.shape[1] != 3 * vehicle.n_wheels + 4:
+        raise InvalidParameterError(f"rows must have shape (n_outputs, {3 * vehicle.n_wheels + 4}), got {rows.shape}")
+    offsets = np.rint(np.asarray(vehicle.lag_distances) / ds).astype(int)
+    n_steps = int(round(duration / dt))
+    n_burn = int(round(burn_in / dt))
+    if n_steps <= n_burn + 10:
+        raise InvalidParameterError(f"duration ({duration} s) must exceed burn_in ({burn_in} s) by many steps of dt={dt} s")
+    phi, g0, g1 = foh_discretisation(fx, dx, dt)
+    sigma = float(np.sqrt(terrain.sigma2))
+    rho = float(np.exp(-float(terrain.alpha) * ds))
+    return dict(phi=phi, g0=g0, g1=g1, rows=rows, offsets=jnp.asarray(offsets), sigma=sigma, rho=rho,
+                n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max())), offsets * ds
+
+
+def monte_carlo_rms(vehicle, terrain, speed, *, rows=None, runs=8, duration=60.0, dt=1e-3,
+                    burn_in=5.0, seed=0, confidence=0.95) -> MonteCarloEstimate:
+    """Estimate rms outputs at one speed by simulating ``runs`` independent terrain realisations.
+
+    Args:
+        vehicle, terrain: the design and the random profile.
+        speed: V [m/s], scalar.
+        rows: output rows (n_outputs, 3N+4) on [X; h]; default the hull bounce [m/s^2] and
+            pitch [rad/s^2] accelerations.
+        runs: number of independent runs (>= 2) for the confidence interval.
+        duration: simulated time per run [s], burn-in included.
+        dt: time step [s]; the profile grid is ds = V dt [m].
+        burn_in: initial transient discarded [s] (the vehicle starts at rest).
+        seed: integer seed (results are reproducible).
+        confidence: level of the two-sided interval.
+
+    Returns:
+        :class:`MonteCarloEstimate`.
+    """
+    if int(runs) < 2:
+        raise InvalidParameterError(f"runs must be an integer >= 2, got {runs!r}")
+    if not 0 < confidence < 1:
+        raise InvalidParameterError(f"confidence must lie in (0, 1), got {confidence!r}")
+    args, lags_used = _setup(vehicle, terrain, speed, dt, duration, burn_in, rows)
+    keys = jax.random.split(jax.random.PRNGKey(int(seed)), int(runs))
+    ms, _, _ = _simulate(keys, store=False, **args)
+    ms = np.asarray(ms)
+    mean = ms.mean(axis=0)
+    half = stats.t.ppf(0.5 + confidence / 2, df=runs - 1) * ms.std(axis=0, ddof=1) / np.sqrt(runs)
+    return MonteCarloEstimate(np.sqrt(mean), np.sqrt(np.maximum(mean - half, 0.0)), np.sqrt(mean + half),
+                              ms, lags_used, confidence)
+
+
+class TimeHistory(NamedTuple):
+    """A simulated stretch: time [s], outputs (T, n_outputs), wheel terrain inputs (T, N) [m]."""
+
+    time: np.ndarray
+    outputs: np.ndarray
+    terrain: np.ndarray
+    lags_used: np.ndarray
+
+
+def simulate_time_history(vehicle, terrain, speed, *, rows=None, duration=10.0, dt=1e-3, burn_in=5.0,
+                          seed=0) -> TimeHistory:
+    """One simulated run after ``burn_in``: the time history of the outputs (default hull
+    accelerations) and of the terrain under each wheel. Same method as :func:`monte_carlo_rms`."""
+    args, lags_used = _setup(vehicle, terrain, speed, dt, duration + burn_in, burn_in, rows)
+    keys = jax.random.PRNGKey(int(seed))[None]
+    _, ys, u = _simulate(keys, store=True, **args)
+    ys, u = np.asarray(ys[0]), np.asarray(u[0])
+    return TimeHistory(np.arange(ys.shape[0]) * dt, ys, u, lags_used)

@@ -1,0 +1,99 @@
+"""Public response functions: rms hull accelerations and any linear output (eqs. 13-14)."""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._covariance import _covariance_unit, check_inputs
+from ._errors import InvalidParameterError
+from ._statespace import hull_acceleration_rows
+from ._terrain import Terrain
+from ._vehicle import Vehicle
+
+
+class HullAccelerations(NamedTuple):
+    """rms hull accelerations at the C.G., each shaped like the speeds given.
+
+    Attributes:
+        bounce: rms vertical (bounce) acceleration of the hull [m/s^2].
+        pitch: rms pitch acceleration of the hull [rad/s^2].
+    """
+
+    bounce: jax.Array
+    pitch: jax.Array
+
+
+def _output_variance_unit(vehicle, alpha, speeds, rows, formulation, solver):
+    z = _covariance_unit(vehicle, alpha, speeds, formulation, solver)
+    return jnp.einsum("oi,sij,oj->so", rows, z, rows)
+
+
+@functools.partial(jax.jit, static_argnames=("formulation", "solver"))
+def _hull_kernel(vehicle, terrain, speeds, formulation, solver):
+    rows = hull_acceleration_rows(vehicle)
+    var = terrain.sigma2 * _output_variance_unit(vehicle, terrain.alpha, speeds.reshape(-1), rows,
+                                                 formulation, solver)
+    rms = jnp.sqrt(var).reshape(speeds.shape + (2,))
+    return HullAccelerations(rms[..., 0], rms[..., 1])
+
+
+def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+                           solver="kronecker") -> HullAccelerations:
+    """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration at the C.G. (paper eqs. 13-14).
+
+    Exact stationary response to the random terrain at constant speed, differentiable in every
+    Vehicle and Terrain field (``jax.grad``), jittable and vmappable.
+
+    Args:
+        vehicle: the design (per-wheel ``k_s``, ``c_s``, ...).
+        terrain: the random profile (sigma2 [m^2], alpha [rad/m]).
+        speeds: speed(s) V [m/s], > 0, any shape; a scalar gives scalars.
+        formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed; see
+            :func:`stationary_covariance`).
+        solver: ``"kronecker"`` (default) or ``"bartels-stewart"``.
+
+    Returns:
+        ``HullAccelerations(bounce, pitch)``, each shaped like ``speeds``.
+
+    Raises:
+        InvalidParameterError: bad speeds, unknown formulation or solver.
+        NotStationaryError: the vehicle has an undamped, free or unstable mode (eager only;
+            inside ``jit`` call :func:`check_stationary` on concrete values first).
+
+    Example:
+        >>> import trackride_jax as tr
+        >>> bounce, pitch = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), 10.0)
+    """
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
+    return _hull_kernel(vehicle, terrain, speeds, formulation, solver)
+
+
+@functools.partial(jax.jit, static_argnames=("formulation", "solver"))
+def _output_kernel(vehicle, terrain, speeds, rows, formulation, solver):
+    var = terrain.sigma2 * _output_variance_unit(vehicle, terrain.alpha, speeds.reshape(-1), rows,
+                                                 formulation, solver)
+    return jnp.sqrt(jnp.maximum(var, 0.0)).reshape(speeds.shape + (rows.shape[0],))
+
+
+def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: str = "exact",
+                solver="kronecker") -> jax.Array:
+    """rms of the linear outputs y = rows @ X_a at each speed.
+
+    Args:
+        rows: output matrix, shape (n_outputs, 3N+4), acting on the augmented state of
+            :func:`state_labels` (units of y per unit of state).
+        speeds, formulation, solver: as :func:`rms_hull_accelerations`.
+
+    Returns:
+        rms values, shape ``speeds.shape + (n_outputs,)`` [units of y].
+    """
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
+    rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
+    n = 3 * vehicle.n_wheels + 4
+    if rows.ndim != 2 or rows.shape[1] != n:
+        raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
+    return _output_kernel(vehicle, terrain, speeds, rows, formulation, solver)

@@ -1,0 +1,217 @@
+"""The vehicle: an immutable JAX PyTree of design parameters in SI units.
+
+Sign and position conventions (paper, section 2 and Figure 1):
+
+* ``wheel_x[i]`` is the horizontal position a_i [m] of road wheel i's centre measured from the
+  hull centre of gravity, positive towards the rear. Wheel 0 is the *leading* wheel (it meets
+  a terrain feature first), so ``wheel_x`` is strictly increasing.
+* ``lags[i]`` [m] is the distance of wheel i behind the leading wheel: wheel i reads the terrain
+  the leading wheel read ``lags[i] / V`` seconds earlier. Default ``wheel_x - wheel_x[0]``.
+* Displacements y_h, y_i [m] and pitch theta_h [rad] are positive so that the suspension
+  deflection at wheel i is ``y_h + a_i theta_h - y_i`` (paper eqs. 1-3).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
+
+# name -> (kind, unit, description). kind: "scalar", "wheel" (per wheel, scalars broadcast).
+VEHICLE_FIELDS: dict[str, tuple[str, str, str]] = {
+    "hull_mass": ("scalar", "kg", "half-vehicle sprung (hull) mass m_h"),
+    "hull_pitch_inertia": ("scalar", "kg m^2", "half-vehicle hull pitch moment of inertia I_h"),
+    "wheel_mass": ("wheel", "kg", "road-wheel assembly mass m_wi"),
+    "wheel_x": ("wheel", "m", "wheel position a_i from the C.G., positive rearwards"),
+    "k_s": ("wheel", "N/m", "suspension (torsion bar) stiffness k_si"),
+    "c_s": ("wheel", "N s/m", "suspension damping c_si"),
+    "k_w": ("wheel", "N/m", "wheel + track-pad stiffness k_wi"),
+    "k_tt": ("scalar", "N/m", "track-tension spring rate between adjacent wheels"),
+    "lags": ("wheel", "m", "distance of each wheel behind the leading wheel"),
+}
+_FIELD_NAMES = tuple(VEHICLE_FIELDS)
+
+
+def _as_f64(name: str, value: Any) -> jax.Array:
+    try:
+        return jnp.asarray(value, dtype=jnp.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be a number or an array of numbers, got {value!r}") from exc
+
+
+@jax.tree_util.register_pytree_node_class
+class Vehicle:
+    """Design parameters of the 2+N tracked-vehicle ride model (one side, SI units).
+
+    Build with keywords; scalars given for per-wheel fields are broadcast to all N wheels::
+
+        Vehicle(hull_mass=25000.0, hull_pitch_inertia=190890.0, wheel_mass=450.0,
+                wheel_x=[-1.727, -0.859, 0.01, 0.835, 1.67, 2.48, 3.29],
+                k_s=115675.0, c_s=22520.0, k_w=918000.0, k_tt=65672.0)
+
+    Args:
+        hull_mass: half-vehicle sprung mass m_h [kg], > 0.
+        hull_pitch_inertia: half-vehicle hull pitch inertia I_h [kg m^2], > 0.
+        wheel_mass: road-wheel assembly mass m_wi [kg], > 0, shape (N,) or scalar.
+        wheel_x: wheel positions a_i [m] from the C.G., positive rearwards, leading wheel
+            first, strictly increasing, shape (N,), N >= 2.
+        k_s: suspension stiffness k_si [N/m], >= 0, shape (N,) or scalar.
+        c_s: suspension damping c_si [N s/m], >= 0, shape (N,) or scalar (0 = no damper).
+        k_w: wheel + track-pad stiffness k_wi [N/m], >= 0, shape (N,) or scalar.
+        k_tt: track-tension spring rate between adjacent wheels [N/m], >= 0.
+        lags: distance of each wheel behind the leading wheel [m], non-decreasing, >= 0,
+            shape (N,). ``None`` (default) derives them from ``wheel_x`` (``wheel_x -
+            wheel_x[0]``), and keeps deriving them after ``replace(wheel_x=...)``.
+
+    Raises:
+        InvalidParameterError: a value is non-physical (checked when values are concrete;
+            inside ``jit``/``vmap``/``grad`` only shapes are checked).
+
+    The container is a PyTree: it can be built, replaced, stacked and differentiated inside
+    ``jax.jit``, ``jax.vmap`` and ``jax.grad``.
+    """
+
+    __slots__ = _FIELD_NAMES
+
+    def __init__(self, *, hull_mass, hull_pitch_inertia, wheel_mass, wheel_x, k_s, c_s, k_w,
+                 k_tt, lags=None):
+        require_x64()
+        wheel_x = _as_f64("wheel_x", wheel_x)
+        if wheel_x.ndim != 1 or wheel_x.shape[0] < 2:
+            raise InvalidParameterError(
+                f"wheel_x must be a 1-D array of N >= 2 wheel positions [m], got shape {wheel_x.shape}")
+        n = wheel_x.shape[0]
+        values = dict(hull_mass=hull_mass, hull_pitch_inertia=hull_pitch_inertia,
+                      wheel_mass=wheel_mass, k_s=k_s, c_s=c_s, k_w=k_w, k_tt=k_tt, lags=lags)
+        fields = {"wheel_x": wheel_x}
+        for name, value in values.items():
+            if name == "lags" and value is None:
+                fields[name] = None
+                continue
+            arr = _as_f64(name, value)
+            kind = VEHICLE_FIELDS[name][0]
+            if kind == "scalar":
+                if arr.ndim != 0:
+                    raise InvalidParameterError(f"{name} must be a scalar [{VEHICLE_FIELDS[name][1]}], got shape {arr.shape}")
+            else:
+                if arr.ndim == 0 and name != "lags":
+                    arr = jnp.broadcast_to(arr, (n,))
+                if arr.shape != (n,):
+                    raise InvalidParameterError(
+                        f"{name} must have one value per wheel (length {n}, from wheel_x), got shape {arr.shape}")
+            fields[name] = arr
+        for name in _FIELD_NAMES:
+            object.__setattr__(self, name, fields[name])
+        if is_concrete(self):
+            validate_vehicle(self)
+
+    # -- PyTree protocol: unflatten bypasses __init__ so that leaves may be tracers or sentinels.
+    def tree_flatten(self):
+        return tuple(getattr(self, f) for f in _FIELD_NAMES), None
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        obj = object.__new__(cls)
+        for name, value in zip(_FIELD_NAMES, children):
+            object.__setattr__(obj, name, value)
+        return obj
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Vehicle is immutable; use vehicle.replace(**fields)")
+
+    @property
+    def n_wheels(self) -> int:
+        """Number of road wheels N (static)."""
+        return self.wheel_x.shape[-1]
+
+    @property
+    def lag_distances(self) -> jax.Array:
+        """Distance of each wheel behind the leading wheel [m], shape (N,)."""
+        if self.lags is None:
+            return self.wheel_x - self.wheel_x[..., :1]
+        return self.lags
+
+    def replace(self, **changes) -> "Vehicle":
+        """A copy with the given fields changed (same keywords as the constructor)."""
+        unknown = set(changes) - set(_FIELD_NAMES)
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown Vehicle field(s) {sorted(unknown)}; valid fields are {list(_FIELD_NAMES)}")
+        kwargs = {name: getattr(self, name) for name in _FIELD_NAMES}
+        kwargs.update(changes)
+        return Vehicle(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict of numpy arrays / floats (``lags`` omitted when derived)."""
+        out = {}
+        for name in _FIELD_NAMES:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value)
+            out[name] = arr.item() if arr.ndim == 0 else arr
+        return out
+
+    def __repr__(self) -> str:
+        parts = []
+        for name in _FIELD_NAMES:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            parts.append(f"{name}={format_value(value) if is_concrete(value) else '<traced>'}")
+        return "Vehicle(" + ", ".join(parts) + ")"
+
+
+def _check(name: str, arr: np.ndarray, ok: np.ndarray, requirement: str) -> None:
+    if not np.all(ok):
+        raise InvalidParameterError(f"{name} must be {requirement}, got {format_value(arr)}")
+
+
+def validate_vehicle(vehicle: Vehicle) -> None:
+    """Check the values of a concrete vehicle; raise :class:`InvalidParameterError` if bad.
+
+    Checks: masses and inertia positive and finite; stiffness and damping non-negative and
+    finite; ``wheel_x`` finite and strictly increasing; ``lags`` finite, >= 0, non-decreasing.
+    Whether the vehicle has a stationary response at all is checked separately by
+    :func:`trackride_jax.check_stationary`.
+    """
+    for name in ("hull_mass", "hull_pitch_inertia", "wheel_mass"):
+        arr = np.asarray(getattr(vehicle, name))
+        _check(name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]")
+    for name in ("k_s", "c_s", "k_w", "k_tt"):
+        arr = np.asarray(getattr(vehicle, name))
+        _check(name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]")
+    x = np.asarray(vehicle.wheel_x)
+    _check("wheel_x", x, np.isfinite(x), "finite [m]")
+    _check("wheel_x", x, np.diff(x) > 0, "strictly increasing (leading wheel first) [m]")
+    if vehicle.lags is not None:
+        lags = np.asarray(vehicle.lags)
+        _check("lags", lags, np.isfinite(lags) & (lags >= 0), "non-negative and finite [m]")
+        _check("lags", lags, np.diff(lags) >= 0, "non-decreasing (leading wheel first) [m]")
+
+
+# Paper, section 2.1 (one side of the vehicle, N = 7).
+_PAPER_WHEEL_X = (-1.727, -0.859, 0.01, 0.835, 1.67, 2.48, 3.29)
+_PAPER_LAGS = (0.0, 0.848, 1.717, 2.542, 3.377, 4.187, 4.997)
+
+
+def paper_vehicle(k_s=115675.0, c_s=22520.0) -> Vehicle:
+    """The paper's 7-wheel vehicle (section 2.1), with its printed b_i as lag distances.
+
+    m_h = 25 000 kg, I_h = 190 890 kg m^2, m_wi = 450 kg, k_wi = 918 000 N/m,
+    k_tt = 65 672 N/m, a_i = (-1.727, -0.859, 0.01, 0.835, 1.67, 2.48, 3.29) m, lags
+    (0, b_1 .. b_6) = (0, 0.848, 1.717, 2.542, 3.377, 4.187, 4.997) m. Note the printed b_i
+    are 0.02 m shorter than a_{i+1} - a_1 (theory notes, section 1); a user-defined vehicle
+    derives its lags from ``wheel_x`` instead.
+
+    Args:
+        k_s: suspension stiffness [N/m], scalar or shape (7,). Paper: 85 675, 115 675, 145 675.
+        c_s: suspension damping [N s/m], scalar or shape (7,). Paper: 22 520.
+    """
+    return Vehicle(hull_mass=25000.0, hull_pitch_inertia=190890.0, wheel_mass=450.0,
+                   wheel_x=_PAPER_WHEEL_X, k_s=k_s, c_s=c_s, k_w=918000.0, k_tt=65672.0,
+                   lags=_PAPER_LAGS)
