@@ -15,9 +15,16 @@ from ._errors import Float64Required as Float64Required
 from ._errors import InvalidParameterError as InvalidParameterError
 from ._errors import NotStationaryError as NotStationaryError
 from ._forcing import FORMULATIONS as FORMULATIONS
+from ._frequency import frequency_domain_variance as frequency_domain_variance
+from ._frequency import frequency_response as frequency_response
+from ._frequency import output_psd as output_psd
 from ._lyapunov import BartelsStewart as BartelsStewart
 from ._lyapunov import Kronecker as Kronecker
 from ._lyapunov import solve_continuous_lyapunov as solve_continuous_lyapunov
+from ._montecarlo import MonteCarloEstimate as MonteCarloEstimate
+from ._montecarlo import TimeHistory as TimeHistory
+from ._montecarlo import monte_carlo_rms as monte_carlo_rms
+from ._montecarlo import simulate_time_history as simulate_time_history
 from ._response import HullAccelerations as HullAccelerations
 from ._response import rms_hull_accelerations as rms_hull_accelerations
 from ._response import rms_outputs as rms_outputs

@@ -107,10 +107,10 @@ def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
 
     z_xh, z_hh, rhs = jax.vmap(per_speed)(speeds)
     z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of F_X for all speeds
-    z_xx = 0.5 * (z_xx + jnp.swapaxes(z_xx, -1, -2))
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
     bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
-    return jnp.concatenate([top, bottom], axis=-2)
+    z = jnp.concatenate([top, bottom], axis=-2)
+    return 0.5 * (z + jnp.swapaxes(z, -1, -2))  # exactly symmetric (rounding aside it already is)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))

@@ -50,6 +50,6 @@ def format_value(value) -> str:
     arr = np.asarray(value)
     if arr.ndim == 0:
         return repr(arr.item())
-    if arr.size <= 12:
-        return np.array2string(arr, separator=", ", max_line_width=200)
+    if arr.size <= 12 and arr.ndim == 1:
+        return "[" + ", ".join(repr(v.item()) for v in arr) + "]"
     return f"array of shape {arr.shape}"

@@ -122,6 +122,9 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10):
         for lo, hi in zip(breaks[:-1], breaks[1:]):
             val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)
             total += val
-        tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=0.0, epsrel=1e-8, limit=400)
+        # beyond 50x the fastest mode the integrand decays at least like omega^-4 (omega^-2
+        # for outputs with c_h != 0): an absolute tolerance relative to the body suffices.
+        tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
+                                 epsrel=rtol, limit=400)
         out.append(2.0 * (total + tail))
     return np.array(out)

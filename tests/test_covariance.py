@@ -1,0 +1,77 @@
+"""Stationary covariance against scipy on the same matrices (full augmented system)."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+import trackride_jax as tr
+from helpers import SOLVERS, VEHICLES, rel_err
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("formulation", ["exact", "paper"])
+@pytest.mark.parametrize("name", ["n2", "n3", "n7"])
+def test_covariance_matches_scipy_on_full_system(name, formulation, solver):
+    v = VEHICLES[name]()
+    terrain = tr.Terrain(0.02, 1.1)
+    speeds = np.array([0.5, 7.0, 30.0])
+    z = np.asarray(tr.stationary_covariance(v, terrain, speeds, formulation=formulation, solver=solver))
+    n = 3 * v.n_wheels + 4
+    assert z.shape == (3, n, n)
+    for zi, speed in zip(z, speeds):
+        f, _ = tr.augmented_system(v, terrain, speed)
+        g = np.asarray(tr.forcing_matrix(v, terrain, speed, formulation=formulation))
+        ref = sl.solve_continuous_lyapunov(np.asarray(f), -g)
+        assert rel_err(zi, ref) < 1e-10
+        residual = np.asarray(f) @ zi + zi @ np.asarray(f).T + g
+        assert np.max(np.abs(residual)) < 1e-9 * np.max(np.abs(g))
+        np.testing.assert_array_equal(zi, zi.T)
+        if formulation == "exact":  # a covariance: positive semi-definite
+            assert np.min(np.linalg.eigvalsh(zi)) > -1e-10 * np.max(np.abs(zi))
+
+
+def test_exact_forcing_against_pairwise_matrix_exponentials():
+    """The recurrence in _forcing against the literal sum over all 21 pairs with scipy expm."""
+    v = VEHICLES["n7"]()
+    terrain = tr.Terrain(0.01, 1.5)
+    speed = 4.0
+    f, d = (np.asarray(m) for m in tr.augmented_system(v, terrain, speed))
+    q = float(terrain.white_noise_intensity(speed))
+    tau = np.asarray(v.lag_distances) / speed
+    g = sum(q * np.outer(d[:, i], d[:, i]) for i in range(7))
+    for j in range(7):
+        for k in range(j + 1, 7):
+            term = sl.expm(f * (tau[k] - tau[j])) @ np.outer(d[:, j], d[:, k]) * q
+            g = g + term + term.T
+    assert rel_err(tr.forcing_matrix(v, terrain, speed), g) < 1e-11
+    # eq. (12) as printed: adjacent pairs, lags from the leading wheel
+    gp = sum(q * np.outer(d[:, i], d[:, i]) for i in range(7))
+    for i in range(6):
+        term = sl.expm(f * (tau[i + 1] - tau[0])) @ np.outer(d[:, i], d[:, i + 1]) * q
+        gp = gp + term + term.T
+    assert rel_err(tr.forcing_matrix(v, terrain, speed, formulation="paper"), gp) < 1e-11
+
+
+def test_terrain_block_is_the_profile_correlation_and_scales_with_sigma2():
+    v = tr.paper_vehicle()
+    z1 = np.asarray(tr.stationary_covariance(v, tr.Terrain(0.01, 1.5), 5.0))
+    z3 = np.asarray(tr.stationary_covariance(v, tr.Terrain(0.03, 1.5), 5.0))
+    lags = np.asarray(v.lag_distances)
+    np.testing.assert_allclose(z1[18:, 18:], 0.01 * np.exp(-1.5 * np.abs(lags[:, None] - lags[None, :])),
+                               rtol=1e-12)
+    np.testing.assert_allclose(z3, 3.0 * z1, rtol=1e-12)
+
+
+def test_rms_hull_accelerations_shapes_and_rows():
+    v, terrain = tr.paper_vehicle(), tr.Terrain(0.01, 1.5)
+    scalar = tr.rms_hull_accelerations(v, terrain, 10.0)
+    assert scalar.bounce.shape == () and scalar.pitch.shape == ()
+    grid = tr.rms_hull_accelerations(v, terrain, np.array([[2.0, 10.0], [5.0, 18.0]]))
+    assert grid.bounce.shape == (2, 2)
+    np.testing.assert_allclose(grid.bounce[0, 1], scalar.bounce, rtol=1e-13)
+    z = np.asarray(tr.stationary_covariance(v, terrain, 10.0))
+    rows = np.asarray(tr.hull_acceleration_rows(v))
+    np.testing.assert_allclose(np.sqrt(np.diag(rows @ z @ rows.T)), [scalar.bounce, scalar.pitch], rtol=1e-12)
+    np.testing.assert_allclose(tr.rms_outputs(v, terrain, 10.0, rows), [scalar.bounce, scalar.pitch], rtol=1e-12)
+    b, p = scalar  # unpacks as a tuple
+    assert float(b) > 0 and float(p) > 0
