@@ -95,8 +95,17 @@ def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="kronecke
 def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
     """Z for unit sigma2 at each speed of the 1-D array ``speeds``: shape (S, n, n)."""
     fx, dx = vehicle_state_space(vehicle)
-    nx, n = fx.shape[0], vehicle.n_wheels
-    lags = vehicle.lag_distances
+    return covariance_of_blocks(fx, dx, vehicle.lag_distances, alpha, speeds, formulation, solver)
+
+
+def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver):
+    """Z for unit sigma2 of any system x' = fx x + dx h driven by the delayed terrain h.
+
+    ``fx``/``dx`` may be the vehicle block extended by output filters (e.g. ISO weightings
+    fed by a vehicle output): the forcing and the block elimination only need the system to
+    be driven through h. Returns shape (S, n, n) with n = fx.shape[0] + N.
+    """
+    nx = fx.shape[0]
 
     def per_speed(v):
         beta = alpha * v
@@ -106,7 +115,7 @@ def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
         return z_xh, z_hh, dx @ z_xh.T + z_xh @ dx.T
 
     z_xh, z_hh, rhs = jax.vmap(per_speed)(speeds)
-    z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of F_X for all speeds
+    z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of the vehicle block for all speeds
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
     bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
     z = jnp.concatenate([top, bottom], axis=-2)

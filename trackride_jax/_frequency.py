@@ -81,7 +81,7 @@ def output_psd(vehicle, terrain, speed, omega, rows, formulation="exact"):
     return jnp.abs(h) ** 2 * terrain.psd(omega, speed)[:, None]
 
 
-def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10):
+def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighting=None):
     """var(y) = 2 int_0^inf S_y(omega) d omega by adaptive quadrature (numpy/scipy only).
 
     The independent check of :func:`stationary_covariance`: it shares only the model
@@ -93,6 +93,9 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10):
         rows: output rows (n_outputs, 3N+4) on the augmented state [X; h]. Outputs that feel
             the terrain directly (c_h != 0) converge slowly (their PSD decays like omega^-2).
         rtol: relative tolerance asked of ``scipy.integrate.quad``.
+        weighting: optional function omega [rad/s] -> complex gain W(j omega) applied to every
+            output (e.g. a frequency weighting written from its formula), so that the
+            variance of the weighted output is returned.
 
     Returns:
         numpy array of variances, shape (n_outputs,) [output units^2].
@@ -113,6 +116,8 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10):
         e = np.exp(-1j * w * tau)
         x = np.linalg.solve(1j * w * eye - fx, dx @ e)
         y = c[:nx] @ x + c[nx:] @ e
+        if weighting is not None:
+            y = y * weighting(w)
         return (abs(y) ** 2) * q / (2 * np.pi) / (w**2 + beta**2)
 
     out = []
