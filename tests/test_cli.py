@@ -82,3 +82,34 @@ def test_atomic_write_keeps_previous_file_on_failure(tmp_path, monkeypatch):
         tio.write_csv(path, ["a"], [[2.0]])
     assert path.read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary left behind
+
+
+def test_metrics_psd_modes_commands(tmp_path, capsys):
+    out = tmp_path / "m"
+    assert cli.main(["metrics", "--speeds", "4,12", "--station", "-1.5", "--out", str(out)]) == 0
+    header, _ = _read_mixed(out / "metrics.csv")
+    assert "wk_weighted_m_per_s2" in header and "absorbed_power_W" in header
+    rows = _read_mixed(out / "metrics.csv")[1]
+    v, t = tr.paper_vehicle(), tr.Terrain(0.01, 1.5)
+    wk = np.asarray(tr.iso_weighted_rms(v, t, [4.0, 12.0], station=-1.5).vertical)[:, 0]
+    np.testing.assert_allclose([float(r[header.index("wk_weighted_m_per_s2")]) for r in rows], wk, rtol=1e-14)
+    for name in ("weighted_acceleration.png", "absorbed_power.png", "suspension_deflection.png",
+                 "wheel_load_ratio.png"):
+        assert (out / name).stat().st_size > 1000
+    assert cli.main(["psd", "--metric", "wk_vertical", "--speed", "8", "--points", "201", "--out", str(out)]) == 0
+    assert (out / "psd_wk_vertical.png").exists()
+    header, data = _read(out / "psd_wk_vertical.csv")
+    assert data.shape == (201, 2) and data[-1, 0] == 30.0
+    assert cli.main(["modes", "--out", str(out)]) == 0
+    header, rows = _read_mixed(out / "modes.csv")
+    assert len(rows) == 9 and rows[0][1] == "hull pitch"
+    assert cli.main(["metrics", "--station", "turret"]) == 2
+    assert "unknown station name 'turret'" in capsys.readouterr().err
+    assert cli.main(["psd", "--metric", "jerk"]) == 2
+    assert cli.main(["psd", "--fmax", "-1"]) == 2
+
+
+def _read_mixed(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]

@@ -118,3 +118,101 @@ def plot_time_history(history, speed=None,
     axes[0].set_title(title)
     fig.tight_layout()
     return fig
+
+
+def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = "") -> Figure:
+    """One metric against speed: ``values`` shape (S,) or (S, k) with one line per column.
+
+    Args:
+        speeds: vehicle speeds V [m/s], shape (S,).
+        values: the metric at each speed (units in ``ylabel``), shape (S,) or (S, k).
+        ylabel: y-axis label including the unit, e.g. "Wk-weighted rms [m/s$^2$]".
+        labels: legend entry per column (e.g. "wheel 3"), optional.
+        title: figure title.
+
+    Returns:
+        The figure.
+    """
+    speeds = np.asarray(speeds)
+    values = np.asarray(values)
+    values = values[:, None] if values.ndim == 1 else values
+    if values.shape[0] != speeds.shape[0]:
+        raise InvalidParameterError(f"values must have one row per speed ({speeds.shape[0]}), got {values.shape}")
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    for j in range(values.shape[1]):
+        ax.plot(speeds, values[:, j], marker="o", markersize=3, linewidth=1.2,
+                label=None if labels is None else labels[j])
+    if labels is not None:
+        ax.legend(fontsize=8, ncol=2)
+    ax.set_xlabel("vehicle speed V [m/s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_psd(omega, psd, ylabel: str, labels=None, title: str = "") -> Figure:
+    """PSD against frequency f = omega / 2 pi [Hz] on log-log axes (one-sided: 2 x two-sided x 2 pi).
+
+    Args:
+        omega: circular frequencies [rad/s], shape (F,).
+        psd: two-sided PSD per rad/s, shape (F,) or (F, k) (as returned by ``metric_psd``).
+        ylabel: label including the one-sided unit, e.g. "PSD [(m/s$^2$)$^2$/Hz]".
+
+    Returns:
+        The figure.
+    """
+    omega = np.asarray(omega)
+    psd = np.asarray(psd)
+    psd = psd[:, None] if psd.ndim == 1 else psd
+    f = omega / (2 * np.pi)
+    one_sided = 2.0 * psd * 2 * np.pi  # per Hz, positive frequencies only
+    keep = f > 0
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    for j in range(one_sided.shape[1]):
+        ax.loglog(f[keep], one_sided[keep, j], linewidth=1.0, label=None if labels is None else labels[j])
+    if labels is not None:
+        ax.legend(fontsize=8, ncol=2)
+    ax.set_xlabel("frequency f [Hz]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def plot_mode_shapes(table, wheel_x, n_modes: int | None = None) -> Figure:
+    """Mode shapes: hull line (y_h + x theta_h) and wheel displacements against x, one panel a mode.
+
+    Args:
+        table: a :class:`~trackride_jax.ModalTable`.
+        wheel_x: wheel positions a_i [m] (rearwards +).
+        n_modes: how many modes to draw (lowest first), default all.
+
+    Returns:
+        The figure; shapes are the real part of the normalised complex shapes.
+    """
+    wheel_x = np.asarray(wheel_x)
+    n = len(table.kind) if n_modes is None else min(int(n_modes), len(table.kind))
+    cols = 3
+    rows = int(np.ceil(n / cols))
+    fig = Figure(figsize=(4.0 * cols, 2.6 * rows))
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    xs = np.linspace(wheel_x.min() - 0.3, wheel_x.max() + 0.3, 50)
+    for i in range(n):
+        shape = np.real(table.shapes[i])
+        ax = axes[i]
+        ax.plot(xs, shape[0] + xs * shape[1], color="tab:blue", label="hull")
+        ax.plot(wheel_x, shape[2:], "o", color="tab:orange", label="wheels")
+        ax.axhline(0.0, color="0.6", linewidth=0.6)
+        ax.set_title(f"{i + 1}: {table.kind[i]}, {table.natural_frequency_hz[i]:.2f} Hz, "
+                     f"zeta {table.damping_ratio[i]:.2f}", fontsize=9)
+        ax.set_xlabel("x [m] (rearwards +)", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    return fig
