@@ -99,7 +99,7 @@ def test_metrics_psd_modes_commands(tmp_path, capsys):
     assert cli.main(["psd", "--metric", "wk_vertical", "--speed", "8", "--points", "201", "--out", str(out)]) == 0
     assert (out / "psd_wk_vertical.png").exists()
     header, data = _read(out / "psd_wk_vertical.csv")
-    assert data.shape == (201, 2) and data[-1, 0] == 30.0
+    assert data.shape == (201, 2) and abs(data[-1, 0] - 30.0) < 1e-12
     assert cli.main(["modes", "--out", str(out)]) == 0
     header, rows = _read_mixed(out / "modes.csv")
     assert len(rows) == 9 and rows[0][1] == "hull pitch"
