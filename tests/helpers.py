@@ -4,7 +4,7 @@ import numpy as np
 
 import trackride_jax as tr
 
-SOLVERS = ["kronecker", "bartels-stewart"]
+SOLVERS = ["kronecker", "bartels-stewart", "modal"]
 
 
 def vehicle_n2():

@@ -20,6 +20,7 @@ from ._frequency import frequency_response as frequency_response
 from ._frequency import output_psd as output_psd
 from ._lyapunov import BartelsStewart as BartelsStewart
 from ._lyapunov import Kronecker as Kronecker
+from ._lyapunov import Modal as Modal
 from ._lyapunov import solve_continuous_lyapunov as solve_continuous_lyapunov
 from ._metrics import ISOWeightedRMS as ISOWeightedRMS
 from ._metrics import ModalTable as ModalTable

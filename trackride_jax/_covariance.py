@@ -22,7 +22,8 @@ import numpy as np
 
 from ._errors import InvalidParameterError, NotStationaryError, format_value, is_concrete, require_x64
 from ._forcing import FORMULATIONS, assemble_forcing, forcing_blocks
-from ._lyapunov import _solve_stack, get_solver
+from ._lyapunov import Modal, _solve_stack, get_solver
+from ._modal import modal_covariance_unit
 from ._statespace import vehicle_state_space
 from ._terrain import Terrain
 from ._vehicle import Vehicle
@@ -105,6 +106,8 @@ def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver):
     fed by a vehicle output): the forcing and the block elimination only need the system to
     be driven through h. Returns shape (S, n, n) with n = fx.shape[0] + N.
     """
+    if formulation == "exact" and isinstance(solver, Modal):
+        return modal_covariance_unit(fx, dx, lags, alpha, speeds)
     nx = fx.shape[0]
 
     def per_speed(v):
@@ -146,7 +149,9 @@ def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulatio
             stationary covariance); ``"paper"``: eq. (12) as printed (adjacent pairs only, lags
             measured from the leading wheel), kept to reproduce the paper.
         solver: Lyapunov solver for the vehicle block: ``"kronecker"`` (default,
-            accelerator-ready) or ``"bartels-stewart"`` (Schur, CPU).
+            accelerator-ready), ``"bartels-stewart"`` (Schur, CPU) or ``"modal"``
+            (eigen-decomposition with the closed-form modal forcing: fastest on the CPU;
+            needs distinct modes).
 
     Returns:
         Z, shape ``speeds.shape + (3N+4, 3N+4)`` [SI units squared], float64.

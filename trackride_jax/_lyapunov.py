@@ -105,7 +105,33 @@ class BartelsStewart:
         return jnp.real(u @ y @ jnp.conj(u).T)
 
 
-SOLVERS = {"kronecker": Kronecker(), "bartels-stewart": BartelsStewart()}
+@dataclasses.dataclass(frozen=True)
+class Modal:
+    """Eigen-decomposition A = V diag(lambda) V^{-1}: X = V [-Q~_ab / (lambda_a + lambda_b)] V^T.
+
+    ``factor`` is one ``eig`` per A; each solve is three n x n products and an elementwise
+    division, and the adjoint reuses the factors (A^T = V^{-T} diag(lambda) V^T). Requires a
+    diagonalisable A with a well-conditioned eigenvector matrix (true for damped vehicles
+    with distinct modes). In :func:`trackride_jax.stationary_covariance` with the exact
+    formulation it also switches the delayed-input forcing to its closed modal form
+    (``trackride_jax._modal``): the fastest path on the CPU. JAX runs ``eig`` on the CPU only.
+    """
+
+    name: str = "modal"
+
+    def factor(self, a):
+        lam, v = jnp.linalg.eig(a)
+        return lam, v, jnp.linalg.inv(v)
+
+    def solve(self, factors, q, transpose=False):
+        lam, v, w = factors
+        if transpose:
+            v, w = w.T, v.T
+        qt = w @ q.astype(v.dtype) @ w.T
+        return jnp.real(v @ (-qt / (lam[:, None] + lam[None, :])) @ v.T)
+
+
+SOLVERS = {"kronecker": Kronecker(), "bartels-stewart": BartelsStewart(), "modal": Modal()}
 
 
 def get_solver(solver):
