@@ -13,6 +13,8 @@ with h_1(omega) the leading wheel's input, h_i = e^{-j omega tau_i} h_1 and
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -129,7 +131,9 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
             total += val
         # beyond 50x the fastest mode the integrand decays at least like omega^-4 (omega^-2
         # for outputs with c_h != 0): an absolute tolerance relative to the body suffices.
-        tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
-                                 epsrel=rtol, limit=400)
+        with warnings.catch_warnings():  # the oscillating tail is tiny; quad's warning is noise
+            warnings.simplefilter("ignore", integrate.IntegrationWarning)
+            tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
+                                     epsrel=rtol, limit=400)
         out.append(2.0 * (total + tail))
     return np.array(out)
