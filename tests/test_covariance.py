@@ -1,5 +1,7 @@
 """Stationary covariance against scipy on the same matrices (full augmented system)."""
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg as sl
@@ -75,3 +77,37 @@ def test_rms_hull_accelerations_shapes_and_rows():
     np.testing.assert_allclose(tr.rms_outputs(v, terrain, 10.0, rows), [scalar.bounce, scalar.pitch], rtol=1e-12)
     b, p = scalar  # unpacks as a tuple
     assert float(b) > 0 and float(p) > 0
+
+
+def _primitives(jaxpr):
+    names = set()
+    for eqn in jaxpr.eqns:
+        names.add(eqn.primitive.name)
+        for sub in jax.core.subjaxprs(eqn) if hasattr(jax.core, "subjaxprs") else []:
+            names |= _primitives(sub)
+        for param in eqn.params.values():
+            inner = getattr(param, "jaxpr", None)
+            if inner is not None:
+                names |= _primitives(getattr(inner, "jaxpr", inner))
+    return names
+
+
+def test_accelerator_path_uses_no_cpu_only_decomposition_and_matches_bartels_stewart():
+    """The Kronecker path (value and gradient) contains neither schur nor eig, and agrees
+    with Bartels-Stewart to 1e-10; its gradients are checked against FD in test_gradients."""
+    v, terrain = VEHICLES["n7"](), tr.Terrain(0.01, 1.5)
+    speeds = jnp.array([2.0, 9.0, 17.0])
+
+    def cost(veh):
+        r = tr.rms_hull_accelerations(veh, terrain, speeds, solver="kronecker")
+        return jnp.sum(r.bounce + r.pitch)
+
+    names = _primitives(jax.make_jaxpr(jax.value_and_grad(cost))(v).jaxpr)
+    assert not {n for n in names if "schur" in n or "eig" in n}, names
+    assert "lu" in names
+    zk = tr.stationary_covariance(v, terrain, speeds, solver="kronecker")
+    zb = tr.stationary_covariance(v, terrain, speeds, solver="bartels-stewart")
+    assert rel_err(zk, zb) < 1e-10
+    modal_names = _primitives(jax.make_jaxpr(lambda veh: tr.stationary_covariance(veh, terrain, speeds,
+                                                                                  solver="modal"))(v).jaxpr)
+    assert "eig" in modal_names  # the check above is able to see a decomposition
