@@ -23,7 +23,7 @@ import numpy as np
 from ._errors import InvalidParameterError, NotStationaryError, format_value, is_concrete, require_x64
 from ._forcing import FORMULATIONS, assemble_forcing, forcing_blocks
 from ._lyapunov import Modal, _solve_stack, get_solver
-from ._modal import modal_covariance_unit
+from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ._statespace import vehicle_state_space
 from ._terrain import Terrain
 from ._vehicle import Vehicle
@@ -49,6 +49,9 @@ def check_speeds(speeds) -> jax.Array:
     return speeds
 
 
+_system_matrix = jax.jit(lambda vehicle: vehicle_state_space(vehicle).F_X)  # one dispatch, not dozens
+
+
 def check_stationary(vehicle: Vehicle) -> None:
     """Raise :class:`NotStationaryError` unless every mode of the vehicle is damped.
 
@@ -59,7 +62,7 @@ def check_stationary(vehicle: Vehicle) -> None:
     """
     if not is_concrete(vehicle):
         raise InvalidParameterError("check_stationary needs a concrete vehicle (call it outside jit)")
-    fx = np.asarray(vehicle_state_space(vehicle).F_X)
+    fx = np.asarray(_system_matrix(vehicle))
     lam = np.linalg.eigvals(fx)
     scale = max(1.0, float(np.max(np.abs(lam))))
     worst = lam[np.argmax(lam.real)]
@@ -123,6 +126,18 @@ def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver):
     bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
     z = jnp.concatenate([top, bottom], axis=-2)
     return 0.5 * (z + jnp.swapaxes(z, -1, -2))  # exactly symmetric (rounding aside it already is)
+
+
+def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, solver):
+    """var of the outputs rows @ [x; h] (S, n_outputs) for unit sigma2 (see covariance_of_blocks).
+
+    The modal solver with the exact formulation evaluates the quadratic forms directly in
+    modal coordinates (no n x n covariance is formed); other paths contract Z.
+    """
+    if formulation == "exact" and isinstance(solver, Modal):
+        return modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows)
+    z = covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver)
+    return jnp.einsum("oi,sij,oj->so", rows, z, rows)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))

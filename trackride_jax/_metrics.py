@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import check_inputs, covariance_of_blocks
+from ._covariance import check_inputs, output_variance_of_blocks
 from ._errors import InvalidParameterError, format_value, is_concrete
 from ._filters import ABSORBED_POWER, COMFORT_BANDS, WE, WK
 from ._statespace import (HULL_PITCH_RATE, deflection_matrix, mass_damping_stiffness, static_wheel_loads,
@@ -130,8 +130,8 @@ def output_variance_unit(vehicle, alpha, speeds, rows, filter_name, formulation,
         ext_fx, ext_dx, out_rows = fx, dx, rows
     else:
         ext_fx, ext_dx, out_rows = _filtered_blocks(fx, dx, rows, FILTERS[filter_name])
-    z = covariance_of_blocks(ext_fx, ext_dx, vehicle.lag_distances, alpha, speeds, formulation, solver)
-    return jnp.einsum("oi,sij,oj->so", out_rows, z, out_rows)
+    return output_variance_of_blocks(ext_fx, ext_dx, vehicle.lag_distances, alpha, speeds, out_rows,
+                                     formulation, solver)
 
 
 @functools.partial(jax.jit, static_argnames=("kind", "filter_name", "formulation", "solver"))

@@ -58,48 +58,74 @@ def _eig_jvp(primals, tangents):
     return (lam, v), (jnp.diagonal(dm), v @ (g * dm))
 
 
-def _psi(q, d, beta):
-    """(e^{q d} - e^{-beta d}) / (q + beta) for d >= 0, stable as q -> -beta."""
-    x = (q + beta) * d
-    small = jnp.abs(x) < 1e-8
-    x_safe = jnp.where(small, 1.0, x)
-    phi = jnp.where(small, 1.0 + 0.5 * x, jnp.expm1(x_safe) / x_safe)
-    return d * jnp.exp(-beta * d) * phi
+def _psi_and_exp(lam3, d, beta):
+    """psi(lambda, d) = (e^{lambda d} - e^{-beta d}) / (lambda + beta) and e^{lambda d}, d >= 0.
+
+    One complex ``expm1`` per element and no elementwise complex division (both are slow):
+    with x = (lambda + beta) d, psi = e^{-beta d} expm1(x) / (lambda + beta), and for |x| small
+    the series d e^{-beta d} (1 + x/2 + x^2/6) keeps the removable pole at lambda = -beta exact.
+    """
+    lb = lam3 + beta
+    x = lb * d
+    small = jnp.abs(x) < 1e-5
+    inv_lb = 1.0 / jnp.where(jnp.abs(lb) > 0, lb, 1.0)  # (nx, 1, 1): one division per mode
+    em1 = jnp.expm1(x)
+    decay = jnp.exp(-beta * d)
+    psi = decay * jnp.where(small, d * (1.0 + x * (0.5 + x / 6.0)), em1 * inv_lb)
+    return psi, decay * (1.0 + em1)
 
 
-def modal_covariance_unit(fx, dx, lags, alpha, speeds):
-    """Z (S, n, n) of the augmented state for unit sigma2, exact formulation, by the closed form."""
+def _modal_blocks(fx, dx, lags, alpha, speeds):
+    """Per speed: modal second moments S = E[xi xi^T] (S, nx, nx), K = E[xi h^T] (S, nx, N) and
+    the terrain correlation E = E[h h^T] (S, N, N), for unit sigma2; plus V."""
     lam, v = eig(fx)
     w = jnp.linalg.inv(v)
     bt = w @ dx.astype(v.dtype)  # (nx, N)
+    lam3 = lam[:, None, None]
 
     def per_speed(speed):
         beta = alpha * speed
         tau = lags / speed
         gap = tau[:, None] - tau[None, :]  # gap[i, j] = tau_i - tau_j
         ahead = gap >= 0
-        dpos = jnp.where(ahead, gap, 0.0)
+        dabs = jnp.abs(gap)[None]
+        psi, e_lam = _psi_and_exp(lam3, dabs, beta)  # psi(lambda_b, |tau_i - tau_j|), e^{lambda_b |.|}
         # Psi[b, i] = sum_j [tau_i >= tau_j] B~[b, j] psi(lambda_b, tau_i - tau_j)
-        psi = _psi(lam[:, None, None], dpos[None], beta) * ahead[None]
-        psi_m = jnp.einsum("bj,bij->bi", bt, psi)
-        lam_a, lam_b = lam[:, None], lam[None, :]
-        t = 2.0 * beta / ((lam_b - beta) * (lam_a + lam_b)) * (bt @ psi_m.T)
-        c = (lam_a + lam_b - 2.0 * beta) / ((lam_a - beta) * (lam_a + lam_b) * (lam_b - beta))
-        e = jnp.exp(-beta * jnp.abs(gap))
+        psi_m = jnp.einsum("bj,bij->bi", bt, jnp.where(ahead[None], psi, 0.0))
+        inv_m = 1.0 / (lam - beta)  # (nx,)
+        inv_s = 1.0 / (lam[:, None] + lam[None, :])
+        t = (2.0 * beta) * (bt @ psi_m.T) * (inv_m[None, :] * inv_s)
+        c = (lam[:, None] + lam[None, :] - 2.0 * beta) * inv_s * (inv_m[:, None] * inv_m[None, :])
+        e = jnp.exp(-beta * dabs[0])
         s = t + t.T + c * (bt @ e.astype(bt.dtype) @ bt.T)
-        z_xx = jnp.real(v @ s @ v.T)
-        # J[a, i, k] with d = tau_i - tau_k
-        dabs = jnp.abs(gap)
-        j_pos = -jnp.exp(-beta * dabs)[None] / (lam[:, None, None] - beta)
-        j_neg = (_psi(lam[:, None, None], dabs[None], beta)
-                 - jnp.exp(lam[:, None, None] * dabs[None]) / (lam[:, None, None] - beta))
-        j = jnp.where(ahead[None], j_pos, j_neg)
+        # J[a, i, k] with d = tau_i - tau_k: -e^{-beta d}/(lambda - beta) ahead, else psi - e^{lambda |d|}/(lambda - beta)
+        inv3 = inv_m[:, None, None]
+        j = jnp.where(ahead[None], -e[None] * inv3, psi - e_lam * inv3)
         k = jnp.einsum("ai,aik->ak", bt, j)
-        z_xh = jnp.real(v @ k)
-        return z_xx, z_xh, e
+        return s, k, e
 
-    z_xx, z_xh, z_hh = jax.vmap(per_speed)(speeds)
+    s, k, e = jax.vmap(per_speed)(speeds)
+    return v, s, k, e
+
+
+def modal_covariance_unit(fx, dx, lags, alpha, speeds):
+    """Z (S, n, n) of the augmented state for unit sigma2, exact formulation, by the closed form."""
+    v, s, k, e = _modal_blocks(fx, dx, lags, alpha, speeds)
+    z_xx = jnp.real(jnp.einsum("ia,sab,jb->sij", v, s, v))
+    z_xh = jnp.real(jnp.einsum("ia,sak->sik", v, k))
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
-    bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
+    bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), e], axis=-1)
     z = jnp.concatenate([top, bottom], axis=-2)
     return 0.5 * (z + jnp.swapaxes(z, -1, -2))
+
+
+def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows):
+    """var of rows @ [x; h] (S, n_outputs) for unit sigma2 without forming Z (exact formulation)."""
+    nx = fx.shape[0]
+    v, s, k, e = _modal_blocks(fx, dx, lags, alpha, speeds)
+    r_x, r_h = rows[:, :nx], rows[:, nx:]
+    u = r_x.astype(v.dtype) @ v  # outputs in modal coordinates
+    var_xx = jnp.real(jnp.einsum("oa,sab,ob->so", u, s, u))
+    var_xh = jnp.real(jnp.einsum("oa,sak,ok->so", u, k, r_h.astype(v.dtype)))
+    var_hh = jnp.einsum("ok,skl,ol->so", r_h, e, r_h)
+    return var_xx + 2.0 * var_xh + var_hh

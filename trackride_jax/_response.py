@@ -8,9 +8,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._covariance import _covariance_unit, check_inputs
+from ._covariance import check_inputs, output_variance_of_blocks
 from ._errors import InvalidParameterError
-from ._statespace import hull_acceleration_rows
+from ._statespace import hull_acceleration_rows, vehicle_state_space
 from ._terrain import Terrain
 from ._vehicle import Vehicle
 
@@ -28,8 +28,8 @@ class HullAccelerations(NamedTuple):
 
 
 def _output_variance_unit(vehicle, alpha, speeds, rows, formulation, solver):
-    z = _covariance_unit(vehicle, alpha, speeds, formulation, solver)
-    return jnp.einsum("oi,sij,oj->so", rows, z, rows)
+    fx, dx = vehicle_state_space(vehicle)
+    return output_variance_of_blocks(fx, dx, vehicle.lag_distances, alpha, speeds, rows, formulation, solver)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
