@@ -6,6 +6,7 @@
     trackride metrics [--vehicle FILE] [--speeds ...] [--station X] [--travel-limit M] [--out DIR]
     trackride psd [--vehicle FILE] --speed V [--metric NAME] [--fmax HZ] [--out DIR]
     trackride modes [--vehicle FILE] [--out DIR]
+    trackride sensitivity [--vehicle FILE] [--speeds ...] [--outputs bounce,pitch,...] [--out DIR]
 """
 
 from __future__ import annotations
@@ -56,13 +57,15 @@ def _add_common(p):
     p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
     p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
     p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
+    p.add_argument("--solver", default="modal",
+                   help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
 
 
 def cmd_rms(args) -> int:
     vehicle = _vehicle_from_args(args)
     terrain = Terrain(args.sigma2, args.alpha)
     speeds = parse_speeds(args.speeds)
-    res = rms_hull_accelerations(vehicle, terrain, speeds, formulation=args.formulation)
+    res = rms_hull_accelerations(vehicle, terrain, speeds, formulation=args.formulation, solver=args.solver)
     bounce, pitch = np.asarray(res.bounce), np.asarray(res.pitch)
     header = ["speed_m_per_s", "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"]
     rows = list(zip(speeds, bounce, pitch))
@@ -168,7 +171,7 @@ def cmd_metrics(args) -> int:
     terrain = Terrain(args.sigma2, args.alpha)
     speeds = parse_speeds(args.speeds)
     station = _station(args.station)
-    kw = dict(formulation=args.formulation)
+    kw = dict(formulation=args.formulation, solver=args.solver)
     hull = rms_hull_accelerations(vehicle, terrain, speeds, **kw)
     seat = np.asarray(m.rms_station_acceleration(vehicle, terrain, speeds, station, **kw))[:, 0]
     iso = m.iso_weighted_rms(vehicle, terrain, speeds, station, **kw)
@@ -180,7 +183,7 @@ def cmd_metrics(args) -> int:
     ratio = np.asarray(load.ratio)
     wacc = np.asarray(m.rms_wheel_acceleration(vehicle, terrain, speeds, **kw))
     limit = m.ride_limiting_speed(vehicle, terrain, args.power_limit, station,
-                                  speed_range=(float(speeds.min()), float(speeds.max())))
+                                  speed_range=(float(speeds.min()), float(speeds.max())), **kw)
     n = vehicle.n_wheels
     header = (["speed_m_per_s", "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2", "rms_station_accel_m_per_s2",
                "wk_weighted_m_per_s2", "we_weighted_pitch_rad_per_s2", "absorbed_power_W", "comfort_reaction"]
@@ -320,6 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
     p.add_argument("--out", help="directory for modes.csv and modes.png")
     p.set_defaults(func=cmd_modes)
+
+    from ._cli_sensitivity import add_parser as add_sensitivity
+
+    add_sensitivity(sub)
     return parser
 
 

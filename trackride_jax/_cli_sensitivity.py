@@ -1,0 +1,148 @@
+"""The ``trackride sensitivity`` subcommand: gradient sensitivity report files.
+
+    trackride sensitivity [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01] [--alpha 1.5]
+                          [--outputs bounce,pitch,...] [--station X|cg|leading_wheel|trailing_wheel]
+                          [--formulation exact|paper] [--top 5] [--out DIR]
+
+Writes, each atomically (:mod:`trackride_jax.io`), into DIR (default ``sensitivity``):
+``report.md`` (ranked tables and summary), ``jacobian.csv`` (every output x speed x parameter:
+value, derivative, elasticity) and ``heatmap_<output>.png`` (elasticity w.r.t. k_s and c_s,
+wheel x speed) for each output; prints the summary and the paths.
+
+Wire it into a parser with :func:`add_parser` (for ``trackride_jax.cli``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+from . import io as tio
+from ._errors import InvalidParameterError
+from ._sensitivity import (JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities, sensitivity_report_markdown,
+                           summary_sentences)
+from ._terrain import Terrain
+from ._vehicle import paper_vehicle
+
+DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
+                       "max_wheel_load_ratio")
+STATION_NAMES = ("cg", "leading_wheel", "trailing_wheel")
+
+
+def heatmap_file_name(output: str) -> str:
+    """``heatmap_<output>.png`` with brackets made file-name safe (``deflection[3]`` -> ``deflection_3``)."""
+    return "heatmap_" + re.sub(r"[^A-Za-z0-9_]+", "_", output).strip("_") + ".png"
+
+
+def parse_station(text: str):
+    """A station from the command line: a number [m] or one of :data:`STATION_NAMES`."""
+    text = str(text).strip()
+    if text in STATION_NAMES:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise InvalidParameterError(f"--station must be a position in m or one of {list(STATION_NAMES)}, "
+                                    f"got {text!r}") from None
+
+
+def parse_outputs(text: str) -> tuple:
+    """Output names from ``"bounce,pitch,..."`` (validated by :func:`sensitivities`)."""
+    names = tuple(p.strip() for p in str(text).split(",") if p.strip())
+    if not names:
+        raise InvalidParameterError(f"--outputs must be a comma list of outputs from {list(OUTPUTS)}, got {text!r}")
+    return names
+
+
+def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=None, outputs=DEFAULT_CLI_OUTPUTS,
+                    station=0.0, formulation: str = "exact", top: int = 5, solver="modal"):
+    """Compute the sensitivities and write the report files into ``out_dir`` (each atomically).
+
+    Args:
+        out_dir: output directory (created if missing; must not be a file).
+        vehicle: the design (default: the paper's vehicle); terrain: default sigma2 = 0.01 m^2,
+            alpha = 1.5 rad/m; speeds: default 1-18 m/s in steps of 1 m/s.
+        outputs, station, formulation: as :func:`~trackride_jax._sensitivity.sensitivities`.
+        top: rows of each ranking table in the report.
+        solver: Lyapunov solver (default ``"modal"``, the fastest on the CPU; use
+            ``"bartels-stewart"`` for a vehicle with repeated modes).
+
+    Returns:
+        (Sensitivities result, dict file name -> Path), in the order written.
+    """
+    import numpy as np
+
+    from .plotting_sensitivity import plot_elasticity_heatmaps
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InvalidParameterError(f"--out must be a directory, but {str(out)!r} is a file")
+    vehicle = paper_vehicle() if vehicle is None else vehicle
+    terrain = Terrain(0.01, 1.5) if terrain is None else terrain
+    speeds = np.arange(1.0, 19.0) if speeds is None else speeds
+    result = sensitivities(vehicle, terrain, speeds, outputs=outputs, station=station, formulation=formulation,
+                           solver=solver)
+    report = sensitivity_report_markdown(result, top=top)  # validates top before anything is written
+    paths = {"jacobian.csv": out / "jacobian.csv", "report.md": out / "report.md"}
+    tio.write_csv(paths["jacobian.csv"], JACOBIAN_HEADER, jacobian_rows(result))
+    tio.atomic_write_text(paths["report.md"], report)
+    for label in result.outputs:
+        name = heatmap_file_name(label)
+        paths[name] = out / name
+        tio.save_figure(plot_elasticity_heatmaps(result, label), paths[name])
+    return result, paths
+
+
+def cmd_sensitivity(args) -> int:
+    """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
+    from .cli import parse_speeds  # deferred: cli imports this module
+
+    vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
+    terrain = Terrain(args.sigma2, args.alpha)
+    speeds = parse_speeds(args.speeds)
+    outputs = parse_outputs(args.outputs)
+    station = parse_station(args.station)
+    if args.top < 1:
+        raise InvalidParameterError(f"--top must be an integer >= 1, got {args.top}")
+    result, paths = run_sensitivity(args.out, vehicle, terrain, speeds, outputs, station, args.formulation,
+                                    args.top, args.solver)
+    print(f"# ride sensitivities, {args.formulation} formulation, sigma2={args.sigma2} m^2, "
+          f"alpha={args.alpha} rad/m, station x={result.station:g} m")
+    for sentence in summary_sentences(result):
+        print(f"- {sentence}")
+    print("# written:")
+    for path in paths.values():
+        print(f"  {path}")
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``sensitivity`` subcommand on an argparse ``subparsers`` object.
+
+    The subcommand's function is set as ``func`` (call ``args.func(args)``); it returns 0 and
+    raises :class:`~trackride_jax.InvalidParameterError` (a ValueError) for bad input.
+
+    Returns:
+        the subcommand's parser.
+    """
+    p = subparsers.add_parser(
+        "sensitivity", help="exact gradient sensitivities: which wheel, which parameter, at which speed",
+        description="Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter "
+                    "at each speed; writes report.md, jacobian.csv and heat maps.")
+    p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
+    p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
+    p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
+    p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
+    p.add_argument("--outputs", default=",".join(DEFAULT_CLI_OUTPUTS),
+                   help=f"comma list from {', '.join(OUTPUTS)} (default: {','.join(DEFAULT_CLI_OUTPUTS)})")
+    p.add_argument("--station", default="0.0",
+                   help="station of station_acceleration, wk_vertical, absorbed_power: x [m from the C.G., "
+                        "rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
+    p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
+    p.add_argument("--top", type=int, default=5, help="parameters per ranking table (default 5)")
+    p.add_argument("--solver", default="modal",
+                   help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
+    p.add_argument("--out", default="sensitivity", help="output directory (default: sensitivity)")
+    p.set_defaults(func=cmd_sensitivity)
+    return p

@@ -1,0 +1,790 @@
+"""Gradient sensitivity reports: which wheel, which parameter, at which speed.
+
+Pure computation: nothing here prints or touches a file (``trackride sensitivity`` and
+``studies/sensitivity_report.py`` write the outputs; figures are in
+:mod:`trackride_jax.plotting_sensitivity`).
+
+:func:`sensitivities` evaluates the chosen ride outputs y (rms hull accelerations, ISO-weighted
+values, absorbed power, suspension deflection, wheel-load ratio; registry :data:`OUTPUTS`) at
+every speed and differentiates all of them, at all speeds, with respect to every parameter p
+of the :class:`~trackride_jax.Vehicle` (per wheel for the per-wheel fields) and of the
+:class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (``jax.jacrev``) through the
+exact stationary covariance — no finite differences, no loop over speeds or parameters.
+
+Besides the raw derivatives dy/dp [unit of y per unit of p] the result holds the normalised
+*elasticities* d ln y / d ln p = dy/dp * p / y (dimensionless: the % change of the output per
+% change of the parameter), which make a damper and a hull mass comparable. A parameter at 0
+(e.g. ``c_s = 0``, ``lags[1] = 0``) has elasticity 0 by convention; its raw derivative is kept.
+An output that is exactly 0 has undefined elasticities (NaN).
+
+Conventions:
+
+* Wheels are numbered from 1 (the leading wheel) to N, as in the paper: ``"k_s[3]"`` is the
+  suspension stiffness of the third wheel from the front. Output labels follow the same rule
+  (``"deflection[3]"``).
+* Parameters are ordered as :data:`~trackride_jax.VEHICLE_FIELDS` (``lags`` only when the
+  vehicle carries explicit lags), then ``sigma2`` and ``alpha`` of the terrain.
+* With derived lags (``lags=None``) the derivative with respect to ``wheel_x[i]`` includes the
+  change of the lag distances; with explicit lags it holds the lags fixed (their own
+  derivatives are reported as ``lags[i]``).
+* The elasticity with respect to ``wheel_x[i]`` is the relative change of the output per
+  relative change of the wheel's distance from the C.G. (``wheel_x`` is signed).
+* The output station (``station``) is a fixed position [m]; a station given by name is
+  resolved once, before differentiation, and does not move with ``wheel_x``.
+* Speed bands are closed intervals [lo, hi] m/s: a speed on a boundary belongs to both bands.
+  Parameters are ranked within a band by the mean |elasticity| over the band's speeds.
+
+Jacobian cost: one reverse pass per output and speed (vectorised with ``vmap`` inside
+``jacrev``). The Jacobian is taken through the package's public, individually jit-compiled
+kernels and is deliberately *not* wrapped in one outer ``jax.jit``: on a 2-core CPU host,
+jaxlib 0.10.2 was seen to deadlock when several batched LAPACK triangular solves of one compiled program
+run at the same time (every intra-op thread waits in ``lapack_dtrsm_ffi``/``ParallelBatchMap``),
+which a single program holding all the outputs' reverse passes triggers. Repeated calls with
+the same shapes reuse the compiled kernels.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._covariance import check_formulation, check_speeds, check_stationary
+from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ._lyapunov import get_solver
+from ._metrics import (absorbed_power, dynamic_wheel_load_rows, iso_weighted_rms, resolve_stations,
+                       station_acceleration_rows, suspension_deflection_rows)
+from ._response import rms_outputs
+from ._statespace import hull_acceleration_rows, static_wheel_loads
+from ._terrain import Terrain
+from ._vehicle import VEHICLE_FIELDS, Vehicle
+
+__all__ = ["OUTPUTS", "DEFAULT_OUTPUTS", "DEFAULT_BANDS", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER",
+           "OutputSpec", "RankedParameter", "Sensitivities", "sensitivities", "evaluate_outputs",
+           "output_labels", "rank_parameters", "top_parameters", "summary_sentences", "parameter_phrase",
+           "jacobian_rows", "sensitivity_report_markdown", "parse_bands"]
+
+
+class OutputSpec(NamedTuple):
+    """One entry of the output registry.
+
+    Attributes:
+        description: what the output is, in words (used in tables and sentences).
+        unit: its unit.
+        per_wheel: True when the name expands to one output per wheel (``name[i]``).
+        uses_station: True when the output is evaluated at ``station``.
+    """
+
+    description: str
+    unit: str
+    per_wheel: bool
+    uses_station: bool
+
+
+OUTPUTS: dict[str, OutputSpec] = {
+    "bounce": OutputSpec("rms hull bounce acceleration at the C.G.", "m/s^2", False, False),
+    "pitch": OutputSpec("rms hull pitch acceleration", "rad/s^2", False, False),
+    "station_acceleration": OutputSpec("rms vertical hull acceleration at the station", "m/s^2", False, True),
+    "wk_vertical": OutputSpec("ISO 2631-1 Wk-weighted rms vertical acceleration at the station", "m/s^2",
+                              False, True),
+    "we_pitch": OutputSpec("ISO 2631-1 We-weighted rms pitch acceleration", "rad/s^2", False, False),
+    "absorbed_power": OutputSpec("absorbed power at the station", "W", False, True),
+    "deflection": OutputSpec("rms suspension deflection", "m", True, False),
+    "max_deflection": OutputSpec("largest rms suspension deflection over the wheels", "m", False, False),
+    "wheel_load_ratio": OutputSpec("rms dynamic / static wheel load", "1", True, False),
+    "max_wheel_load_ratio": OutputSpec("largest rms dynamic / static wheel load over the wheels", "1", False, False),
+}
+"""Output registry: name -> :class:`OutputSpec`. ``max_*`` take the largest of the wheels (its
+derivative is that of the wheel attaining the maximum; at an exact tie JAX splits it)."""
+
+DEFAULT_OUTPUTS = ("bounce", "pitch")
+DEFAULT_BANDS = (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
+"""Default speed bands: (name, lowest [m/s], highest [m/s]), closed intervals."""
+
+TERRAIN_PARAMETERS = {"sigma2": "m^2", "alpha": "rad/m"}
+
+JACOBIAN_HEADER = ("output", "output_unit", "speed_m_per_s", "parameter", "parameter_unit", "output_value",
+                   "parameter_value", "derivative", "derivative_unit", "elasticity")
+"""Columns of :func:`jacobian_rows` (and of ``jacobian.csv``)."""
+
+# Words for sentences: field -> phrase.
+_PHRASES = {
+    "hull_mass": "the hull mass",
+    "hull_pitch_inertia": "the hull pitch inertia",
+    "wheel_mass": "the wheel mass",
+    "wheel_x": "the distance from the C.G.",
+    "k_s": "the suspension stiffness k_s",
+    "c_s": "the suspension damping c_s",
+    "k_w": "the wheel/track-pad stiffness k_w",
+    "k_tt": "the track-tension spring rate k_tt",
+    "lags": "the lag distance",
+    "sigma2": "the terrain variance sigma2",
+    "alpha": "the terrain coefficient alpha",
+}
+_SUSPENSION_FIELDS = ("k_s", "c_s")
+
+
+# -- result containers -------------------------------------------------------------------------
+
+class RankedParameter(NamedTuple):
+    """One parameter's place in a speed band's ranking for one output.
+
+    Attributes:
+        rank: 1 for the most influential.
+        parameter: label, e.g. ``"k_s[7]"``; field: ``"k_s"``; wheel: 7 (None for a scalar).
+        unit: the parameter's unit.
+        mean_abs_elasticity: mean |d ln y / d ln p| over the band's speeds (the ranking key).
+        mean_elasticity: signed mean over the band.
+        min_elasticity, max_elasticity: range over the band (same sign: the effect does not
+            change direction inside the band).
+        mean_derivative: mean dy/dp over the band [unit of y per unit of p].
+    """
+
+    rank: int
+    parameter: str
+    field: str
+    wheel: int | None
+    unit: str
+    mean_abs_elasticity: float
+    mean_elasticity: float
+    min_elasticity: float
+    max_elasticity: float
+    mean_derivative: float
+
+
+class Sensitivities(NamedTuple):
+    """Outputs, derivatives and elasticities at each speed (NumPy float64 arrays).
+
+    Shapes use O outputs, S speeds and P parameters.
+
+    Attributes:
+        outputs: output labels, length O (``"bounce"``, ``"deflection[3]"``, ...).
+        output_names: registry name of each output (``"deflection"`` for ``"deflection[3]"``).
+        output_wheels: wheel number (from 1) of a per-wheel output, else None.
+        output_units, output_descriptions: unit and words for each output.
+        speeds: speeds V [m/s], shape (S,).
+        values: output values, shape (O, S) [output units].
+        parameters: parameter labels, length P (``"hull_mass"``, ``"k_s[3]"``, ``"sigma2"``).
+        parameter_fields: the field of each parameter (Vehicle field, ``"sigma2"`` or ``"alpha"``).
+        parameter_wheels: wheel number (from 1) of a per-wheel parameter, else None.
+        parameter_units: unit of each parameter.
+        parameter_values: the parameters' values, shape (P,) [their units].
+        derivatives: dy/dp, shape (O, S, P) [output unit per parameter unit].
+        elasticities: d ln y / d ln p = dy/dp * p / y, shape (O, S, P), dimensionless; 0 where
+            p = 0, NaN where y = 0.
+        station: the station x [m from the C.G., rearwards +] of station outputs.
+        bands: the speed bands, tuple of (name, lowest [m/s], highest [m/s]).
+        n_wheels: N.
+        terrain: (sigma2 [m^2], alpha [rad/m]) used.
+        formulation: ``"exact"`` or ``"paper"``.
+    """
+
+    outputs: tuple
+    output_names: tuple
+    output_wheels: tuple
+    output_units: tuple
+    output_descriptions: tuple
+    speeds: np.ndarray
+    values: np.ndarray
+    parameters: tuple
+    parameter_fields: tuple
+    parameter_wheels: tuple
+    parameter_units: tuple
+    parameter_values: np.ndarray
+    derivatives: np.ndarray
+    elasticities: np.ndarray
+    station: float
+    bands: tuple
+    n_wheels: int
+    terrain: tuple
+    formulation: str
+
+    def output_index(self, output: str) -> int:
+        """Index of an output label (``"pitch"``, ``"deflection[2]"``) in ``outputs``."""
+        if output not in self.outputs:
+            raise InvalidParameterError(f"output {output!r} is not in this result; it has {list(self.outputs)}")
+        return self.outputs.index(output)
+
+    def parameter_index(self, parameter: str) -> int:
+        """Index of a parameter label (``"k_s[3]"``, ``"hull_mass"``) in ``parameters``."""
+        if parameter not in self.parameters:
+            raise InvalidParameterError(
+                f"parameter {parameter!r} is not in this result; it has {list(self.parameters)}")
+        return self.parameters.index(parameter)
+
+    def derivative(self, output: str, parameter: str) -> np.ndarray:
+        """dy/dp at every speed, shape (S,) [output unit per parameter unit]."""
+        return self.derivatives[self.output_index(output), :, self.parameter_index(parameter)]
+
+    def elasticity(self, output: str, parameter: str) -> np.ndarray:
+        """d ln y / d ln p at every speed, shape (S,), dimensionless."""
+        return self.elasticities[self.output_index(output), :, self.parameter_index(parameter)]
+
+    def field_elasticities(self, output: str, field: str) -> np.ndarray:
+        """Elasticities of a per-wheel field, shape (N, S) (wheel 1 first), e.g. for heat maps."""
+        if field not in VEHICLE_FIELDS or VEHICLE_FIELDS[field][0] != "wheel":
+            raise InvalidParameterError(f"field must be a per-wheel Vehicle field, got {field!r}")
+        cols = [j for j, f in enumerate(self.parameter_fields) if f == field]
+        if not cols:
+            raise InvalidParameterError(f"field {field!r} has no parameters in this result "
+                                        f"(lags appear only for a vehicle with explicit lags)")
+        return self.elasticities[self.output_index(output)][:, cols].T
+
+    def band_speeds(self, band) -> np.ndarray:
+        """Boolean mask (S,) of the speeds inside ``band`` (a name of ``bands`` or (lo, hi))."""
+        _, lo, hi = _resolve_band(self, band)
+        return (self.speeds >= lo) & (self.speeds <= hi)
+
+    def rank(self, output: str, band, top: int = 5, include_terrain: bool = False, fields=None):
+        """Top-``top`` parameters for ``output`` in ``band``: see :func:`rank_parameters`."""
+        return rank_parameters(self, output, band, top=top, include_terrain=include_terrain, fields=fields)
+
+    def jacobian_rows(self):
+        """The full Jacobian as CSV-ready rows: see :func:`jacobian_rows`."""
+        return jacobian_rows(self)
+
+
+# -- input checks ------------------------------------------------------------------------------
+
+def _check_outputs(outputs) -> tuple:
+    if isinstance(outputs, str):
+        outputs = [o.strip() for o in outputs.split(",") if o.strip()]
+    try:
+        names = list(outputs)
+    except TypeError:
+        raise InvalidParameterError(f"outputs must be a name or a sequence of names from {list(OUTPUTS)}, "
+                                    f"got {outputs!r}") from None
+    if not names:
+        raise InvalidParameterError(f"outputs must name at least one output; valid names are {list(OUTPUTS)}")
+    seen = set()
+    for name in names:
+        if not isinstance(name, str) or name not in OUTPUTS:
+            raise InvalidParameterError(f"unknown output {name!r} in outputs; valid names are {list(OUTPUTS)}")
+        if name in seen:
+            raise InvalidParameterError(f"outputs lists {name!r} more than once")
+        seen.add(name)
+    return tuple(names)
+
+
+def parse_bands(bands) -> tuple:
+    """Validate speed bands; returns a tuple of (name, lowest [m/s], highest [m/s]).
+
+    ``bands`` is a mapping name -> (lo, hi), or a sequence of (name, lo, hi) or (lo, hi) (a
+    (lo, hi) band is named ``"lo-hi m/s"``). Each band needs finite 0 <= lo < hi; names must
+    be unique.
+
+    Raises:
+        InvalidParameterError: naming ``bands`` and the offending band.
+    """
+    if isinstance(bands, Mapping):
+        items = [(name, *value) if isinstance(value, Sequence) and not isinstance(value, str) else (name, value)
+                 for name, value in bands.items()]
+    elif isinstance(bands, Sequence) and not isinstance(bands, str):
+        items = [tuple(b) if isinstance(b, Sequence) and not isinstance(b, str) else (b,) for b in bands]
+    else:
+        raise InvalidParameterError(f"bands must be a mapping name -> (lo, hi) or a sequence of (name, lo, hi) "
+                                    f"[m/s], got {bands!r}")
+    if not items:
+        raise InvalidParameterError("bands must contain at least one speed band (name, lo, hi) [m/s], got none")
+    out = []
+    for item in items:
+        if len(item) == 2 and not isinstance(item[0], str):
+            item = (None, *item)
+        if len(item) != 3 or not isinstance(item[0], (str, type(None))):
+            raise InvalidParameterError(f"bands: each band must be (name, lo, hi) or (lo, hi) [m/s], got {item!r}")
+        name, lo, hi = item
+        try:
+            lo, hi = float(lo), float(hi)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"bands: band {item!r} must have numeric limits [m/s]") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+            raise InvalidParameterError(f"bands: band {item!r} must have finite limits 0 <= lo < hi [m/s]")
+        name = name if name is not None else f"{lo:g}-{hi:g} m/s"
+        if not name:
+            raise InvalidParameterError(f"bands: band {item!r} has an empty name")
+        out.append((name, lo, hi))
+    names = [b[0] for b in out]
+    if len(set(names)) != len(names):
+        raise InvalidParameterError(f"bands: band names must be unique, got {names}")
+    return tuple(out)
+
+
+def _resolve_band(result, band):
+    if isinstance(band, str):
+        for b in result.bands:
+            if b[0] == band:
+                return b
+        raise InvalidParameterError(f"unknown band {band!r}; this result has bands {[b[0] for b in result.bands]} "
+                                    f"(or give (lo, hi) in m/s)")
+    return parse_bands([band])[0]
+
+
+def _check_station(vehicle, station) -> float:
+    if not (isinstance(station, str) or np.ndim(station) == 0):
+        raise InvalidParameterError(f"station must be one station (x in m or a name), got {station!r}")
+    try:
+        return float(resolve_stations(vehicle, station)[0])
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"station: {exc}") from None
+
+
+# -- the differentiated function ---------------------------------------------------------------
+
+def output_labels(names, n_wheels: int) -> list:
+    """Labels of the outputs ``names`` expand to (per-wheel names give ``name[1]..name[N]``)."""
+    labels = []
+    for name in names:
+        if OUTPUTS[name].per_wheel:
+            labels += [f"{name}[{i + 1}]" for i in range(n_wheels)]
+        else:
+            labels.append(name)
+    return labels
+
+
+def _row_slices(names, n_wheels):
+    """Which rows of the one unfiltered output matrix each group occupies (static)."""
+    need, slices, start = set(names), {}, 0
+    for key, size, wanted in (("hull", 2, {"bounce", "pitch"}), ("station", 1, {"station_acceleration"}),
+                              ("deflection", n_wheels, {"deflection", "max_deflection"}),
+                              ("load", n_wheels, {"wheel_load_ratio", "max_wheel_load_ratio"})):
+        if need & wanted:
+            slices[key] = slice(start, start + size)
+            start += size
+    return slices
+
+
+@functools.partial(jax.jit, static_argnames=("names",))
+def _unfiltered_rows(vehicle, station, names):
+    """Rows (k, 3N+4) of every unfiltered output wanted, in the order of :func:`_row_slices`."""
+    slices = _row_slices(names, vehicle.n_wheels)
+    build = {"hull": lambda: hull_acceleration_rows(vehicle),
+             "station": lambda: station_acceleration_rows(vehicle, jnp.reshape(station, (1,))),
+             "deflection": lambda: suspension_deflection_rows(vehicle),
+             "load": lambda: dynamic_wheel_load_rows(vehicle)}
+    return jnp.concatenate([build[key]() for key in slices])
+
+
+@functools.partial(jax.jit, static_argnames=("names",))
+def _assemble(vehicle, rms, iso, power, names):
+    """Stack the outputs ``names`` (rows as :func:`output_labels`) from the kernels' results."""
+    slices = _row_slices(names, vehicle.n_wheels)
+    rms = None if rms is None else rms.T  # (k, S)
+    out = []
+    for name in names:
+        if name == "bounce":
+            out.append(rms[slices["hull"]][0:1])
+        elif name == "pitch":
+            out.append(rms[slices["hull"]][1:2])
+        elif name == "station_acceleration":
+            out.append(rms[slices["station"]])
+        elif name == "wk_vertical":
+            out.append(iso.vertical.T)
+        elif name == "we_pitch":
+            out.append(iso.pitch[None, :])
+        elif name == "absorbed_power":
+            out.append(power.T)
+        elif name in ("deflection", "max_deflection"):
+            d = rms[slices["deflection"]]
+            out.append(d if name == "deflection" else jnp.max(d, axis=0, keepdims=True))
+        else:  # wheel-load ratios
+            r = rms[slices["load"]] / static_wheel_loads(vehicle)[:, None]
+            out.append(r if name == "wheel_load_ratio" else jnp.max(r, axis=0, keepdims=True))
+    return jnp.concatenate(out, axis=0)
+
+
+def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exact", solver="kronecker"):
+    """All outputs ``names`` at all speeds, shape (O, S) (rows as :func:`output_labels`).
+
+    The function :func:`sensitivities` differentiates. Traceable in every Vehicle and Terrain
+    field; no checks. It calls the package's public metric functions (one covariance solve
+    for all unfiltered outputs, one per weighting filter) and jit-compiled glue, so that an
+    eager ``jax.jacrev`` of it runs a handful of compiled programs.
+
+    Args:
+        vehicle, terrain: the design and the course.
+        speeds: 1-D array of speeds V [m/s].
+        station: x [m from the C.G., rearwards +] of the station outputs (a number).
+        names: tuple of registry names (:data:`OUTPUTS`).
+        formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
+    """
+    names = tuple(names)
+    need = set(names)
+    station = jnp.asarray(station, dtype=jnp.float64)
+    rms = iso = power = None
+    if _row_slices(names, vehicle.n_wheels):
+        rows = _unfiltered_rows(vehicle, station, names)
+        rms = rms_outputs(vehicle, terrain, speeds, rows, formulation, solver)  # (S, k)
+    if need & {"wk_vertical", "we_pitch"}:
+        iso = iso_weighted_rms(vehicle, terrain, speeds, station, formulation, solver)
+    if "absorbed_power" in need:
+        power = absorbed_power(vehicle, terrain, speeds, station, formulation, solver)
+    return _assemble(vehicle, rms, iso, power, names)
+
+
+def _parameter_table(vehicle, terrain):
+    labels, fields, wheels, units, values = [], [], [], [], []
+    for field, (kind, unit, _) in VEHICLE_FIELDS.items():
+        value = getattr(vehicle, field)
+        if value is None:
+            continue
+        arr = np.asarray(value, dtype=np.float64)
+        if kind == "scalar":
+            labels.append(field), fields.append(field), wheels.append(None), units.append(unit)
+            values.append(float(arr))
+        else:
+            for i, x in enumerate(arr):
+                labels.append(f"{field}[{i + 1}]"), fields.append(field), wheels.append(i + 1), units.append(unit)
+                values.append(float(x))
+    for field, unit in TERRAIN_PARAMETERS.items():
+        labels.append(field), fields.append(field), wheels.append(None), units.append(unit)
+        values.append(float(getattr(terrain, field)))
+    return labels, fields, wheels, units, np.array(values)
+
+
+def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
+    cols = []
+    for field, (kind, _, _) in VEHICLE_FIELDS.items():
+        leaf = getattr(jac_vehicle, field)
+        if leaf is None:
+            continue
+        cols.append(np.asarray(leaf).reshape(n_out, n_speeds, -1))
+    for field in TERRAIN_PARAMETERS:
+        cols.append(np.asarray(getattr(jac_terrain, field)).reshape(n_out, n_speeds, 1))
+    return np.concatenate(cols, axis=2)
+
+
+def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
+                  bands=DEFAULT_BANDS, formulation: str = "exact", solver="kronecker") -> Sensitivities:
+    """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
+
+    One ``jax.jacrev`` over a function that evaluates all ``outputs`` at all ``speeds`` gives
+    dy/dp for every output y, speed V and parameter p (exact reverse mode through the
+    Lyapunov solves). Eager: needs concrete inputs, returns NumPy arrays.
+
+    Args:
+        vehicle: the design (:class:`~trackride_jax.Vehicle`, checked to have a stationary
+            response).
+        terrain: the course (sigma2 [m^2], alpha [rad/m]).
+        speeds: speed(s) V [m/s], > 0, scalar or 1-D.
+        outputs: registry names (:data:`OUTPUTS`), a sequence or a comma-separated string.
+            Default ``("bounce", "pitch")``: rms hull bounce [m/s^2] and pitch [rad/s^2]
+            acceleration at the C.G.
+        station: the station of ``station_acceleration``, ``wk_vertical`` and
+            ``absorbed_power``: x [m from the C.G., rearwards +] or ``"cg"``,
+            ``"leading_wheel"``, ``"trailing_wheel"`` (default 0.0, the C.G.).
+        bands: speed bands for ranking (see :func:`parse_bands`); default
+            :data:`DEFAULT_BANDS` (low 1-6, mid 6-12, high 12-18 m/s).
+        formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
+        solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
+            (``"kronecker"``, the default, ``"bartels-stewart"`` or ``"modal"``).
+
+    Returns:
+        :class:`Sensitivities`.
+
+    Raises:
+        InvalidParameterError: unknown output (the message lists the valid ones), empty or
+            non-positive speeds, bad bands, bad station, traced inputs.
+        NotStationaryError: the vehicle has no stationary response.
+
+    Example:
+        >>> import trackride_jax as tr
+        >>> from trackride_jax._sensitivity import sensitivities, summary_sentences
+        >>> res = sensitivities(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), [2.0, 8.0, 14.0])
+        >>> res.elasticity("pitch", "k_s[7]")  # one value per speed
+    """
+    require_x64()
+    if not isinstance(vehicle, Vehicle):
+        raise InvalidParameterError(f"vehicle must be a trackride_jax.Vehicle, got {type(vehicle).__name__}")
+    if not isinstance(terrain, Terrain):
+        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
+    if not is_concrete(vehicle, terrain, speeds):
+        raise InvalidParameterError("sensitivities needs concrete vehicle, terrain and speeds (call it outside jit)")
+    names = _check_outputs(outputs)
+    band_table = parse_bands(bands)
+    speeds = check_speeds(speeds)
+    if speeds.ndim > 1:
+        raise InvalidParameterError(f"speeds must be a scalar or a 1-D array [m/s], got shape {speeds.shape}")
+    speeds = jnp.atleast_1d(speeds)
+    check_formulation(formulation)
+    get_solver(solver)
+    check_stationary(vehicle)
+    x_station = _check_station(vehicle, station)
+
+    fn = functools.partial(evaluate_outputs, speeds=speeds, station=x_station, names=names,
+                           formulation=formulation, solver=solver)
+
+    def with_aux(v, t):
+        y = fn(v, t)
+        return y, y
+
+    # One reverse-mode Jacobian for all outputs x speeds (not under an outer jit: see module doc).
+    (jac_v, jac_t), y = jax.jacrev(with_aux, argnums=(0, 1), has_aux=True)(vehicle, terrain)
+
+    values = np.asarray(y, dtype=np.float64)
+    n_out, n_speeds = values.shape
+    labels, fields, wheels, units, p = _parameter_table(vehicle, terrain)
+    deriv = _flatten_jacobian(jac_v, jac_t, n_out, n_speeds)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        elast = deriv * p[None, None, :] / values[:, :, None]
+    elast = np.where(p[None, None, :] == 0.0, 0.0, elast)
+    elast = np.where((values[:, :, None] == 0.0) & (p[None, None, :] != 0.0), np.nan, elast)
+
+    out_labels = output_labels(names, vehicle.n_wheels)
+    out_names, out_wheels = [], []
+    for name in names:
+        if OUTPUTS[name].per_wheel:
+            out_names += [name] * vehicle.n_wheels
+            out_wheels += list(range(1, vehicle.n_wheels + 1))
+        else:
+            out_names.append(name)
+            out_wheels.append(None)
+    descriptions = tuple(OUTPUTS[n].description + (f" at wheel {w}" if w is not None else "")
+                         for n, w in zip(out_names, out_wheels))
+    return Sensitivities(
+        outputs=tuple(out_labels), output_names=tuple(out_names), output_wheels=tuple(out_wheels),
+        output_units=tuple(OUTPUTS[n].unit for n in out_names), output_descriptions=descriptions,
+        speeds=np.asarray(speeds, dtype=np.float64), values=values,
+        parameters=tuple(labels), parameter_fields=tuple(fields), parameter_wheels=tuple(wheels),
+        parameter_units=tuple(units), parameter_values=p, derivatives=deriv, elasticities=elast,
+        station=x_station, bands=band_table, n_wheels=vehicle.n_wheels,
+        terrain=(float(terrain.sigma2), float(terrain.alpha)), formulation=formulation)
+
+
+# -- ranking -----------------------------------------------------------------------------------
+
+def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, include_terrain: bool = False,
+                    fields=None) -> list:
+    """The ``top`` parameters with the largest mean |elasticity| of ``output`` over ``band``.
+
+    Args:
+        result: from :func:`sensitivities`.
+        output: an output label of the result (``"pitch"``, ``"deflection[3]"``).
+        band: a band name of ``result.bands`` or (lo, hi) [m/s] (closed interval).
+        top: how many (>= 1); fewer are returned when fewer parameters qualify.
+        include_terrain: also rank sigma2 and alpha (default False: design parameters only;
+            sigma2 has elasticity exactly 0.5 for every rms output and 1 for absorbed power).
+        fields: restrict to these fields (e.g. ``("k_s", "c_s")``); default all.
+
+    Returns:
+        list of :class:`RankedParameter`, most influential first (ties keep parameter order).
+
+    Raises:
+        InvalidParameterError: unknown output, band or field, ``top`` < 1, or a band that
+            contains none of the result's speeds.
+    """
+    o = result.output_index(output)
+    name, lo, hi = _resolve_band(result, band)
+    if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
+        raise InvalidParameterError(f"top must be an integer >= 1, got {top!r}")
+    mask = (result.speeds >= lo) & (result.speeds <= hi)
+    if not mask.any():
+        raise InvalidParameterError(f"band {name!r} ({lo:g}-{hi:g} m/s) contains none of the speeds "
+                                    f"{format_value(result.speeds)} m/s")
+    valid_fields = set(result.parameter_fields)
+    if fields is not None:
+        fields = (fields,) if isinstance(fields, str) else tuple(fields)
+        bad = [f for f in fields if f not in valid_fields]
+        if bad:
+            raise InvalidParameterError(f"fields: unknown field(s) {bad}; this result has {sorted(valid_fields)}")
+    cols = [j for j, f in enumerate(result.parameter_fields)
+            if (include_terrain or f not in TERRAIN_PARAMETERS) and (fields is None or f in fields)]
+    e = result.elasticities[o][mask][:, cols]  # (S_band, P')
+    d = result.derivatives[o][mask][:, cols]
+    with warnings.catch_warnings():  # all-NaN columns (an output that is 0) give NaN quietly
+        warnings.simplefilter("ignore", RuntimeWarning)
+        key = np.nanmean(np.abs(e), axis=0)
+        mean_e = np.nanmean(e, axis=0)
+        min_e, max_e = np.nanmin(e, axis=0), np.nanmax(e, axis=0)
+    key = np.where(np.isnan(key), -np.inf, key)
+    order = np.argsort(-key, kind="stable")[:top]
+    ranked = []
+    for r, k in enumerate(order):
+        j = cols[k]
+        ranked.append(RankedParameter(
+            rank=r + 1, parameter=result.parameters[j], field=result.parameter_fields[j],
+            wheel=result.parameter_wheels[j], unit=result.parameter_units[j],
+            mean_abs_elasticity=float(key[k]) if np.isfinite(key[k]) else float("nan"),
+            mean_elasticity=float(mean_e[k]), min_elasticity=float(min_e[k]), max_elasticity=float(max_e[k]),
+            mean_derivative=float(np.mean(d[:, k]))))
+    return ranked
+
+
+def _bands_with_speeds(result, bands):
+    table = result.bands if bands is None else parse_bands(bands)
+    return [b for b in table if np.any((result.speeds >= b[1]) & (result.speeds <= b[2]))], table
+
+
+def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terrain: bool = False,
+                   fields=None) -> dict:
+    """Rankings for every output and every band that contains computed speeds.
+
+    Returns:
+        dict output label -> dict band name -> list of :class:`RankedParameter`
+        (:func:`rank_parameters`). Bands without any computed speed are left out.
+    """
+    used, table = _bands_with_speeds(result, bands)
+    sub = result._replace(bands=table)
+    return {o: {b[0]: rank_parameters(sub, o, b[0], top, include_terrain, fields) for b in used}
+            for o in result.outputs}
+
+
+# -- words -------------------------------------------------------------------------------------
+
+def parameter_phrase(field: str, wheel: int | None) -> str:
+    """Words for a parameter: ``"the suspension stiffness k_s at wheel 7"``, ``"the hull mass"``."""
+    phrase = _PHRASES.get(field, field)
+    return f"{phrase} at wheel {wheel}" if wheel is not None else phrase
+
+
+def _effect_words(rp: RankedParameter) -> str:
+    if rp.min_elasticity > 0:
+        return "raising it increases the output"
+    if rp.max_elasticity < 0:
+        return "raising it decreases the output"
+    return "the direction of its effect changes across the band"
+
+
+def _band_title(band) -> str:
+    name, lo, hi = band
+    span = f"{lo:g}-{hi:g} m/s"
+    return f"In the {span} band" if name == span else f"In the {span} ({name}) band"
+
+
+def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool = False) -> list:
+    """A short plain-language summary generated from the numbers, one sentence per item.
+
+    A first sentence says what was computed; then, for every output and every band with
+    computed speeds, the parameter with the largest mean |elasticity| over the band (ranked
+    as :func:`rank_parameters`), its signed mean elasticity and the direction of its effect
+    (from the sign of the elasticity at every speed of the band); when that parameter is not a
+    suspension setting, the most influential per-wheel ``k_s`` or ``c_s`` as well (which wheel
+    to tune). Bands that contain none of the speeds are named in a closing sentence.
+
+    Returns:
+        list of sentences (str), each ending with a full stop.
+    """
+    used, table = _bands_with_speeds(result, bands)
+    sub = result._replace(bands=table)
+    lo, hi = float(np.min(result.speeds)), float(np.max(result.speeds))
+    sentences = [f"Sensitivities of {len(result.outputs)} output(s) at {len(result.speeds)} speed(s) "
+                 f"({lo:g}-{hi:g} m/s) to {len(result.parameters)} parameters (wheel 1 = leading wheel); an "
+                 f"elasticity is the % change of the output per 1 % increase of the parameter, averaged over "
+                 f"the speed band."]
+    for o, label in enumerate(result.outputs):
+        desc = result.output_descriptions[o]
+        for band in used:
+            best = rank_parameters(sub, label, band[0], 1, include_terrain)
+            if not best or not np.isfinite(best[0].mean_abs_elasticity):
+                sentences.append(f"{_band_title(band)}, {desc} has no finite elasticity.")
+                continue
+            b = best[0]
+            if b.mean_abs_elasticity == 0.0:
+                sentences.append(f"{_band_title(band)}, {desc} does not depend on any ranked parameter.")
+                continue
+            text = (f"{_band_title(band)}, {desc} is most sensitive to {parameter_phrase(b.field, b.wheel)} "
+                    f"(elasticity {b.mean_elasticity:+.2f}: {_effect_words(b)})")
+            if b.field not in _SUSPENSION_FIELDS:
+                susp = rank_parameters(sub, label, band[0], 1, False, _SUSPENSION_FIELDS)
+                if susp and np.isfinite(susp[0].mean_abs_elasticity) and susp[0].mean_abs_elasticity > 0:
+                    s = susp[0]
+                    text += (f"; of the suspension settings, {parameter_phrase(s.field, s.wheel)} matters most "
+                             f"(elasticity {s.mean_elasticity:+.2f}: {_effect_words(s)})")
+            sentences.append(text + ".")
+    empty = [b for b in table if b not in used]
+    if empty:
+        sentences.append("No speeds were computed in " + ", ".join(
+            f"the {lo_:g}-{hi_:g} m/s ({name}) band" for name, lo_, hi_ in empty) + ".")
+    return sentences
+
+
+# -- tables ------------------------------------------------------------------------------------
+
+def jacobian_rows(result: Sensitivities) -> list:
+    """The full Jacobian, one row per (output, speed, parameter), columns :data:`JACOBIAN_HEADER`.
+
+    Row order: output, then speed, then parameter (as in the result). Numbers are Python
+    floats (full precision when written with :func:`trackride_jax.io.write_csv`).
+    """
+    rows = []
+    for o, label in enumerate(result.outputs):
+        unit = result.output_units[o]
+        for s, v in enumerate(result.speeds):
+            for j, par in enumerate(result.parameters):
+                rows.append([label, unit, float(v), par, result.parameter_units[j], float(result.values[o, s]),
+                             float(result.parameter_values[j]), float(result.derivatives[o, s, j]),
+                             f"{unit} per {result.parameter_units[j]}", float(result.elasticities[o, s, j])])
+    return rows
+
+
+def _cell(rp: RankedParameter | None) -> str:
+    if rp is None:
+        return ""
+    return f"{rp.parameter} ({rp.mean_elasticity:+.3f})"
+
+
+def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
+                                include_terrain: bool = False) -> str:
+    """The sensitivity report as Markdown text.
+
+    Sections: setup, summary (:func:`summary_sentences`), output values per band, and per
+    output a table of the ``top`` parameters in each band (mean elasticity over the band in
+    brackets), then the terrain elasticities. The full Jacobian belongs in a CSV
+    (:func:`jacobian_rows`).
+    """
+    if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
+        raise InvalidParameterError(f"top must be an integer >= 1, got {top!r}")
+    used, table = _bands_with_speeds(result, bands)
+    sub = result._replace(bands=table)
+    sigma2, alpha = result.terrain
+    out = []
+    w = out.append
+    w("# Ride sensitivity report\n")
+    w("## Setup\n")
+    w(f"- Vehicle: N = {result.n_wheels} road wheels (wheel 1 = leading wheel); "
+      f"{sum(f not in TERRAIN_PARAMETERS for f in result.parameter_fields)} design parameters.")
+    w(f"- Terrain: sigma2 = {sigma2:g} m^2, alpha = {alpha:g} rad/m; formulation: {result.formulation}.")
+    w(f"- Speeds: {', '.join(f'{v:g}' for v in result.speeds)} m/s.")
+    w(f"- Station of the station outputs: x = {result.station:g} m from the C.G. (rearwards +).")
+    w("- Bands (closed intervals): " + "; ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in table) + ".")
+    w("- Elasticity = d ln y / d ln p = (dy/dp) p / y: the % change of the output per % change of the "
+      "parameter (0 for a parameter at 0). Derivatives are exact (reverse-mode through the stationary "
+      "covariance). Parameters are ranked by the mean |elasticity| over each band.\n")
+    w("## Summary\n")
+    for s in summary_sentences(result, bands=table, include_terrain=include_terrain):
+        w(f"- {s}")
+    w("")
+    w("## Output values (mean over each band)\n")
+    w("| output | unit | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
+    w("|---|---|" + "---|" * len(used))
+    for o, label in enumerate(result.outputs):
+        cells = [f"{np.mean(result.values[o][sub.band_speeds(b[0])]):.4g}" for b in used]
+        w(f"| {label} | {result.output_units[o]} | " + " | ".join(cells) + " |")
+    w("")
+    for o, label in enumerate(result.outputs):
+        w(f"## {label}: {result.output_descriptions[o]} [{result.output_units[o]}]\n")
+        if not used:
+            w("No band contains a computed speed.\n")
+            continue
+        ranks = {b[0]: rank_parameters(sub, label, b[0], top, include_terrain) for b in used}
+        w(f"Top {top} parameters by mean |elasticity| (signed mean elasticity in brackets).\n")
+        w("| rank | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
+        w("|---|" + "---|" * len(used))
+        for r in range(top):
+            cells = [_cell(ranks[b[0]][r] if r < len(ranks[b[0]]) else None) for b in used]
+            w(f"| {r + 1} | " + " | ".join(cells) + " |")
+        if not include_terrain:
+            terr = [rank_parameters(sub, label, b[0], 2, True, tuple(TERRAIN_PARAMETERS)) for b in used]
+            cells = [", ".join(f"{rp.parameter} {rp.mean_elasticity:+.3f}" for rp in t) for t in terr]
+            w("| terrain | " + " | ".join(cells) + " |")
+        w("")
+    w("## Files\n")
+    w("- `jacobian.csv`: every output x speed x parameter with value, derivative and elasticity "
+      f"(columns: {', '.join(JACOBIAN_HEADER)}).")
+    w("- `heatmap_<output>.png`: elasticity of each output w.r.t. k_s and c_s, wheel x speed.")
+    return "\n".join(out) + "\n"
