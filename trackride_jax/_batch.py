@@ -1,0 +1,500 @@
+"""Designs x speeds in one call, and the same sweep split across devices.
+
+A *stacked* Vehicle is an ordinary :class:`~trackride_jax.Vehicle` PyTree whose every leaf
+carries one more leading axis, the design axis: scalar fields have shape ``(B,)``, per-wheel
+fields ``(B, N)``. Build one with :func:`stack_vehicles` and take it apart with
+:func:`unstack_vehicles`. All designs of a stack have the same number of wheels N and either
+all carry explicit ``lags`` or all derive them from ``wheel_x``.
+
+:func:`sweep_hull_accelerations` is one jit-compiled call over all designs of the stack
+(``vmap`` on accelerators, ``lax.map`` on CPU: see ``design_loop``), and inside each design the
+speed sweep of the core (one factorisation of the vehicle block F_X per design, shared by all
+speeds). :func:`sharded_sweep_hull_accelerations` runs the same kernel on a large stack in
+fixed-size chunks, each chunk split across the devices of a one-axis ``("designs",)`` mesh, so
+that device memory is bounded by one chunk.
+
+Values are checked eagerly, vectorised over the stack (one ``numpy`` call per check, and one
+batched ``np.linalg.eigvals`` on the stacked F_X for stationarity), before anything is compiled;
+inside ``jit`` nothing can be checked (see :func:`trackride_jax.check_stationary`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from ._covariance import check_formulation, check_speeds
+from ._errors import InvalidParameterError, NotStationaryError, format_value, is_concrete, require_x64
+from ._lyapunov import get_solver
+from ._response import HullAccelerations, _output_variance_unit
+from ._statespace import hull_acceleration_rows, vehicle_state_space
+from ._terrain import Terrain
+from ._vehicle import VEHICLE_FIELDS, Vehicle
+
+__all__ = ["stack_vehicles", "unstack_vehicles", "batch_size", "check_stacked_vehicles",
+           "sweep_hull_accelerations", "sweep_rms_outputs", "sharded_sweep_hull_accelerations",
+           "DESIGN_LOOPS"]
+
+DESIGN_AXIS = "designs"
+DEFAULT_CHUNK_SIZE = 256  # designs per step (all devices together)
+
+
+# -- stacking -------------------------------------------------------------------------------
+
+def stack_vehicles(vehicles: Sequence[Vehicle]) -> Vehicle:
+    """Stack a non-empty sequence of (unstacked) Vehicles into one Vehicle with a design axis.
+
+    Raises:
+        InvalidParameterError: ``vehicles`` is empty, holds something that is not a Vehicle,
+            or mixes designs with different numbers of wheels or with and without ``lags``.
+    """
+    if isinstance(vehicles, Vehicle):
+        raise InvalidParameterError(
+            "vehicles must be a sequence of Vehicle objects to stack, got a single Vehicle "
+            "(wrap it in a list: stack_vehicles([vehicle]))")
+    vehicles = list(vehicles)
+    if not vehicles:
+        raise InvalidParameterError("vehicles must contain at least one design, got an empty sequence")
+    for i, v in enumerate(vehicles):
+        if not isinstance(v, Vehicle):
+            raise InvalidParameterError(
+                f"vehicles[{i}] must be a trackride_jax.Vehicle, got {type(v).__name__}")
+        if v.hull_mass.ndim != 0:
+            raise InvalidParameterError(
+                f"vehicles[{i}] is already stacked (hull_mass has shape {v.hull_mass.shape}); "
+                "stack_vehicles takes single designs")
+    n0 = vehicles[0].n_wheels
+    for i, v in enumerate(vehicles):
+        if v.n_wheels != n0:
+            raise InvalidParameterError(
+                f"vehicles[{i}] has {v.n_wheels} wheels but vehicles[0] has {n0}; "
+                "all designs of a stack need the same number of wheels")
+        if (v.lags is None) != (vehicles[0].lags is None):
+            raise InvalidParameterError(
+                f"vehicles[{i}] and vehicles[0] disagree on lags (one explicit, one derived from "
+                "wheel_x); give explicit lags to all designs or to none")
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *vehicles)
+
+
+def batch_size(vehicles: Vehicle) -> int:
+    """Number of designs B of a stacked Vehicle (the length of its leading axis)."""
+    return int(np.shape(vehicles.hull_mass)[0])
+
+
+def unstack_vehicles(vehicles: Vehicle) -> list[Vehicle]:
+    """The designs of a stacked Vehicle as a list of single Vehicles (inverse of :func:`stack_vehicles`)."""
+    check_stacked_vehicles(vehicles, values=False)
+    return [jax.tree.map(lambda leaf, i=i: leaf[i], vehicles) for i in range(batch_size(vehicles))]
+
+
+# -- checks ---------------------------------------------------------------------------------
+
+def _stack_shapes(vehicles) -> tuple[int, int]:
+    """Check the shapes of a stacked Vehicle; return (B, N)."""
+    if isinstance(vehicles, (list, tuple)):
+        if not vehicles:
+            raise InvalidParameterError(
+                f"vehicles must contain at least one design, got an empty {type(vehicles).__name__}")
+        raise InvalidParameterError(
+            "vehicles must be a stacked Vehicle, got a "
+            f"{type(vehicles).__name__}; build one with stack_vehicles(list_of_vehicles)")
+    if not isinstance(vehicles, Vehicle):
+        raise InvalidParameterError(
+            f"vehicles must be a stacked trackride_jax.Vehicle, got {type(vehicles).__name__}")
+    if vehicles.hull_mass.ndim != 1:
+        raise InvalidParameterError(
+            "vehicles must be stacked with one leading design axis (hull_mass of shape (B,)), got "
+            f"hull_mass of shape {vehicles.hull_mass.shape}; an unstacked Vehicle is "
+            "stack_vehicles([vehicle])")
+    b = vehicles.hull_mass.shape[0]
+    if b == 0:
+        raise InvalidParameterError("vehicles must contain at least one design, got an empty batch (B = 0)")
+    if vehicles.wheel_x.ndim != 2 or vehicles.wheel_x.shape[0] != b:
+        raise InvalidParameterError(
+            f"vehicles.wheel_x must have shape (B, N) = ({b}, N) like hull_mass (B = {b}), "
+            f"got {vehicles.wheel_x.shape}")
+    n = vehicles.wheel_x.shape[1]
+    if n < 2:
+        raise InvalidParameterError(
+            f"vehicles.wheel_x must hold N >= 2 wheels per design, got shape {vehicles.wheel_x.shape}")
+    for name, (kind, unit, _) in VEHICLE_FIELDS.items():
+        leaf = getattr(vehicles, name)
+        if leaf is None:
+            continue
+        want = (b,) if kind == "scalar" else (b, n)
+        if tuple(leaf.shape) != want:
+            raise InvalidParameterError(
+                f"vehicles.{name} must have shape {want} [{unit}] in a stack of B = {b} designs with "
+                f"N = {n} wheels, got {tuple(leaf.shape)}")
+    return b, n
+
+
+def _check_values(name, arr, ok, requirement):
+    bad = ~np.all(ok.reshape(ok.shape[0], -1), axis=1)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InvalidParameterError(
+            f"vehicles.{name} must be {requirement}; design {i} (of {arr.shape[0]}) has "
+            f"{format_value(arr[i])}")
+
+
+@functools.partial(jax.jit)
+def _stacked_fx(vehicles):
+    return jax.vmap(lambda v: vehicle_state_space(v).F_X)(vehicles)
+
+
+def _check_stationary_stack(vehicles) -> None:
+    """Vectorised :func:`trackride_jax.check_stationary`: one batched eigvals over the stack."""
+    fx = np.asarray(_stacked_fx(vehicles))
+    lam = np.linalg.eigvals(fx)  # (B, n_x)
+    finite = np.all(np.isfinite(lam), axis=1)
+    lam_safe = np.where(np.isfinite(lam), lam, 0.0)
+    scale = np.maximum(1.0, np.max(np.abs(lam_safe), axis=1))
+    worst_idx = np.argmax(lam_safe.real, axis=1)
+    worst = lam_safe[np.arange(lam.shape[0]), worst_idx]
+    bad = ~finite | (worst.real >= -1e-9 * scale)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        w = worst[i]
+        freq = abs(w) / (2 * np.pi)
+        zeta = -w.real / abs(w) if abs(w) > 0 else 0.0
+        raise NotStationaryError(
+            f"vehicles: design {i} (of {lam.shape[0]}) has no stationary response: its mode with "
+            f"eigenvalue {w.real:.4g}{w.imag:+.4g}j (|f| = {freq:.4g} Hz, damping ratio {zeta:.3g}) "
+            "is undamped, free or unstable. Check c_s (all zero: no damping), k_w and k_s (zero: a "
+            f"free rigid-body mode). k_s={format_value(vehicles.k_s[i])}, "
+            f"c_s={format_value(vehicles.c_s[i])}, k_w={format_value(vehicles.k_w[i])}")
+
+
+def check_stacked_vehicles(vehicles: Vehicle, values: bool = True) -> tuple[int, int]:
+    """Check a stacked Vehicle; return (B designs, N wheels).
+
+    Shapes are always checked. With ``values`` and concrete leaves, the values of every design
+    are checked as :class:`~trackride_jax.Vehicle` checks one design (vectorised: one numpy
+    call per field, not a Python loop over designs), and stationarity as
+    :func:`~trackride_jax.check_stationary` does (one batched ``np.linalg.eigvals`` of the
+    stacked (B, 2N+4, 2N+4) F_X; about 40 us per design on one CPU core).
+
+    Raises:
+        InvalidParameterError: wrong stacking, empty batch, or a non-physical value (the
+            message names the field and the first offending design).
+        NotStationaryError: a design has an undamped, free or unstable mode.
+    """
+    b, n = _stack_shapes(vehicles)
+    if not (values and is_concrete(vehicles)):
+        return b, n
+    for name in ("hull_mass", "hull_pitch_inertia", "wheel_mass"):
+        arr = np.asarray(getattr(vehicles, name))
+        _check_values(name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]")
+    for name in ("k_s", "c_s", "k_w", "k_tt"):
+        arr = np.asarray(getattr(vehicles, name))
+        _check_values(name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]")
+    x = np.asarray(vehicles.wheel_x)
+    _check_values("wheel_x", x, np.isfinite(x), "finite [m]")
+    _check_values("wheel_x", x, np.diff(x, axis=1) > 0, "strictly increasing (leading wheel first) [m]")
+    if vehicles.lags is not None:
+        lags = np.asarray(vehicles.lags)
+        _check_values("lags", lags, np.isfinite(lags) & (lags >= 0), "non-negative and finite [m]")
+        _check_values("lags", lags, np.diff(lags, axis=1) >= 0, "non-decreasing (leading wheel first) [m]")
+    _check_stationary_stack(vehicles)
+    return b, n
+
+
+def _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver):
+    require_x64()
+    if isinstance(vehicles, (list, tuple)) and vehicles and all(isinstance(v, Vehicle) for v in vehicles):
+        vehicles = stack_vehicles(vehicles)  # a plain list of designs is accepted and stacked
+    check_stacked_vehicles(vehicles)
+    if not isinstance(terrain, Terrain):
+        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
+    check_formulation(formulation)
+    solver = get_solver(solver)
+    speeds = check_speeds(speeds)
+    return vehicles, speeds, solver
+
+
+# -- kernels --------------------------------------------------------------------------------
+#
+# How the designs of a stack are looped over inside the compiled kernel ("design_loop"):
+#
+# * "vmap": all designs batched (one batched LAPACK call per factorisation). Best on GPU/TPU.
+# * "map": ``lax.map``, one design after another inside the same compiled call. Used on CPU,
+#   where it is both faster (measured 10.6 vs 15.2 ms per design x 18 speeds, 64 designs,
+#   one core) and safe: with jaxlib 0.10 the CPU LAPACK kernels split a *batched*
+#   factorisation over XLA's intra-op thread pool and block until it is done, and when as many
+#   such calls run at once as the pool has threads (2 on a 2-core machine: e.g. the batched
+#   Kronecker LU and the batched per-speed LU of a vmapped stack) the process deadlocks. One
+#   design at a time leaves at most one batched LAPACK call (over speeds) in flight.
+# * "auto" (default): "map" on CPU, "vmap" elsewhere.
+
+DESIGN_LOOPS = ("auto", "map", "vmap")
+
+
+def _resolve_design_loop(design_loop, platform: str) -> str:
+    if design_loop not in DESIGN_LOOPS:
+        raise InvalidParameterError(f"design_loop must be one of {list(DESIGN_LOOPS)}, got {design_loop!r}")
+    if design_loop == "auto":
+        return "map" if platform == "cpu" else "vmap"
+    return design_loop
+
+
+def _over_designs(fn, vehicles, design_loop):
+    if design_loop == "vmap":
+        return jax.vmap(fn)(vehicles)
+    return jax.lax.map(fn, vehicles)
+
+
+def _hull_rms_stack(vehicles, terrain, flat_speeds, formulation, solver, design_loop):
+    """(B, S, 2) rms hull accelerations; the same per-design arithmetic as rms_hull_accelerations."""
+
+    def one(vehicle):
+        rows = hull_acceleration_rows(vehicle)
+        var = terrain.sigma2 * _output_variance_unit(vehicle, terrain.alpha, flat_speeds, rows,
+                                                     formulation, solver)
+        return jnp.sqrt(var)
+
+    return _over_designs(one, vehicles, design_loop)
+
+
+@functools.partial(jax.jit, static_argnames=("formulation", "solver", "design_loop"))
+def _sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop):
+    """(B,) + speeds.shape + (2,) rms accelerations (bounce, pitch)."""
+    rms = _hull_rms_stack(vehicles, terrain, speeds.reshape(-1), formulation, solver, design_loop)
+    return rms.reshape(rms.shape[:1] + speeds.shape + (2,))
+
+
+@functools.partial(jax.jit, static_argnames=("formulation", "solver", "design_loop"))
+def _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop):
+    # The split into bounce and pitch happens inside the compiled call: two eager slices
+    # would cost more than the checks of the whole call for a small sweep.
+    rms = _sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop)
+    return HullAccelerations(rms[..., 0], rms[..., 1])
+
+
+def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+                             solver="kronecker", design_loop: str = "auto") -> HullAccelerations:
+    """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration for every design x speed, in one call.
+
+    One jit-compiled kernel over all designs; within a design the speeds share one
+    factorisation of the vehicle block (as :func:`rms_hull_accelerations`). Results equal a
+    Python loop of :func:`rms_hull_accelerations` over the designs to rounding (tests: 1e-12
+    relative). Differentiable (``jax.grad`` through the whole sweep) and jittable.
+
+    Memory: the Kronecker solver holds a (2N+4)^2-square LU per design (0.84 MB for N = 7);
+    with ``design_loop="vmap"`` all designs' work is live at once. For thousands of designs
+    use :func:`sharded_sweep_hull_accelerations`, which bounds memory by a chunk.
+
+    Args:
+        vehicles: a stacked Vehicle (leading design axis of length B on every leaf; see
+            :func:`stack_vehicles`); a list of Vehicles is stacked for you.
+        terrain: the random profile (sigma2 [m^2], alpha [rad/m]).
+        speeds: speeds V [m/s], > 0, any shape S (typically 1-D).
+        formulation, solver: as :func:`rms_hull_accelerations`.
+        design_loop: ``"auto"`` (default: one design after another on CPU, all designs
+            batched with ``vmap`` on accelerators), ``"map"`` or ``"vmap"``. See the note in
+            the source: batched LAPACK calls can deadlock jaxlib 0.10 on CPU.
+
+    Returns:
+        ``HullAccelerations(bounce, pitch)``, each of shape ``(B,) + S``.
+
+    Raises:
+        InvalidParameterError: wrong stacking, empty batch, bad values or speeds, unknown
+            formulation, solver or design_loop (messages name the parameter).
+        NotStationaryError: a design has an undamped, free or unstable mode (eager only).
+    """
+    vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
+    loop = _resolve_design_loop(design_loop, jax.default_backend())
+    return _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, loop)
+
+
+@functools.partial(jax.jit, static_argnames=("rows_fn", "formulation", "solver", "design_loop"))
+def _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, design_loop):
+    flat = speeds.reshape(-1)
+
+    def one(vehicle):
+        rows = jnp.atleast_2d(jnp.asarray(rows_fn(vehicle), dtype=jnp.float64))
+        var = terrain.sigma2 * _output_variance_unit(vehicle, terrain.alpha, flat, rows, formulation, solver)
+        return jnp.sqrt(jnp.maximum(var, 0.0))
+
+    out = _over_designs(one, vehicles, design_loop)
+    return out.reshape(out.shape[:1] + speeds.shape + out.shape[-1:])
+
+
+def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Callable[[Vehicle], jax.Array],
+                      formulation: str = "exact", solver="kronecker", design_loop: str = "auto") -> jax.Array:
+    """rms of design-dependent linear outputs y = rows_fn(vehicle) @ X_a, for every design x speed.
+
+    Args:
+        rows_fn: function of one (unstacked, possibly traced) Vehicle returning the output rows,
+            shape (n_outputs, 3N+4), on the augmented state of :func:`state_labels`; e.g.
+            :func:`hull_acceleration_rows`. It is a static argument of the compiled kernel:
+            pass a module-level function (a fresh lambda per call recompiles every call).
+        vehicles, terrain, speeds, formulation, solver, design_loop: as
+            :func:`sweep_hull_accelerations`.
+
+    Returns:
+        rms values, shape ``(B,) + speeds.shape + (n_outputs,)`` [units of y].
+    """
+    vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
+    if not callable(rows_fn):
+        raise InvalidParameterError(f"rows_fn must be a function of one Vehicle, got {type(rows_fn).__name__}")
+    n = 3 * vehicles.n_wheels + 4
+    first = jax.tree.map(lambda leaf: leaf[0], vehicles)
+    shape = jax.eval_shape(rows_fn, first).shape
+    if len(shape) not in (1, 2) or shape[-1] != n:
+        raise InvalidParameterError(f"rows_fn must return rows of shape (n_outputs, {n}), got {shape}")
+    loop = _resolve_design_loop(design_loop, jax.default_backend())
+    return _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, loop)
+
+
+# -- sharding -------------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=32)
+def _sharded_kernel(mesh: Mesh, formulation, solver, design_loop):
+    """jit(shard_map(...)): every device sweeps its own slice of the chunk's designs, at once."""
+
+    def local(vehicles, terrain, speeds):
+        return _hull_rms_stack(vehicles, terrain, speeds, formulation, solver, design_loop)
+
+    # check_vma=False: the core builds constants (e.g. a scan's zero carry) that are not
+    # marked as varying over the mesh axis; the kernel has no collectives, so nothing is lost.
+    mapped = jax.shard_map(local, mesh=mesh, in_specs=(P(DESIGN_AXIS), P(), P()),
+                           out_specs=P(DESIGN_AXIS), check_vma=False)
+    return jax.jit(mapped)
+
+
+def _to_global(host_tree, sharding: NamedSharding):
+    """Place host arrays (identical on every process) as global arrays with ``sharding``.
+
+    ``make_array_from_callback`` asks each process only for the shards of its own
+    (addressable) devices, so this works unchanged under ``jax.distributed`` (every process
+    holds the whole chunk on the host; it is small: ~30 float64 per design).
+    """
+    return jax.tree.map(lambda a: jax.make_array_from_callback(a.shape, sharding, lambda idx: a[idx]),
+                        host_tree)
+
+
+def _to_host(array) -> np.ndarray:
+    if array.is_fully_addressable:
+        return np.asarray(array)
+    from jax.experimental import multihost_utils  # multi-process: gather the global array
+
+    return np.asarray(multihost_utils.process_allgather(array, tiled=True))
+
+
+def _run_devices_in_turn(host_chunk, terrain, flat_speeds, sharding: NamedSharding, formulation, solver,
+                         design_loop):
+    """The chunk's designs on ``sharding``'s devices, one device at a time; a global array.
+
+    Each addressable device gets exactly the slice ``sharding`` assigns it, runs the
+    single-device kernel on it, and is waited for before the next starts; the per-device
+    results are assembled into one array with the same ``NamedSharding``.
+    """
+    n = jax.tree.leaves(host_chunk)[0].shape[0]
+    pieces = []
+    for device, index in sharding.addressable_devices_indices_map((n,)).items():
+        part = jax.device_put(jax.tree.map(lambda a: a[index], host_chunk), device)
+        out = _sweep_kernel(part, jax.device_put(terrain, device), jax.device_put(flat_speeds, device),
+                            formulation, solver, design_loop)
+        pieces.append(out.block_until_ready())
+    return jax.make_array_from_single_device_arrays((n, flat_speeds.shape[0], 2), sharding, pieces)
+
+
+def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+                                     solver="kronecker", chunk_size: int = DEFAULT_CHUNK_SIZE,
+                                     devices=None, concurrent_devices: bool | None = None,
+                                     design_loop: str = "auto") -> HullAccelerations:
+    """:func:`sweep_hull_accelerations` for large stacks: chunked, and split across devices.
+
+    The designs are processed in steps of ``chunk_size`` designs (rounded up to a multiple of
+    the number of devices D, and down to the batch when the batch is smaller). Each step places
+    its chunk on a one-axis mesh ``Mesh(devices, ("designs",))`` with
+    ``NamedSharding(mesh, PartitionSpec("designs"))`` (terrain and speeds replicated); every
+    device sweeps its ``chunk / D`` designs with the single-design kernel. The batch is padded
+    to a whole number of chunks with copies of design 0 and the padding is dropped from the
+    result; every step has the same shapes, so the kernel is compiled once. Results are
+    identical to :func:`sweep_hull_accelerations` to rounding (tests: 1e-12 relative).
+
+    Memory: a chunk is the unit of device work, so peak device memory is about one chunk's
+    working set, independent of B (for N = 7 and the Kronecker solver roughly 2-3 MB per
+    design that is in flight at once: all of the chunk with ``vmap``, one design per device
+    with ``map``); the host keeps only the inputs and the (B, S) results.
+
+    Devices run concurrently (one ``jit(shard_map(...))`` call per step) on accelerators. On
+    CPU with several devices they run in turn by default (``concurrent_devices=None``): with
+    jaxlib 0.10 the CPU LAPACK kernels of devices running at once wait on one shared intra-op
+    thread pool and deadlock once there are as many as pool threads (observed here with 2 and
+    4 host devices on a 2-core machine). CPU "devices" share the same cores, so little is
+    lost; each device compiles its own copy of the kernel on the first call.
+
+    Multi-process: when ``jax.distributed`` is initialised (``jax.process_count() > 1``),
+    ``jax.devices()`` lists the devices of all processes and the mesh spans them; every
+    process must call this function with the same inputs (SPMD), feeds only its own devices'
+    shards, and receives the whole result (all-gathered with ``process_allgather``).
+
+    Args:
+        vehicles, terrain, speeds, formulation, solver: as :func:`sweep_hull_accelerations`.
+        chunk_size: designs per step (all devices together), an integer > 0.
+        devices: the devices to split over (default ``jax.devices()``: the global devices).
+        concurrent_devices: run the devices at once (``True``) or in turn (``False``);
+            ``None`` (default): at once unless they are CPU devices and there are several.
+        design_loop: how each device loops over its designs; as :func:`sweep_hull_accelerations`
+            (``"auto"``: by the devices' platform).
+
+    Returns:
+        ``HullAccelerations(bounce, pitch)`` as numpy arrays of shape ``(B,) + speeds.shape``.
+
+    Raises:
+        InvalidParameterError: as :func:`sweep_hull_accelerations`, and for a ``chunk_size``
+            that is not a positive integer or an empty ``devices``.
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size <= 0:
+        raise InvalidParameterError(f"chunk_size must be a positive integer (designs per step), got {chunk_size!r}")
+    vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
+    if not is_concrete(vehicles, terrain, speeds):
+        raise InvalidParameterError(
+            "sharded_sweep_hull_accelerations needs concrete inputs (call it outside jit); inside "
+            "jit use sweep_hull_accelerations")
+    devices = list(jax.devices() if devices is None else devices)
+    if not devices:
+        raise InvalidParameterError("devices must list at least one device, got an empty sequence")
+    platform = devices[0].platform
+    loop = _resolve_design_loop(design_loop, platform)
+    n_dev = len(devices)
+    if concurrent_devices is None:
+        concurrent_devices = n_dev == 1 or platform != "cpu"
+    b = batch_size(vehicles)
+    chunk = min(math.ceil(int(chunk_size) / n_dev), math.ceil(b / n_dev)) * n_dev
+    n_steps = math.ceil(b / chunk)
+    pad = n_steps * chunk - b
+
+    host = jax.tree.map(np.asarray, vehicles)
+    if pad:
+        host = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), host)
+    mesh = Mesh(np.asarray(devices), (DESIGN_AXIS,))
+    design_sharding = NamedSharding(mesh, P(DESIGN_AXIS))
+    terrain_h = jax.tree.map(np.asarray, terrain)
+    flat = np.asarray(speeds).reshape(-1)
+    if concurrent_devices:
+        kernel = _sharded_kernel(mesh, formulation, solver, loop)
+        replicated = NamedSharding(mesh, P())
+        terrain_g, speeds_g = _to_global(terrain_h, replicated), _to_global(flat, replicated)
+
+    out = np.empty((n_steps * chunk, flat.shape[0], 2))
+    for step in range(n_steps):  # a Python loop on purpose: it bounds memory to one chunk
+        lo = step * chunk
+        part = jax.tree.map(lambda a: a[lo:lo + chunk], host)
+        if concurrent_devices:
+            result = kernel(_to_global(part, design_sharding), terrain_g, speeds_g)
+        else:
+            result = _run_devices_in_turn(part, terrain_h, flat, design_sharding, formulation, solver, loop)
+        out[lo:lo + chunk] = _to_host(result)
+    out = out[:b].reshape((b,) + speeds.shape + (2,))
+    return HullAccelerations(out[..., 0], out[..., 1])
