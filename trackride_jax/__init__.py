@@ -8,6 +8,11 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._batch import sharded_sweep_hull_accelerations as sharded_sweep_hull_accelerations
+from ._batch import stack_vehicles as stack_vehicles
+from ._batch import sweep_hull_accelerations as sweep_hull_accelerations
+from ._batch import sweep_rms_outputs as sweep_rms_outputs
+from ._batch import unstack_vehicles as unstack_vehicles
 from ._covariance import check_stationary as check_stationary
 from ._covariance import forcing_matrix as forcing_matrix
 from ._covariance import stationary_covariance as stationary_covariance
@@ -49,6 +54,10 @@ from ._montecarlo import simulate_time_history as simulate_time_history
 from ._response import HullAccelerations as HullAccelerations
 from ._response import rms_hull_accelerations as rms_hull_accelerations
 from ._response import rms_outputs as rms_outputs
+from ._sensitivity import Sensitivities as Sensitivities
+from ._sensitivity import sensitivities as sensitivities
+from ._sensitivity import sensitivity_report_markdown as sensitivity_report_markdown
+from ._sensitivity import summary_sentences as summary_sentences
 from ._statespace import StateSpace as StateSpace
 from ._statespace import augmented_system as augmented_system
 from ._statespace import hull_acceleration_rows as hull_acceleration_rows
