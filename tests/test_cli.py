@@ -21,7 +21,7 @@ def test_rms_command_writes_csv_equal_to_library(tmp_path, capsys):
     header, data = _read(out)
     assert header == ["speed_m_per_s", "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"]
     np.testing.assert_array_equal(data[:, 0], [2.0, 6.0, 10.0])
-    ref = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.Terrain(0.02, 1.5), data[:, 0])
+    ref = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.Terrain(0.02, 1.5), data[:, 0], solver="modal")
     np.testing.assert_allclose(data[:, 1], ref.bounce, rtol=1e-14)
     np.testing.assert_allclose(data[:, 2], ref.pitch, rtol=1e-14)
     assert "10.000" in capsys.readouterr().out
@@ -37,8 +37,8 @@ def test_vehicle_file_round_trip(tmp_path):
     out = tmp_path / "rms.csv"
     assert cli.main(["rms", "--vehicle", str(path), "--speeds", "4,8", "--out", str(out)]) == 0
     _, data = _read(out)
-    np.testing.assert_allclose(data[:, 1], tr.rms_hull_accelerations(v, tr.Terrain(0.01, 1.5), [4.0, 8.0]).bounce,
-                               rtol=1e-14)
+    ref = tr.rms_hull_accelerations(v, tr.Terrain(0.01, 1.5), [4.0, 8.0], solver="modal")  # the CLI's default
+    np.testing.assert_allclose(data[:, 1], ref.bounce, rtol=1e-14)
 
 
 @pytest.mark.parametrize("text,pattern", [
@@ -91,7 +91,7 @@ def test_metrics_psd_modes_commands(tmp_path, capsys):
     assert "wk_weighted_m_per_s2" in header and "absorbed_power_W" in header
     rows = _read_mixed(out / "metrics.csv")[1]
     v, t = tr.paper_vehicle(), tr.Terrain(0.01, 1.5)
-    wk = np.asarray(tr.iso_weighted_rms(v, t, [4.0, 12.0], station=-1.5).vertical)[:, 0]
+    wk = np.asarray(tr.iso_weighted_rms(v, t, [4.0, 12.0], station=-1.5, solver="modal").vertical)[:, 0]
     np.testing.assert_allclose([float(r[header.index("wk_weighted_m_per_s2")]) for r in rows], wk, rtol=1e-14)
     for name in ("weighted_acceleration.png", "absorbed_power.png", "suspension_deflection.png",
                  "wheel_load_ratio.png"):
