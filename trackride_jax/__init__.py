@@ -66,6 +66,10 @@ from ._statespace import state_labels as state_labels
 from ._statespace import static_wheel_loads as static_wheel_loads
 from ._statespace import vehicle_state_space as vehicle_state_space
 from ._terrain import Terrain as Terrain
+from ._tuning import MissionProfile as MissionProfile
+from ._tuning import TuningProblem as TuningProblem
+from ._tuning import TuningResult as TuningResult
+from ._tuning import tune as tune
 from ._terrain import paper_terrain as paper_terrain
 from ._vehicle import VEHICLE_FIELDS as VEHICLE_FIELDS
 from ._vehicle import Vehicle as Vehicle

@@ -7,6 +7,7 @@
     trackride psd [--vehicle FILE] --speed V [--metric NAME] [--fmax HZ] [--out DIR]
     trackride modes [--vehicle FILE] [--out DIR]
     trackride sensitivity [--vehicle FILE] [--speeds ...] [--outputs bounce,pitch,...] [--out DIR]
+    trackride tune [--vehicle FILE] [--measure hull|iso|absorbed_power] [--steps N] [--out DIR] [--resume]
 """
 
 from __future__ import annotations
@@ -325,8 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_modes)
 
     from ._cli_sensitivity import add_parser as add_sensitivity
+    from ._cli_tuning import add_parser as add_tune
 
     add_sensitivity(sub)
+    add_tune(sub)
     return parser
 
 

@@ -1,0 +1,364 @@
+"""Suspension tuning (trackride_jax._tuning, _cli_tuning, plotting_tuning).
+
+Small cases (three wheels, three speeds) so that the file runs in well under a minute and a
+half on two cores; every number is checked against the plain core API, scipy or finite
+differences, not against the tuning code itself.
+"""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.optimize import minimize
+
+import jax
+import jax.numpy as jnp
+
+import trackride_jax as tr
+from trackride_jax import _cli_tuning as ct
+from trackride_jax import _tuning as tu
+from trackride_jax import io as tio
+from helpers import vehicle_n3
+
+SPEEDS = (3.0, 8.0, 14.0)
+TERRAIN = tr.Terrain(0.01, 1.5)
+TRAVEL = 0.33  # m: the damped three-wheel vehicle exceeds it at 8 m/s (0.336 m)
+
+
+def damped_n3():
+    return vehicle_n3().replace(c_s=[12000.0, 8000.0, 9000.0])
+
+
+def hull_mean_square(vehicle, terrain, speeds, weights, r):
+    """The hull measure through the public core API: sum_s w_s (bounce^2 + r^2 pitch^2)."""
+    acc = tr.rms_hull_accelerations(vehicle, terrain, np.asarray(speeds))
+    return float(np.sum(np.asarray(weights) * (np.asarray(acc.bounce) ** 2 + r**2 * np.asarray(acc.pitch) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return tu.TuningProblem(damped_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=TRAVEL)
+
+
+@pytest.fixture(scope="module")
+def tuned(problem):
+    return tu.tune(problem, max_steps=150)
+
+
+# -- the cost is the documented function of the core's metrics -------------------------------------
+
+def test_expm_matches_scipy():
+    rng = np.random.default_rng(0)
+    expm = jax.jit(lambda a: tu._expm(a, 12))
+    for scale in (1e-3, 0.7, 6.0, 80.0):
+        a = rng.standard_normal((7, 7)) * scale - 0.5 * scale * np.eye(7)
+        got = np.asarray(expm(jnp.asarray(a)))
+        np.testing.assert_allclose(got, scipy.linalg.expm(a), rtol=1e-11, atol=1e-13 * np.abs(got).max())
+
+
+def test_baseline_metrics_equal_core_api(problem):
+    assert problem.solver.name == "modal"  # auto on a CPU, distinct eigenvalues
+    v = damped_n3()
+    m = problem.baseline_metrics
+    acc = tr.rms_hull_accelerations(v, TERRAIN, np.asarray(SPEEDS))
+    np.testing.assert_allclose(m.bounce[0], acc.bounce, rtol=1e-10)
+    np.testing.assert_allclose(m.pitch[0], acc.pitch, rtol=1e-10)
+    np.testing.assert_allclose(m.deflection[0], tr.rms_suspension_deflection(v, TERRAIN, np.asarray(SPEEDS)),
+                               rtol=1e-10)
+    np.testing.assert_allclose(m.load_ratio[0], tr.wheel_load(v, TERRAIN, np.asarray(SPEEDS)).ratio, rtol=1e-10)
+    r = np.sqrt(float(v.hull_pitch_inertia) / float(v.hull_mass))  # documented default pitch length
+    assert problem.pitch_length == pytest.approx(r)
+    ms = hull_mean_square(v, TERRAIN, SPEEDS, np.full(3, 1 / 3), r)
+    assert m.mission_comfort == pytest.approx(np.sqrt(ms), rel=1e-10)
+    assert m.comfort_cost == pytest.approx(1.0, rel=1e-12)
+    limit_ratio = 3 * np.asarray(tr.rms_suspension_deflection(v, TERRAIN, np.asarray(SPEEDS))) / TRAVEL
+    expected_penalty = 1e3 * np.sum(np.maximum(limit_ratio - 1 + 0.01, 0.0) ** 2)  # documented defaults
+    assert expected_penalty > 0
+    assert m.penalty == pytest.approx(expected_penalty, rel=1e-9)
+    assert m.cost == pytest.approx(1.0 + expected_penalty, rel=1e-12)
+
+
+def test_iso_and_absorbed_power_measures_equal_core_api():
+    v = damped_n3()
+    terrains = [tr.Terrain(0.01, 1.5), tr.Terrain(0.02, 0.6)]
+    speeds = np.asarray(SPEEDS)
+    p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS, [1.0, 2.0, 1.0]), terrain_weights=[3.0, 1.0],
+                         measure="iso", station=0.5, iso_pitch_factor=0.4)
+    assert p.solver.name == "bartels-stewart"  # auto: Wk and We share poles (repeated eigenvalues): no modal
+    total = 0.0
+    for t, ter in enumerate(terrains):
+        iso = tr.iso_weighted_rms(v, ter, speeds, station=0.5)
+        ms = np.mean(np.asarray(iso.vertical) ** 2, axis=-1) + 0.4**2 * np.asarray(iso.pitch) ** 2
+        np.testing.assert_allclose(p.baseline_metrics.comfort[t], np.sqrt(ms), rtol=1e-10)
+        total += [0.75, 0.25][t] * np.sum(np.array([0.25, 0.5, 0.25]) * ms)
+    assert p.baseline_metrics.mission_comfort == pytest.approx(np.sqrt(total), rel=1e-10)
+    station = [0.5, "leading_wheel"]  # several stations: their mean
+    p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS), measure="absorbed_power", station=station)
+    assert p.solver.name == "bartels-stewart"  # two identical filter copies
+    for t, ter in enumerate(terrains):
+        ref = np.mean(np.asarray(tr.absorbed_power(v, ter, speeds, station=station)), axis=-1)
+        np.testing.assert_allclose(p.baseline_metrics.comfort[t], ref, rtol=1e-10)
+
+
+def test_parametrisations_and_undamped_wheels():
+    v = vehicle_n3()  # wheel 1 has no damper: c stays 0 there, with no parameter
+    p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS), parametrisation="grouped", groups=[[0], [1, 2]])
+    assert p.undamped_wheels == (1,)
+    assert p.parameter_names == ("k_s[0]", "k_s[1,2]", "c_s[0]", "c_s[2]")
+    design = p.vehicle_from_values([6e4, 8e4, 1e4, 2e4])
+    np.testing.assert_array_equal(design.k_s, [6e4, 8e4, 8e4])
+    np.testing.assert_array_equal(design.c_s, [1e4, 0.0, 2e4])
+    np.testing.assert_allclose(p.initial_values, [9e4, np.sqrt(7e4 * 1.1e5), 12000.0, 9000.0], rtol=1e-12)
+    shared = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS), parametrisation="shared",
+                              undamped_wheels=[1, 2])
+    assert shared.parameter_names == ("k_s", "c_s[0]")
+    indep = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS))
+    assert indep.parameter_names == ("k_s[0]", "k_s[1]", "k_s[2]", "c_s[0]", "c_s[2]")
+    # the box map keeps every position inside the bounds
+    for u in (-50.0, 0.0, 50.0):
+        values = np.asarray(indep.values_from_position(np.full(indep.n_params, u)))
+        assert np.all(values >= indep.lower * (1 - 1e-12)) and np.all(values <= indep.upper * (1 + 1e-12))
+
+
+# -- gradient ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("solver", ["auto", "bartels-stewart"])  # auto: the modal path here
+def test_cost_gradient_matches_fourth_order_finite_differences(solver):
+    # travel and wheel-load penalties active on some (terrain, speed, wheel) items, inactive on others,
+    # each at least a few per cent away from its kink
+    p = tu.TuningProblem(vehicle_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=[0.31, 1.5, 0.31],
+                         load_fraction=8.0, solver=solver)
+    assert p.solver.name == {"auto": "modal"}.get(solver, solver)
+    x = p.initial_values
+    assert p.baseline_metrics.penalty > 0
+    value_and_grad = jax.jit(jax.value_and_grad(p.objective_from_values))  # one compile for both
+    f = lambda values: value_and_grad(jnp.asarray(values))[0]
+    grad = np.asarray(value_and_grad(jnp.asarray(x))[1])
+    fd = np.zeros_like(x)
+    for i in range(x.size):
+        h = 1e-4 * x[i]
+        e = np.zeros_like(x)
+        e[i] = h
+        fd[i] = (float(f(x - 2 * e)) - 8 * float(f(x - e)) + 8 * float(f(x + e)) - float(f(x + 2 * e))) / (12 * h)
+    scaled_ad, scaled_fd = grad * x, fd * x  # d cost / d log value: comparable across N/m and N s/m
+    assert np.linalg.norm(scaled_fd - scaled_ad) <= 1e-6 * np.linalg.norm(scaled_ad)
+    np.testing.assert_allclose(scaled_fd, scaled_ad, rtol=1e-6, atol=1e-6 * np.abs(scaled_ad).max())
+
+
+# -- optimisation --------------------------------------------------------------------------------------
+
+def test_cost_decreases_and_constraints_hold(problem, tuned):
+    h = tuned.history
+    assert h.step[0] == 0 and h.step[-1] == 150 and len(h.step) == 151
+    assert h.cost[0] == pytest.approx(problem.baseline_metrics.cost, rel=1e-9)
+    assert tuned.cost == pytest.approx(h.cost.min(), rel=1e-12)
+    assert tuned.cost < 0.85 * tuned.baseline_cost
+    assert np.mean(h.cost[-10:]) < np.mean(h.cost[:10])
+    assert tuned.stopped_by == "max_steps" and not tuned.converged
+    assert tuned.constraints.all_met
+    assert [it.kind for it in tuned.constraints.items] == ["travel"] * 3
+    # constraints re-checked through the core API
+    sigma = np.asarray(tr.rms_suspension_deflection(tuned.vehicle, TERRAIN, np.asarray(SPEEDS)))
+    assert np.all(3 * sigma <= TRAVEL)
+    for it in tuned.constraints.items:
+        assert it.value == pytest.approx(3 * sigma[:, it.wheel].max(), rel=1e-10)
+        assert it.margin == pytest.approx(1 - it.value / TRAVEL)
+    # bounds hold
+    assert np.all((tuned.values > problem.lower) & (tuned.values < problem.upper))
+
+
+def test_tuned_design_beats_baseline_through_core_api(problem, tuned):
+    w = np.full(3, 1 / 3)
+    r = problem.pitch_length
+    before = hull_mean_square(damped_n3(), TERRAIN, SPEEDS, w, r)
+    after = hull_mean_square(tuned.vehicle, TERRAIN, SPEEDS, w, r)
+    assert after < 0.85 * before
+    assert after / before == pytest.approx(tuned.metrics.comfort_cost, rel=1e-10)
+    # other fields untouched, k_s / c_s changed
+    for field in ("hull_mass", "hull_pitch_inertia", "wheel_mass", "wheel_x", "k_w", "k_tt"):
+        np.testing.assert_array_equal(getattr(tuned.vehicle, field), getattr(damped_n3(), field))
+    assert not np.allclose(tuned.vehicle.k_s, damped_n3().k_s)
+
+
+def test_tuning_is_deterministic(problem, tuned):
+    again = tu.tune(problem, max_steps=150)
+    np.testing.assert_array_equal(again.history.cost, tuned.history.cost)
+    np.testing.assert_array_equal(again.values, tuned.values)
+
+
+def test_scipy_lbfgsb_reaches_the_same_optimum():
+    # shared parametrisation: one k, one c; the optimum has k on its lower bound and c interior
+    # (set by the travel penalty): the box map approaches the bound, L-BFGS-B sits on it.
+    p = tu.TuningProblem(damped_n3(), tr.Terrain(0.01, 0.3), tu.MissionProfile(SPEEDS), travel_limit=0.3,
+                         parametrisation="shared")
+    assert p.n_params == 2
+
+    def fun(log_values):
+        value, grad = p.objective_log_and_grad(log_values)
+        return float(value), np.asarray(grad, dtype=float)
+
+    ref = minimize(fun, np.log(p.initial_values), jac=True, method="L-BFGS-B",
+                   bounds=list(zip(np.log(p.lower), np.log(p.upper))), options=dict(ftol=1e-13, gtol=1e-10))
+    ref_values = np.exp(ref.x)
+    adam = tu.tune(p, max_steps=600)
+    np.testing.assert_allclose(adam.values, ref_values, rtol=1e-4)
+    assert adam.cost == pytest.approx(ref.fun, rel=1e-6)
+    lbfgs = tu.tune(p, "lbfgs", max_steps=80)
+    assert lbfgs.optimizer == "lbfgs" and lbfgs.stopped_by == "gtol" and lbfgs.converged
+    np.testing.assert_allclose(lbfgs.values, ref_values, rtol=1e-7)
+    assert lbfgs.cost == pytest.approx(ref.fun, rel=1e-10)
+
+
+def test_keyboard_interrupt_keeps_best_and_resume_continues(problem):
+    def stop_at_10(info):
+        if info.step == 10:
+            raise KeyboardInterrupt
+
+    part = tu.tune(problem, max_steps=60, callback=stop_at_10)
+    assert part.stopped_by == "interrupted" and part.steps == 10
+    assert part.history.step.tolist() == list(range(11))
+    i = int(np.argmin(part.history.cost))
+    assert part.best_step == i and part.cost == pytest.approx(part.history.cost[i], rel=1e-12)
+    np.testing.assert_allclose(part.values, part.history.values[i], rtol=1e-14)
+    rest = tu.tune(problem, max_steps=60, start=part.position, step_offset=part.steps)
+    assert rest.history.step[0] == 10 and rest.history.step[-1] == 60
+    assert rest.history.cost[0] == pytest.approx(part.cost, rel=1e-12)  # continues from the best so far
+    assert rest.cost < part.cost
+    # a callback returning True stops as well; a Vehicle is a valid start
+    early = tu.tune(problem, max_steps=60, start=part.vehicle, callback=lambda info: info.step >= 3)
+    assert early.stopped_by == "callback" and early.steps == 3
+
+
+BAD_PROBLEMS = [
+    ("weights", lambda: tu.MissionProfile([1.0, 2.0], weights=[-1.0, 2.0])),
+    ("weights", lambda: tu.MissionProfile([1.0, 2.0], weights=[0.0, 0.0])),
+    ("weights", lambda: tu.MissionProfile([1.0, 2.0], weights=[1.0])),
+    ("speeds", lambda: tu.MissionProfile([])),
+    ("speeds", lambda: tu.MissionProfile([0.0, 4.0])),
+    ("terrain_weights", lambda: tu.TuningProblem(damped_n3(), [TERRAIN, TERRAIN], terrain_weights=[1.0, -1.0])),
+    ("terrain_weights", lambda: tu.TuningProblem(damped_n3(), [TERRAIN, TERRAIN], terrain_weights=[0.0, 0.0])),
+    ("k_bounds", lambda: tu.TuningProblem(damped_n3(), TERRAIN, k_bounds=(5e5, 5e4))),
+    ("c_bounds", lambda: tu.TuningProblem(damped_n3(), TERRAIN, c_bounds=(0.0, 1e4))),
+    ("k_bounds", lambda: tu.TuningProblem(damped_n3(), TERRAIN, k_bounds=(2e5, 5e5))),  # baseline outside
+    ("travel_limit", lambda: tu.TuningProblem(damped_n3(), TERRAIN, travel_limit=0.0)),
+    ("travel_limit", lambda: tu.TuningProblem(damped_n3(), TERRAIN, travel_limit=[0.3, -0.1, 0.3])),
+    ("load_fraction", lambda: tu.TuningProblem(damped_n3(), TERRAIN, load_fraction=-0.5)),
+    ("measure", lambda: tu.TuningProblem(damped_n3(), TERRAIN, measure="comfort")),
+    ("parametrisation", lambda: tu.TuningProblem(damped_n3(), TERRAIN, parametrisation="per-wheel")),
+    ("groups", lambda: tu.TuningProblem(damped_n3(), TERRAIN, parametrisation="grouped")),
+    ("groups", lambda: tu.TuningProblem(damped_n3(), TERRAIN, parametrisation="grouped", groups=[[0], [1]])),
+    ("groups", lambda: tu.TuningProblem(damped_n3(), TERRAIN, groups=[[0, 1, 2]])),
+    ("undamped_wheels", lambda: tu.TuningProblem(damped_n3(), TERRAIN, undamped_wheels=[0, 1, 2])),
+    ("undamped_wheels", lambda: tu.TuningProblem(damped_n3(), TERRAIN, undamped_wheels=[7])),
+    ("pitch_length", lambda: tu.TuningProblem(damped_n3(), TERRAIN, pitch_length=0.0)),
+    ("penalty_weight", lambda: tu.TuningProblem(damped_n3(), TERRAIN, penalty_weight=-1.0)),
+    ("constraint_margin", lambda: tu.TuningProblem(damped_n3(), TERRAIN, constraint_margin=1.5)),
+]
+
+
+@pytest.mark.parametrize("name, make", BAD_PROBLEMS, ids=[f"{n}-{i}" for i, (n, _) in enumerate(BAD_PROBLEMS)])
+def test_invalid_problem_settings_raise(name, make):
+    with pytest.raises(ValueError, match=name):
+        make()
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(optimizer="sgd"), "optimizer"), (dict(max_steps=-1), "max_steps"), (dict(learning_rate=0.0), "learning_rate"),
+    (dict(gtol=-1.0), "gtol"), (dict(ftol=float("nan")), "ftol"), (dict(start=[0.0]), "start"),
+    (dict(final_lr_fraction=0.0), "final_lr_fraction"), (dict(callback=3), "callback")])
+def test_invalid_tune_settings_raise(problem, kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        tu.tune(problem, **kwargs)
+
+
+# -- command line ---------------------------------------------------------------------------------------
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="trackride")
+    sub = parser.add_subparsers(dest="command", required=True)
+    ct.add_parser(sub)
+    return parser
+
+
+def _run(argv):
+    args = _parser().parse_args(argv)
+    return args.func(args)
+
+
+def _history(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_cli_tune_writes_files_that_read_back(tmp_path, capsys):
+    vfile = tmp_path / "three.toml"
+    tio.save_vehicle(vfile, damped_n3(), name="three wheels")
+    out = tmp_path / "run"
+    rc = _run(["tune", "--vehicle", str(vfile), "--speeds", "3,8,14", "--travel-limit", str(TRAVEL),
+               "--steps", "30", "--out", str(out), "--quiet"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "cost:    baseline" in text and "tuned" in text and "constraints at the tuned design" in text
+    for name in ct.FILES:
+        assert (out / name).stat().st_size > 0, name
+    tuned = tio.load_vehicle(out / "tuned_vehicle.toml")
+    ckpt = json.loads((out / "checkpoint.json").read_text())
+    np.testing.assert_allclose(tuned.k_s, ckpt["values"][:3], rtol=1e-15)
+    np.testing.assert_allclose(tuned.c_s, ckpt["values"][3:], rtol=1e-15)
+    np.testing.assert_array_equal(tio.load_vehicle(out / "checkpoint_vehicle.toml").k_s, tuned.k_s)
+    header, hist = _history(out / "history.csv")
+    assert header[:7] == ["step", "cost", "comfort", "penalty", "travel_ratio", "load_ratio", "grad_norm"]
+    assert hist[:, 0].tolist() == list(range(31))
+    # the file's design re-evaluated independently gives the best cost of the history
+    p = tu.TuningProblem(damped_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=TRAVEL)
+    assert p.evaluate(tuned).cost == pytest.approx(hist[:, 1].min(), rel=1e-10)
+    assert ckpt["step"] == 30 and ckpt["best_cost"] == pytest.approx(hist[:, 1].min(), rel=1e-12)
+    header, metrics = _history(out / "metrics.csv")
+    assert header[3] == "speed_m_per_s" and metrics[:, 3].tolist() == list(SPEEDS)
+
+
+def test_cli_interrupt_writes_checkpoint_and_resume_continues(tmp_path, monkeypatch, capsys):
+    vfile = tmp_path / "three.toml"
+    tio.save_vehicle(vfile, damped_n3())
+    out = tmp_path / "run"
+    argv = ["tune", "--vehicle", str(vfile), "--speeds", "3,8,14", "--travel-limit", str(TRAVEL), "--steps", "30",
+            "--out", str(out)]
+
+    def interrupt(self, info):
+        if info.step == 12:
+            raise KeyboardInterrupt  # what Ctrl-C does during the run
+
+    with monkeypatch.context() as m:
+        m.setattr(ct.Progress, "update", interrupt)
+        assert _run(argv) == ct.EXIT_INTERRUPTED
+    assert "interrupted at step 12" in capsys.readouterr().out
+    ckpt = json.loads((out / "checkpoint.json").read_text())
+    assert ckpt["step"] == 12
+    _, hist = _history(out / "history.csv")
+    assert hist[:, 0].tolist() == list(range(13))
+    assert ckpt["best_cost"] == pytest.approx(hist[:, 1].min(), rel=1e-12)
+    best = tio.load_vehicle(out / "checkpoint_vehicle.toml")
+    np.testing.assert_allclose(best.k_s, ckpt["values"][:3], rtol=1e-15)
+
+    assert _run(argv + ["--resume"]) == 0
+    assert "resuming from" in capsys.readouterr().out
+    _, hist = _history(out / "history.csv")
+    assert hist[:, 0].tolist() == list(range(31))  # steps 0-11 kept, 12-30 continued
+    assert hist[12, 1] == pytest.approx(ckpt["best_cost"], rel=1e-12)  # restarted from the best so far
+    final = json.loads((out / "checkpoint.json").read_text())
+    assert final["step"] == 30 and final["best_cost"] <= ckpt["best_cost"]
+    # a resume with other settings is refused, naming them
+    with pytest.raises(ValueError, match="travel_limit"):
+        _run(argv[:-4] + ["--travel-limit", "0.4", "--steps", "30", "--out", str(out), "--resume"])
+
+
+def test_cli_rejects_bad_options(tmp_path):
+    with pytest.raises(ValueError, match="measure"):
+        _run(["tune", "--measure", "nope", "--out", str(tmp_path / "x")])
+    with pytest.raises(ValueError, match="--resume"):
+        _run(["tune", "--speeds", "3,8", "--out", str(tmp_path / "empty"), "--resume", "--quiet"])
+    assert ct.main(["--optimizer", "nope", "--speeds", "3", "--out", str(tmp_path / "y"), "--quiet"]) == 2

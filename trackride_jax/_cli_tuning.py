@@ -1,0 +1,430 @@
+"""The ``trackride tune`` subcommand: suspension tuning from the command line.
+
+    trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]]
+                   [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
+                   [--groups "0,1;2,3,4;5,6"] [--steps 300] [--optimizer adam|lbfgs]
+                   [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
+
+Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
+baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), each file
+atomically: ``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`),
+``history.csv``, ``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``,
+``wheel_parameters.png`` and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml``
+(the best design so far; written every ``--checkpoint-every`` steps, at the end, and on
+Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
+``--steps`` counts all steps, those before the checkpoint included.
+
+Exit status: 0 done, 130 interrupted (Ctrl-C; the best result so far is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import io as tio
+from ._errors import InvalidParameterError
+
+CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
+CHECKPOINT_VERSION = 1
+FILES = ("tuned_vehicle.toml", "history.csv", "metrics.csv", "summary.txt", "cost_history.png",
+         "rms_vs_speed.png", "wheel_parameters.png", "checkpoint.json", "checkpoint_vehicle.toml")
+EXIT_INTERRUPTED = 130
+
+
+# -- parser -------------------------------------------------------------------------------------
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tune`` (shared by :func:`add_parser` and the standalone :func:`main`)."""
+    p.add_argument("--vehicle", help="baseline vehicle TOML file (default: the paper's vehicle)")
+    p.add_argument("--speeds", default="1:18:1", help="mission speeds 'start:stop:step' or 'v1,v2,...' [m/s] "
+                   "(default 1:18:1)")
+    p.add_argument("--speed-weights", help="share of time at each speed, comma list (default uniform)")
+    p.add_argument("--sigma2", default="0.01", help="terrain variance [m^2]; a comma list gives several terrains "
+                   "(default 0.01)")
+    p.add_argument("--alpha", default="1.5", help="terrain coefficient [rad/m]; one value or one per terrain "
+                   "(default 1.5)")
+    p.add_argument("--terrain-weights", help="share of time on each terrain, comma list (default uniform)")
+    p.add_argument("--measure", default="hull", help="comfort measure: hull (default), iso or absorbed_power")
+    p.add_argument("--station", default="0.0", help="station of the iso/absorbed_power measures: x [m from the "
+                   "C.G., rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
+    p.add_argument("--pitch-length", type=float, help="r [m] of the hull measure (default sqrt(I_h/m_h))")
+    p.add_argument("--iso-pitch-factor", type=float, help="add We pitch to the iso measure with this factor [m/rad]")
+    p.add_argument("--parametrisation", default="independent", help="independent (default), shared or grouped")
+    p.add_argument("--groups", help="wheel groups for grouped, e.g. '0,1;2,3,4;5,6' (0 = leading wheel)")
+    p.add_argument("--undamped", help="wheels without a damper, comma list (default: those with c_s = 0)")
+    p.add_argument("--k-bounds", help="'lower,upper' suspension stiffness [N/m] (default 5e4,5e5)")
+    p.add_argument("--c-bounds", help="'lower,upper' suspension damping [N s/m] (default 2e3,1e5)")
+    p.add_argument("--travel-limit", type=float, help="suspension travel [m]: 3-sigma deflection <= limit")
+    p.add_argument("--load-fraction", type=float, help="rms dynamic wheel load <= fraction * static load")
+    p.add_argument("--solver", default="auto", help="Lyapunov solver: auto (default: bartels-stewart on CPU, "
+                   "kronecker on accelerators), kronecker or bartels-stewart (CPU only)")
+    p.add_argument("--steps", type=int, default=300, help="total optimiser steps (default 300)")
+    p.add_argument("--optimizer", default="adam", help="adam (default) or lbfgs")
+    p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")
+    p.add_argument("--out", default="tuning", help="output directory (default: tuning)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--checkpoint-every", type=int, default=50, help="write the checkpoint every N steps (default 50)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_parser(subparsers):
+    """Register the ``tune`` subcommand on an ``argparse`` subparsers object; returns its parser."""
+    p = subparsers.add_parser("tune", help="tune per-wheel suspension stiffness and damping (optax)",
+                              description=__doc__.splitlines()[0])
+    add_arguments(p)
+    p.set_defaults(func=cmd_tune)
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """A standalone parser for ``tune`` (used by ``studies/tune_paper_vehicle.py``)."""
+    p = argparse.ArgumentParser(prog="trackride tune", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    p.set_defaults(func=cmd_tune)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run ``tune`` with its own parser; errors in the input give exit status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"trackride tune: error: {exc}", file=sys.stderr)
+        return 2
+
+
+# -- argument conversion --------------------------------------------------------------------------
+
+def _floats(name, text):
+    if text is None:
+        return None
+    try:
+        return [float(x) for x in str(text).split(",") if x.strip() != ""]
+    except ValueError:
+        raise InvalidParameterError(f"{name} must be a comma list of numbers, got {text!r}") from None
+
+
+def _ints(name, text):
+    try:
+        return [int(x) for x in str(text).split(",") if x.strip() != ""]
+    except ValueError:
+        raise InvalidParameterError(f"{name} must be a comma list of wheel indices, got {text!r}") from None
+
+
+def _pair(name, text):
+    if text is None:
+        return None
+    vals = _floats(name, text)
+    if len(vals) != 2:
+        raise InvalidParameterError(f"{name} must be 'lower,upper', got {text!r}")
+    return tuple(vals)
+
+
+def _station(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def problem_from_args(args):
+    """A :class:`~trackride_jax._tuning.TuningProblem` from parsed arguments (validated)."""
+    from ._terrain import Terrain
+    from ._tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
+    from ._vehicle import paper_vehicle
+    from .cli import parse_speeds
+
+    vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
+    sigma2s = _floats("--sigma2", args.sigma2)
+    alphas = _floats("--alpha", args.alpha)
+    if not sigma2s or not alphas or (len(alphas) != 1 and len(alphas) != len(sigma2s)):
+        raise InvalidParameterError(f"--alpha must give one value or one per --sigma2 value, got "
+                                    f"--sigma2 {args.sigma2!r} --alpha {args.alpha!r}")
+    if len(alphas) == 1:
+        alphas = alphas * len(sigma2s)
+    terrains = [Terrain(s, a) for s, a in zip(sigma2s, alphas)]
+    mission = MissionProfile(parse_speeds(args.speeds), _floats("--speed-weights", args.speed_weights))
+    groups = None
+    if args.groups is not None:
+        groups = [_ints("--groups", g) for g in args.groups.split(";")]
+    undamped = None if args.undamped is None else _ints("--undamped", args.undamped)
+    return TuningProblem(
+        vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
+        measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),
+        iso_pitch_factor=args.iso_pitch_factor, travel_limit=args.travel_limit, load_fraction=args.load_fraction,
+        k_bounds=_pair("--k-bounds", args.k_bounds) or DEFAULT_K_BOUNDS,
+        c_bounds=_pair("--c-bounds", args.c_bounds) or DEFAULT_C_BOUNDS,
+        parametrisation=args.parametrisation, groups=groups, undamped_wheels=undamped, solver=args.solver)
+
+
+# -- progress bar -----------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line text progress bar on stderr (no dependency); also writes periodic checkpoints."""
+
+    def __init__(self, total, enabled=True, stream=None, checkpoint=None, every=50):
+        self.total = max(int(total), 1)
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.checkpoint = checkpoint
+        self.every = max(int(every), 1)
+        self._last = 0.0
+        self._shown = -1
+
+    def __call__(self, info):
+        if self.checkpoint is not None and info.step > 0 and info.step % self.every == 0:
+            self.checkpoint(info.best_position, info.step, info.best_step, info.best_cost)
+        self.update(info)
+        return False
+
+    def update(self, info):
+        if not self.enabled:
+            return
+        frac = min(info.step / self.total, 1.0)
+        now = time.perf_counter()
+        decile = int(10 * frac)
+        if self.tty:
+            if now - self._last < 0.1 and info.step < self.total:
+                return
+            self._last = now
+            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+            self.stream.write(f"\rtune [{bar}] {info.step}/{self.total} cost {info.cost:.5g} "
+                              f"best {info.best_cost:.5g} |g| {info.grad_norm:.2e} {info.elapsed_s:.1f} s")
+        elif decile > self._shown:
+            self._shown = decile
+            self.stream.write(f"tune {info.step}/{self.total} ({100 * frac:.0f} %) cost {info.cost:.5g} "
+                              f"best {info.best_cost:.5g} |g| {info.grad_norm:.2e} {info.elapsed_s:.1f} s\n")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled and self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# -- checkpoints --------------------------------------------------------------------------------------
+
+def _baseline_dict(vehicle):
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else float(v)) for k, v in vehicle.to_dict().items()}
+
+
+def write_checkpoint(out: Path, problem, position, step, best_step, best_cost) -> None:
+    """Checkpoint: the best design as TOML and a small JSON (position, step, settings), atomically."""
+    position = np.asarray(position, dtype=float)
+    vehicle = _concrete_vehicle(problem, position)
+    tio.save_vehicle(out / "checkpoint_vehicle.toml", vehicle, name=f"tuning checkpoint, step {int(step)}")
+    payload = dict(format=CHECKPOINT_FORMAT, version=CHECKPOINT_VERSION, step=int(step), best_step=int(best_step),
+                   best_cost=float(best_cost), position=[float(x) for x in position],
+                   values=[float(x) for x in np.asarray(problem.values_from_position(position))],
+                   settings=problem.settings(), baseline=_baseline_dict(problem.vehicle))
+    tio.atomic_write_text(out / "checkpoint.json", json.dumps(payload, indent=1) + "\n")
+
+
+def read_checkpoint(out: Path, problem) -> dict:
+    """The checkpoint in ``out``, checked against the problem's settings and baseline."""
+    path = out / "checkpoint.json"
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise InvalidParameterError(f"--resume: no checkpoint to resume from: {path} ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise InvalidParameterError(f"--resume: checkpoint {path} is not valid JSON ({exc})") from None
+    if (not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT
+            or data.get("version") != CHECKPOINT_VERSION):
+        raise InvalidParameterError(
+            f"--resume: {path} is not a trackride tuning checkpoint (version {CHECKPOINT_VERSION})")
+    settings = json.loads(json.dumps(problem.settings()))
+    diff = sorted(k for k in set(settings) | set(data.get("settings", {}))
+                  if settings.get(k) != data.get("settings", {}).get(k))
+    if diff:
+        raise InvalidParameterError(f"--resume: the checkpoint in {out} was made with other settings: {diff} differ "
+                                    "(use the same options, or another --out)")
+    if data.get("baseline") != json.loads(json.dumps(_baseline_dict(problem.vehicle))):
+        raise InvalidParameterError(f"--resume: the checkpoint in {out} was made for another baseline vehicle "
+                                    "(give the same --vehicle)")
+    position = np.asarray(data.get("position", []), dtype=float)
+    if position.shape != (problem.n_params,) or not np.all(np.isfinite(position)):
+        raise InvalidParameterError(f"--resume: checkpoint {path} has an invalid position")
+    data["position"] = position
+    return data
+
+
+def _concrete_vehicle(problem, position):
+    values = np.asarray(problem.values_from_position(position))
+    vehicle = problem.vehicle_from_values(values)
+    return problem.vehicle.replace(k_s=np.asarray(vehicle.k_s), c_s=np.asarray(vehicle.c_s))
+
+
+def _previous_history(out: Path, before_step: int):
+    path = out / "history.csv"
+    if not path.exists():
+        return None
+    import csv
+
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if len(rows) < 2:
+        return None
+    header, body = rows[0], rows[1:]
+    try:
+        body = [r for r in body if int(r[0]) < before_step]
+    except (ValueError, IndexError):
+        return None
+    return header, body
+
+
+# -- outputs ------------------------------------------------------------------------------------------
+
+def _history_rows(problem, history):
+    header = ["step", "cost", "comfort", "penalty", "travel_ratio", "load_ratio", "grad_norm"]
+    header += [f"{n} [{u}]" for n, u in zip(problem.parameter_names, problem.parameter_units)]
+    rows = []
+    for i in range(len(history.step)):
+        rows.append([int(history.step[i]), float(history.cost[i]), float(history.comfort[i]),
+                     float(history.penalty[i]), float(history.travel[i]), float(history.load[i]),
+                     float(history.grad_norm[i])] + [float(x) for x in history.values[i]])
+    return header, rows
+
+
+def _metrics_rows(problem, result):
+    unit = "W" if problem.measure == "absorbed_power" else "m_per_s2"
+    header = ["terrain", "sigma2_m2", "alpha_rad_per_m", "speed_m_per_s", "time_share",
+              f"baseline_{problem.measure}_{unit}", f"tuned_{problem.measure}_{unit}",
+              "baseline_rms_bounce_m_per_s2", "tuned_rms_bounce_m_per_s2",
+              "baseline_rms_pitch_rad_per_s2", "tuned_rms_pitch_rad_per_s2",
+              "baseline_max_3sigma_travel_m", "tuned_max_3sigma_travel_m",
+              "baseline_max_load_ratio", "tuned_max_load_ratio"]
+    b, m = result.baseline_metrics, result.metrics
+    rows = []
+    for t, ter in enumerate(problem.terrains):
+        for s, v in enumerate(problem.mission.speeds):
+            rows.append([t, float(ter.sigma2), float(ter.alpha), float(v), float(problem.mission.shares[s]),
+                         float(b.comfort[t, s]), float(m.comfort[t, s]), float(b.bounce[t, s]), float(m.bounce[t, s]),
+                         float(b.pitch[t, s]), float(m.pitch[t, s]), float(3 * b.deflection[t, s].max()),
+                         float(3 * m.deflection[t, s].max()), float(b.load_ratio[t, s].max()),
+                         float(m.load_ratio[t, s].max())])
+    return header, rows
+
+
+def summary_text(problem, result) -> str:
+    """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
+    from ._tuning import MEASURE_UNITS
+
+    unit = MEASURE_UNITS[problem.measure]
+    what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
+            "absorbed_power": "absorbed power"}[problem.measure]
+    b, m = result.baseline_metrics, result.metrics
+    lines = [f"# suspension tuning: measure {problem.measure}, parametrisation {problem.parametrisation}, "
+             f"{problem.n_params} parameters, optimizer {result.optimizer}",
+             f"# {len(problem.terrains)} terrain(s), {problem.mission.speeds.size} speeds "
+             f"{problem.mission.speeds.min():g}-{problem.mission.speeds.max():g} m/s; "
+             f"stopped ({result.stopped_by}) after {result.steps} steps (best at step {result.best_step})",
+             f"cost:    baseline {result.baseline_cost:.6g}  tuned {result.cost:.6g}",
+             f"comfort: baseline {b.comfort_cost:.6g}  tuned {m.comfort_cost:.6g} (C / C_baseline)",
+             f"mission {what}: baseline {b.mission_comfort:.6g} {unit}  tuned {m.mission_comfort:.6g} {unit} "
+             f"({100 * (m.mission_comfort / b.mission_comfort - 1):+.2f} %)",
+             f"worst rms bounce: baseline {b.bounce.max():.4g}  tuned {m.bounce.max():.4g} m/s^2; "
+             f"worst rms pitch: baseline {b.pitch.max():.4g}  tuned {m.pitch.max():.4g} rad/s^2",
+             f"worst 3-sigma travel: baseline {3 * b.deflection.max():.4g}  tuned {3 * m.deflection.max():.4g} m; "
+             f"worst load ratio: baseline {b.load_ratio.max():.4g}  tuned {m.load_ratio.max():.4g}",
+             "parameters (baseline -> tuned):"]
+    base_values = problem.initial_values
+    for name, unit_p, v0, v1 in zip(problem.parameter_names, problem.parameter_units, base_values, result.values):
+        lines.append(f"  {name:>14} {v0:12.6g} -> {v1:12.6g} {unit_p}")
+    lines.append("constraints at the tuned design:")
+    lines += ["  " + line for line in result.constraints.lines()]
+    if problem.travel_limit is None and problem.load_fraction is None:
+        lines.append("  note: no --travel-limit or --load-fraction: the optimum usually sits at the soft end "
+                     "of the bounds")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(out: Path, problem, result, previous=None) -> dict:
+    """Write every output file of a run (each atomically); returns name -> path."""
+    from .plotting_tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
+
+    paths = {name: out / name for name in FILES}
+    tio.save_vehicle(paths["tuned_vehicle.toml"], result.vehicle,
+                     name=f"tuned ({problem.measure}, {problem.parametrisation}, step {result.best_step})")
+    header, rows = _history_rows(problem, result.history)
+    history = result.history
+    if previous is not None and previous[0] == header:
+        rows = previous[1] + rows
+        history = _merge_history(previous[1], history)
+    tio.write_csv(paths["history.csv"], header, rows)
+    tio.write_csv(paths["metrics.csv"], *_metrics_rows(problem, result))
+    tio.atomic_write_text(paths["summary.txt"], summary_text(problem, result))
+    labels = [f"sigma2={float(t.sigma2):g} m^2, alpha={float(t.alpha):g} rad/m" for t in problem.terrains]
+    tio.save_figure(plot_cost_history(history), paths["cost_history.png"])
+    tio.save_figure(plot_rms_before_after(result.baseline_metrics, result.metrics, problem.measure, labels),
+                    paths["rms_vs_speed.png"])
+    tio.save_figure(plot_wheel_parameters(result.baseline_vehicle, result.vehicle), paths["wheel_parameters.png"])
+    write_checkpoint(out, problem, result.position, result.steps, result.best_step, result.cost)
+    return paths
+
+
+def _merge_history(previous_rows, history):
+    from ._tuning import TuningHistory
+
+    prev = np.asarray(previous_rows, dtype=float).reshape(len(previous_rows), -1)
+    cols = [prev[:, i] for i in range(7)]
+    merged = [np.concatenate([cols[0].astype(int), history.step])]
+    for i, name in enumerate(("cost", "comfort", "penalty", "travel", "load", "grad_norm"), start=1):
+        merged.append(np.concatenate([cols[i], getattr(history, name)]))
+    merged.append(np.concatenate([prev[:, 7:], history.values], axis=0))
+    return TuningHistory(*merged)
+
+
+# -- command --------------------------------------------------------------------------------------------
+
+def cmd_tune(args) -> int:
+    """Tune, print baseline vs tuned, write the files; 130 when interrupted (best so far written)."""
+    from ._tuning import OPTIMIZERS, tune
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InvalidParameterError(f"--out must be a directory, but {str(out)!r} is a file")
+    if args.steps < 0:
+        raise InvalidParameterError(f"--steps must be >= 0, got {args.steps}")
+    if args.optimizer not in OPTIMIZERS:
+        raise InvalidParameterError(f"unknown optimizer {args.optimizer!r}; valid choices are {list(OPTIMIZERS)}")
+    if args.resume and not (out / "checkpoint.json").is_file():
+        raise InvalidParameterError(f"--resume: no checkpoint to resume from in {str(out)!r} "
+                                    "(expected checkpoint.json)")
+    problem = problem_from_args(args)
+    start, offset, previous = None, 0, None
+    if args.resume:
+        ckpt = read_checkpoint(out, problem)
+        start, offset = ckpt["position"], int(ckpt["step"])
+        previous = _previous_history(out, offset)
+        print(f"# resuming from {out / 'checkpoint.json'} at step {offset} (best cost {ckpt['best_cost']:.6g})")
+    max_steps = max(int(args.steps), offset)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def checkpoint(position, step, best_step, best_cost):
+        write_checkpoint(out, problem, position, step, best_step, best_cost)
+
+    progress = Progress(max_steps, enabled=not args.quiet and max_steps - offset >= 20, checkpoint=checkpoint,
+                        every=args.checkpoint_every)
+    try:
+        result = tune(problem, args.optimizer, max_steps=max_steps, learning_rate=args.learning_rate, start=start,
+                      step_offset=offset, callback=progress)
+    finally:
+        progress.close()
+    paths = write_outputs(out, problem, result, previous)
+    print(summary_text(problem, result), end="")
+    if result.stopped_by == "interrupted":
+        print(f"# interrupted at step {result.steps}: the best result so far (step {result.best_step}) is written; "
+              f"continue with --resume --out {out}")
+    print("# written:")
+    for path in paths.values():
+        print(f"  {path}")
+    return EXIT_INTERRUPTED if result.stopped_by == "interrupted" else 0
