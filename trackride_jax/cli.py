@@ -51,15 +51,16 @@ def _vehicle_from_args(args):
     return vehicle.replace(**changes) if changes else vehicle
 
 
-def _add_common(p):
+def _add_common(p, solver=True):
     p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
     p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
     p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
     p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
-    p.add_argument("--solver", default="modal",
-                   help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
+    if solver:
+        p.add_argument("--solver", default="modal",
+                       help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
 
 
 def cmd_rms(args) -> int:
@@ -307,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_metrics)
 
     p = sub.add_parser("psd", help="power spectral density of a metric at one speed (CSV + PNG)")
-    _add_common(p)
+    _add_common(p, solver=False)  # a PSD needs no Lyapunov solve
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
     p.add_argument("--metric", default="station_acceleration",
                    help="station_acceleration|wk_vertical|absorbed_power|pitch_acceleration|we_pitch|"
