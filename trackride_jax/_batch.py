@@ -36,7 +36,7 @@ from ._lyapunov import get_solver
 from ._response import HullAccelerations, _output_variance_unit
 from ._statespace import hull_acceleration_rows, vehicle_state_space
 from ._terrain import Terrain
-from ._vehicle import VEHICLE_FIELDS, Vehicle
+from ._vehicle import VEHICLE_FIELDS, Vehicle, value_rules
 
 __all__ = ["stack_vehicles", "unstack_vehicles", "batch_size", "check_stacked_vehicles",
            "sweep_hull_accelerations", "sweep_rms_outputs", "sharded_sweep_hull_accelerations",
@@ -190,19 +190,8 @@ def check_stacked_vehicles(vehicles: Vehicle, values: bool = True) -> tuple[int,
     b, n = _stack_shapes(vehicles)
     if not (values and is_concrete(vehicles)):
         return b, n
-    for name in ("hull_mass", "hull_pitch_inertia", "wheel_mass"):
-        arr = np.asarray(getattr(vehicles, name))
-        _check_values(name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]")
-    for name in ("k_s", "c_s", "k_w", "k_tt"):
-        arr = np.asarray(getattr(vehicles, name))
-        _check_values(name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]")
-    x = np.asarray(vehicles.wheel_x)
-    _check_values("wheel_x", x, np.isfinite(x), "finite [m]")
-    _check_values("wheel_x", x, np.diff(x, axis=1) > 0, "strictly increasing (leading wheel first) [m]")
-    if vehicles.lags is not None:
-        lags = np.asarray(vehicles.lags)
-        _check_values("lags", lags, np.isfinite(lags) & (lags >= 0), "non-negative and finite [m]")
-        _check_values("lags", lags, np.diff(lags, axis=1) >= 0, "non-decreasing (leading wheel first) [m]")
+    for name, arr, ok, requirement in value_rules(vehicles):  # the single-vehicle rules, per design
+        _check_values(name, arr, ok, requirement)
     _check_stationary_stack(vehicles)
     return b, n
 

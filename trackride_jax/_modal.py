@@ -82,6 +82,7 @@ def _modal_blocks(fx, dx, lags, alpha, speeds):
     w = jnp.linalg.inv(v)
     bt = w @ dx.astype(v.dtype)  # (nx, N)
     lam3 = lam[:, None, None]
+    inv_s = 1.0 / (lam[:, None] + lam[None, :])  # speed independent: once per design
 
     def per_speed(speed):
         beta = alpha * speed
@@ -93,7 +94,6 @@ def _modal_blocks(fx, dx, lags, alpha, speeds):
         # Psi[b, i] = sum_j [tau_i >= tau_j] B~[b, j] psi(lambda_b, tau_i - tau_j)
         psi_m = jnp.einsum("bj,bij->bi", bt, jnp.where(ahead[None], psi, 0.0))
         inv_m = 1.0 / (lam - beta)  # (nx,)
-        inv_s = 1.0 / (lam[:, None] + lam[None, :])
         t = (2.0 * beta) * (bt @ psi_m.T) * (inv_m[None, :] * inv_s)
         c = (lam[:, None] + lam[None, :] - 2.0 * beta) * inv_s * (inv_m[:, None] * inv_m[None, :])
         e = jnp.exp(-beta * dabs[0])

@@ -171,27 +171,38 @@ def _check(name: str, arr: np.ndarray, ok: np.ndarray, requirement: str) -> None
         raise InvalidParameterError(f"{name} must be {requirement}, got {format_value(arr)}")
 
 
-def validate_vehicle(vehicle: Vehicle) -> None:
-    """Check the values of a concrete vehicle; raise :class:`InvalidParameterError` if bad.
+def value_rules(vehicle):
+    """Yield ``(field, values, ok, requirement)`` for each value rule, in checking order.
 
-    Checks: masses and inertia positive and finite; stiffness and damping non-negative and
-    finite; ``wheel_x`` finite and strictly increasing; ``lags`` finite, >= 0, non-decreasing.
-    Whether the vehicle has a stationary response at all is checked separately by
-    :func:`trackride_jax.check_stationary`.
+    Works on one vehicle or on a stack of designs (wheels on the last axis), so the single
+    and the batched checks share one set of rules; each caller reports failures its own way.
+    Lazy: a rule is only evaluated after the previous one passed (no diff of NaNs).
     """
     for name in ("hull_mass", "hull_pitch_inertia", "wheel_mass"):
         arr = np.asarray(getattr(vehicle, name))
-        _check(name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]")
+        yield name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]"
     for name in ("k_s", "c_s", "k_w", "k_tt"):
         arr = np.asarray(getattr(vehicle, name))
-        _check(name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]")
+        yield name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]"
     x = np.asarray(vehicle.wheel_x)
-    _check("wheel_x", x, np.isfinite(x), "finite [m]")
-    _check("wheel_x", x, np.diff(x) > 0, "strictly increasing (leading wheel first) [m]")
+    yield "wheel_x", x, np.isfinite(x), "finite [m]"
+    yield "wheel_x", x, np.diff(x, axis=-1) > 0, "strictly increasing (leading wheel first) [m]"
     if vehicle.lags is not None:
         lags = np.asarray(vehicle.lags)
-        _check("lags", lags, np.isfinite(lags) & (lags >= 0), "non-negative and finite [m]")
-        _check("lags", lags, np.diff(lags) >= 0, "non-decreasing (leading wheel first) [m]")
+        yield "lags", lags, np.isfinite(lags) & (lags >= 0), "non-negative and finite [m]"
+        yield "lags", lags, np.diff(lags, axis=-1) >= 0, "non-decreasing (leading wheel first) [m]"
+
+
+def validate_vehicle(vehicle: Vehicle) -> None:
+    """Check the values of a concrete vehicle; raise :class:`InvalidParameterError` if bad.
+
+    Checks (:func:`value_rules`): masses and inertia positive and finite; stiffness and
+    damping non-negative and finite; ``wheel_x`` finite and strictly increasing; ``lags``
+    finite, >= 0, non-decreasing. Whether the vehicle has a stationary response at all is
+    checked separately by :func:`trackride_jax.check_stationary`.
+    """
+    for name, arr, ok, requirement in value_rules(vehicle):
+        _check(name, arr, ok, requirement)
 
 
 # Paper, section 2.1 (one side of the vehicle, N = 7).
