@@ -30,11 +30,11 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ._covariance import (check_formulation, check_kernel_modes, check_speeds, check_system, modes_from_kernel,
-                          raise_if_not_stationary)
+from ._covariance import (_vehicle_status, check_formulation, check_kernel_status, check_speeds, check_system,
+                          raise_for_status)
 from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
-from ._lyapunov import Modal, get_solver
-from ._response import HullAccelerations, _output_variance_and_modes
+from ._lyapunov import Auto, Modal, get_solver
+from ._response import HullAccelerations, _output_variance_and_status, rms_from_unit_variance
 from ._statespace import hull_acceleration_rows, vehicle_state_space
 from ._terrain import Terrain
 from ._vehicle import VEHICLE_FIELDS, Vehicle, value_rules
@@ -154,8 +154,8 @@ def _stacked_system(vehicles):
 
 
 def _check_stationary_stack(vehicles) -> None:
-    """Vectorised :func:`trackride_jax.check_stationary`: one batched eigvals over the stack."""
-    raise_if_not_stationary(np.linalg.eigvals(np.asarray(_stacked_system(vehicles)[0])), vehicles)
+    """Vectorised :func:`trackride_jax.check_stationary`: one batched test over the stack."""
+    raise_for_status(_vehicle_status(vehicles), vehicles)
 
 
 def check_stacked_vehicles(vehicles: Vehicle, values: bool = True, stationary: bool = True) -> tuple[int, int]:
@@ -192,9 +192,8 @@ def _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver):
     if not isinstance(terrain, Terrain):
         raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
     speeds = check_speeds(speeds)
-    if is_concrete(vehicles):  # the modal exact kernel returns its modes: stationarity is checked after it
-        solver = check_system(solver, _stacked_system, vehicles, terrain, speeds, formulation,
-                              stationary=not modes_from_kernel(formulation, solver))
+    if is_concrete(vehicles):  # the kernels return a status per design: stationarity is checked after them
+        solver = check_system(solver, _stacked_system, vehicles, terrain, speeds, formulation)
     return vehicles, speeds, solver
 
 
@@ -214,7 +213,10 @@ def _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver):
 #   LAPACK call is one batched eig, and nothing runs beside it: no LU; measured 116 vs 238 us
 #   per design x 18 speeds with "map" for 256 designs); "map" for smaller modal batches (same
 #   speed when the caches are warm, 1.3 vs 1.7 ms for the 3-design paper sweep right after
-#   other work: fewer thread-pool wake-ups); otherwise "map" on CPU and "vmap" elsewhere.
+#   other work: fewer thread-pool wake-ups); the same for solver "auto", whose fallback designs
+#   (block elimination) run one after another even under "vmap" (``_auto.design_cond``);
+#   otherwise "map" on CPU and "vmap" elsewhere. Under "vmap" on CPU the LU-based solvers are
+#   mapped design by design anyway (``_auto.design_map``), so no setting can deadlock.
 
 DESIGN_LOOPS = ("auto", "map", "vmap")
 
@@ -229,7 +231,7 @@ def _resolve_design_loop(design_loop, platform: str, solver=None, batch: int | N
         if platform != "cpu":
             return "vmap"
         big = batch is None or batch >= _MODAL_VMAP_FROM
-        return "vmap" if isinstance(solver, Modal) and big else "map"
+        return "vmap" if isinstance(solver, (Modal, Auto)) and big else "map"
     return design_loop
 
 
@@ -240,36 +242,36 @@ def _over_designs(fn, vehicles, design_loop):
 
 
 def _hull_rms_stack(vehicles, terrain, flat_speeds, formulation, solver, design_loop):
-    """(B, S, 2) rms hull accelerations and the (B, n_x) eigenvalues of F_X (None off the modal path).
+    """(B, S, 2) rms hull accelerations and the (B,) status of each design (see ``_auto``).
 
     The same per-design arithmetic as rms_hull_accelerations.
     """
 
     def one(vehicle):
         rows = hull_acceleration_rows(vehicle)
-        var, lam = _output_variance_and_modes(vehicle, terrain.alpha, flat_speeds, rows, formulation, solver)
-        return jnp.sqrt(terrain.sigma2 * var), lam
+        var, status = _output_variance_and_status(vehicle, terrain.alpha, flat_speeds, rows, formulation, solver)
+        return rms_from_unit_variance(terrain.sigma2, var), status
 
     return _over_designs(one, vehicles, design_loop)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver", "design_loop"))
 def _sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop):
-    """(B,) + speeds.shape + (2,) rms accelerations (bounce, pitch), and the modes (or None)."""
-    rms, lam = _hull_rms_stack(vehicles, terrain, speeds.reshape(-1), formulation, solver, design_loop)
-    return rms.reshape(rms.shape[:1] + speeds.shape + (2,)), lam
+    """(B,) + speeds.shape + (2,) rms accelerations (bounce, pitch), and the (B,) status."""
+    rms, status = _hull_rms_stack(vehicles, terrain, speeds.reshape(-1), formulation, solver, design_loop)
+    return rms.reshape(rms.shape[:1] + speeds.shape + (2,)), status
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver", "design_loop"))
 def _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop):
     # The split into bounce and pitch happens inside the compiled call: two eager slices
     # would cost more than the checks of the whole call for a small sweep.
-    rms, lam = _sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop)
-    return HullAccelerations(rms[..., 0], rms[..., 1]), lam
+    rms, status = _sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_loop)
+    return HullAccelerations(rms[..., 0], rms[..., 1]), status
 
 
 def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
-                             solver="kronecker", design_loop: str = "auto") -> HullAccelerations:
+                             solver="auto", design_loop: str = "auto") -> HullAccelerations:
     """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration for every design x speed, in one call.
 
     One jit-compiled kernel over all designs; within a design the speeds share one
@@ -302,8 +304,8 @@ def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formul
     """
     vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    result, lam = _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, loop)
-    check_kernel_modes(lam, vehicles)
+    result, status = _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, loop)
+    check_kernel_status(status, vehicles)
     return result
 
 
@@ -313,15 +315,15 @@ def _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, des
 
     def one(vehicle):
         rows = jnp.atleast_2d(jnp.asarray(rows_fn(vehicle), dtype=jnp.float64))
-        var, lam = _output_variance_and_modes(vehicle, terrain.alpha, flat, rows, formulation, solver)
-        return jnp.sqrt(jnp.maximum(terrain.sigma2 * var, 0.0)), lam
+        var, status = _output_variance_and_status(vehicle, terrain.alpha, flat, rows, formulation, solver)
+        return rms_from_unit_variance(terrain.sigma2, var), status
 
-    out, lam = _over_designs(one, vehicles, design_loop)
-    return out.reshape(out.shape[:1] + speeds.shape + out.shape[-1:]), lam
+    out, status = _over_designs(one, vehicles, design_loop)
+    return out.reshape(out.shape[:1] + speeds.shape + out.shape[-1:]), status
 
 
 def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Callable[[Vehicle], jax.Array],
-                      formulation: str = "exact", solver="kronecker", design_loop: str = "auto") -> jax.Array:
+                      formulation: str = "exact", solver="auto", design_loop: str = "auto") -> jax.Array:
     """rms of design-dependent linear outputs y = rows_fn(vehicle) @ X_a, for every design x speed.
 
     Args:
@@ -344,8 +346,8 @@ def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Call
     if len(shape) not in (1, 2) or shape[-1] != n:
         raise InvalidParameterError(f"rows_fn must return rows of shape (n_outputs, {n}), got {shape}")
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    out, lam = _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, loop)
-    check_kernel_modes(lam, vehicles)
+    out, status = _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, loop)
+    check_kernel_status(status, vehicles)
     return out
 
 
@@ -360,9 +362,8 @@ def _sharded_kernel(mesh: Mesh, formulation, solver, design_loop):
 
     # check_vma=False: the core builds constants (e.g. a scan's zero carry) that are not
     # marked as varying over the mesh axis; the kernel has no collectives, so nothing is lost.
-    modes_spec = P(DESIGN_AXIS) if modes_from_kernel(formulation, solver) else None
     mapped = jax.shard_map(local, mesh=mesh, in_specs=(P(DESIGN_AXIS), P(), P()),
-                           out_specs=(P(DESIGN_AXIS), modes_spec), check_vma=False)
+                           out_specs=(P(DESIGN_AXIS), P(DESIGN_AXIS)), check_vma=False)
     return jax.jit(mapped)
 
 
@@ -400,17 +401,14 @@ def _run_devices_in_turn(host_chunk, terrain, flat_speeds, sharding: NamedShardi
         out, lam = _sweep_kernel(part, jax.device_put(terrain, device), jax.device_put(flat_speeds, device),
                                  formulation, solver, design_loop)
         pieces.append(out.block_until_ready())
-        if lam is not None:
-            lam_pieces.append(lam)
+        lam_pieces.append(lam)
     rms = jax.make_array_from_single_device_arrays((n, flat_speeds.shape[0], 2), sharding, pieces)
-    if not lam_pieces:
-        return rms, None
-    lam = jax.make_array_from_single_device_arrays((n,) + lam_pieces[0].shape[1:], sharding, lam_pieces)
-    return rms, lam
+    status = jax.make_array_from_single_device_arrays((n,), sharding, lam_pieces)
+    return rms, status
 
 
 def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
-                                     solver="kronecker", chunk_size: int = DEFAULT_CHUNK_SIZE,
+                                     solver="auto", chunk_size: int = DEFAULT_CHUNK_SIZE,
                                      devices=None, concurrent_devices: bool | None = None,
                                      design_loop: str = "auto") -> HullAccelerations:
     """:func:`sweep_hull_accelerations` for large stacks: chunked, and split across devices.
@@ -497,9 +495,8 @@ def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds
             result, lam = kernel(_to_global(part, design_sharding), terrain_g, speeds_g)
         else:
             result, lam = _run_devices_in_turn(part, terrain_h, flat, design_sharding, formulation, solver, loop)
-        if lam is not None:  # modal path: stationarity from the kernel's own eigenvalues
-            keep = min(chunk, b - lo)
-            raise_if_not_stationary(_to_host(lam)[:keep], jax.tree.map(lambda a: a[:keep], part), lo, b)
+        keep = min(chunk, b - lo)  # stationarity (and the modal solver's test) from the kernel's own status
+        raise_for_status(_to_host(lam)[:keep], jax.tree.map(lambda a: a[:keep], part), lo, b)
         out[lo:lo + chunk] = _to_host(result)
     out = out[:b].reshape((b,) + speeds.shape + (2,))
     return HullAccelerations(out[..., 0], out[..., 1])

@@ -56,7 +56,7 @@ def parse_outputs(text: str) -> tuple:
 
 
 def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=None, outputs=DEFAULT_CLI_OUTPUTS,
-                    station=0.0, formulation: str = "exact", top: int = 5, solver="modal"):
+                    station=0.0, formulation: str = "exact", top: int = 5, solver="auto"):
     """Compute the sensitivities and write the report files into ``out_dir`` (each atomically).
 
     Args:
@@ -65,8 +65,8 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
             alpha = 1.5 rad/m; speeds: default 1-18 m/s in steps of 1 m/s.
         outputs, station, formulation: as :func:`~trackride_jax._sensitivity.sensitivities`.
         top: rows of each ranking table in the report.
-        solver: Lyapunov solver (default ``"modal"``, the fastest on the CPU; use
-            ``"bartels-stewart"`` for a vehicle with repeated modes).
+        solver: ``"auto"`` (default; exact for every design, see :class:`~trackride_jax.Auto`),
+            ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
 
     Returns:
         (Sensitivities result, dict file name -> Path), in the order written.
@@ -141,8 +141,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
     p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
     p.add_argument("--top", type=int, default=5, help="parameters per ranking table (default 5)")
-    p.add_argument("--solver", default="modal",
-                   help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
+    p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
+                   help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--out", default="sensitivity", help="output directory (default: sensitivity)")
     p.set_defaults(func=cmd_sensitivity)
     return p

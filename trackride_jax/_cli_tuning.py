@@ -62,8 +62,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--c-bounds", help="'lower,upper' suspension damping [N s/m] (default 2e3,1e5)")
     p.add_argument("--travel-limit", type=float, help="suspension travel [m]: 3-sigma deflection <= limit")
     p.add_argument("--load-fraction", type=float, help="rms dynamic wheel load <= fraction * static load")
-    p.add_argument("--solver", default="auto", help="Lyapunov solver: auto (default: bartels-stewart on CPU, "
-                   "kronecker on accelerators), kronecker or bartels-stewart (CPU only)")
+    p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
+                   help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--steps", type=int, default=300, help="total optimiser steps (default 300)")
     p.add_argument("--optimizer", default="adam", help="adam (default) or lbfgs")
     p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")

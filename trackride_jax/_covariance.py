@@ -21,9 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import InvalidParameterError, NotStationaryError, format_value, is_concrete, require_x64
+from ._diagnose import ill_conditioned_message, not_stationary_message
+from ._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, format_value, is_concrete,
+                      require_x64)
 from ._forcing import DEFAULT_MAX_SQUARINGS, FORMULATIONS, assemble_forcing, forcing_blocks, squarings_needed
-from ._lyapunov import Modal, _solve_stack, get_solver
+from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposition, design_cond, design_map,
+                    mode_diagnostics, on_cpu)
+from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ._statespace import vehicle_state_space
 from ._terrain import Terrain
@@ -65,73 +69,66 @@ def _check_speed_values(arr) -> None:
 _system_matrices = jax.jit(lambda vehicle: tuple(vehicle_state_space(vehicle)))  # one dispatch, not dozens
 
 
+@jax.jit
+def _vehicle_status(vehicle):
+    """Status of one vehicle or a stack (OK / NOT_STATIONARY), the kernels' own test."""
+    def one(v):
+        fx = vehicle_state_space(v).F_X
+        return jnp.where(is_stable(fx), OK, NOT_STATIONARY)
+    if vehicle.hull_mass.ndim == 0:
+        return one(vehicle)
+    return jax.vmap(one)(vehicle)
+
+
 def check_stationary(vehicle: Vehicle) -> None:
     """Raise :class:`NotStationaryError` unless every mode of the vehicle is damped.
 
     A stationary response exists only when all eigenvalues of F_X lie strictly in the left
-    half-plane. It fails for a vehicle with no damping at all (c_s = 0 everywhere: undamped
-    modes), a free rigid-body mode (e.g. k_w = 0: the vehicle floats) or an unstable one.
-    Eager only (needs concrete values); inside ``jit`` call it beforehand on concrete values.
+    half-plane. Each mode is judged on its own: its real part must be negative beyond the
+    rounding error of the computed eigenvalue (``trackride_jax._auto``), so stiff but damped
+    modes and lightly damped ones are accepted. It fails for a vehicle with no damping at all
+    (c_s = 0 everywhere: undamped modes), a free rigid-body mode (e.g. k_w = 0: the vehicle
+    floats) or an unstable one; the message names the mode and the parameter that dominates it.
+    The same test runs inside every compiled function, where it turns the result into NaN.
     """
     if not is_concrete(vehicle):
         raise InvalidParameterError("check_stationary needs a concrete vehicle (call it outside jit)")
-    raise_if_not_stationary(np.linalg.eigvals(np.asarray(_system_matrices(vehicle)[0])), vehicle)
+    raise_for_status(_vehicle_status(vehicle), vehicle)
 
 
-def raise_if_not_stationary(lam, vehicle: Vehicle, offset: int = 0, total: int | None = None) -> None:
-    """:func:`check_stationary` on already computed eigenvalues of F_X.
+def raise_for_status(status, vehicle, offset: int = 0, total: int | None = None) -> None:
+    """Raise the error a kernel's ``status`` (scalar, or (B,) for a stack) stands for; eager only.
 
-    ``lam`` is (n_x,) for one vehicle or (B, n_x) for a stacked Vehicle of B designs; a stack
-    may be a chunk of a larger one of ``total`` designs starting at design ``offset`` (the
-    message then names the design in the whole stack). Eager only.
+    A stack may be a chunk of a larger one of ``total`` designs starting at design ``offset``
+    (the message then names the design in the whole stack).
     """
-    lam = np.asarray(lam)
-    stacked = lam.ndim == 2
-    lam2 = np.atleast_2d(lam)
-    finite = np.all(np.isfinite(lam2), axis=1)
-    safe = np.where(np.isfinite(lam2), lam2, 0.0)
-    scale = np.maximum(1.0, np.max(np.abs(safe), axis=1))
-    worst = safe[np.arange(lam2.shape[0]), np.argmax(safe.real, axis=1)]
-    bad = ~finite | (worst.real >= -1e-9 * scale)
-    if not np.any(bad):
+    status = np.asarray(status)
+    if np.all(status == OK):
         return
-    i = int(np.argmax(bad))
-    w = worst[i]
-    freq = abs(w) / (2 * np.pi)
-    zeta = -w.real / abs(w) if abs(w) > 0 else 0.0
-    who = f"vehicles: design {offset + i} (of {total or lam2.shape[0]})" if stacked else "vehicle"
-    field = (lambda name: getattr(vehicle, name)[i]) if stacked else (lambda name: getattr(vehicle, name))
-    raise NotStationaryError(
-        f"{who} has no stationary response: its mode with eigenvalue "
-        f"{w.real:.4g}{w.imag:+.4g}j (|f| = {freq:.4g} Hz, damping ratio {zeta:.3g}) is "
-        "undamped, free or unstable. Check c_s (all zero: no damping), k_w and k_s (zero: a free "
-        f"rigid-body mode). k_s={format_value(field('k_s'))}, c_s={format_value(field('c_s'))}, "
-        f"k_w={format_value(field('k_w'))}")
+    stacked = status.ndim == 1
+    i = int(np.argmax(status.reshape(-1) != OK))
+    code = int(status.reshape(-1)[i])
+    design = jax.tree.map(lambda leaf: leaf[i], vehicle) if stacked else vehicle
+    who = f"vehicles: design {offset + i} (of {total or status.shape[0]})" if stacked else "vehicle"
+    if code == MODAL_ILL_CONDITIONED:
+        raise ModalIllConditionedError(ill_conditioned_message(who, design))
+    raise NotStationaryError(not_stationary_message(who, design))
 
 
-def check_kernel_modes(lam, vehicle) -> None:
-    """After a modal kernel: NotStationaryError from its own eigenvalues (concrete values only)."""
-    if lam is not None and is_concrete(vehicle, lam):
-        raise_if_not_stationary(lam, vehicle)
+def check_kernel_status(status, vehicle) -> None:
+    """After a kernel: raise from its status when the call was eager (concrete values)."""
+    if status is not None and is_concrete(vehicle, status):
+        raise_for_status(status, vehicle)
 
 
-def modes_from_kernel(formulation, solver) -> bool:
-    """True where the compiled kernel decomposes F_X itself (modal solver, exact formulation).
-
-    The stationarity check then reads the kernel's own eigenvalues after the call, instead of
-    decomposing F_X a second time beforehand (that costs about as much as a small modal sweep).
-    """
-    return formulation == "exact" and isinstance(solver, Modal)
-
-
-def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="kronecker", stationary=True, size=True):
+def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", stationary=False, size=True):
     """Eager checks shared by the public functions; returns (speeds, solver object).
 
-    Names are always checked; values only when concrete (inside jit nothing can be raised:
-    an undamped vehicle then gives meaningless numbers, so call :func:`check_stationary` first).
-    ``stationary=False`` leaves the stationarity check to the caller (see :func:`modes_from_kernel`);
-    ``size=False`` leaves the sizing of the forcing's squarings to the caller (a caller that
-    extends the system by filters sizes on the extended one).
+    Names are always checked; values only when concrete. Stationarity is checked by the
+    kernels themselves (a status, NaN inside ``jit``; :func:`check_kernel_status` raises from
+    it afterwards); ``stationary=True`` checks it here, for callers whose work does not go
+    through a kernel. ``size=False`` leaves the sizing of the forcing's squarings to the caller
+    (a caller that extends the system by filters sizes on the extended one).
     """
     require_x64()
     if not isinstance(vehicle, Vehicle):
@@ -142,27 +139,29 @@ def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="kronecke
     solver = get_solver(solver)
     speeds = check_speeds(speeds)
     if is_concrete(vehicle):
-        solver = check_system(solver, _system_matrices, vehicle, terrain, speeds, formulation, stationary, size)
+        if stationary:
+            check_stationary(vehicle)
+        solver = check_system(solver, _system_matrices, vehicle, terrain, speeds, formulation, size)
     return speeds, solver
 
 
-def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, stationary=True, size=True):
-    """The eager checks that need F_X, D_X (one vehicle or a stack): stationarity, squarings.
+def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, size=True):
+    """The eager sizing that needs F_X, D_X (one vehicle or a stack): the forcing's squarings.
 
-    ``system_fn(vehicle)`` returns (F_X, D_X); it is only called when something needs them.
-    With ``stationary``, raises :class:`NotStationaryError` as :func:`check_stationary`; with
-    ``size`` and a path that needs the forcing's matrix exponentials, returns ``solver`` with
+    ``system_fn(vehicle)`` returns (F_X, D_X); it is only called when needed. With ``size``
+    and a path that may need the forcing's matrix exponentials, returns ``solver`` with
     ``max_squarings`` sized to these inputs (:func:`sized_solver`), else ``solver`` itself.
     """
-    size = size and not modes_from_kernel(formulation, solver) and is_concrete(terrain.alpha, speeds)
-    if not (stationary or size):
+    size = size and not modal_only(formulation, solver) and is_concrete(terrain.alpha, speeds, vehicle)
+    if not size:
         return solver
     fx, dx = (np.asarray(m) for m in system_fn(vehicle))
-    if stationary:
-        raise_if_not_stationary(np.linalg.eigvals(fx), vehicle)
-    if size:
-        solver = sized_solver(solver, fx, dx, np.asarray(vehicle.lag_distances), speeds, terrain.alpha, formulation)
-    return solver
+    return sized_solver(solver, fx, dx, np.asarray(vehicle.lag_distances), speeds, terrain.alpha, formulation)
+
+
+def modal_only(formulation, solver) -> bool:
+    """True where no forcing exponential is ever computed (explicit modal solver, exact formulation)."""
+    return formulation == "exact" and isinstance(solver, Modal)
 
 
 def forcing_squarings(solver, default=DEFAULT_MAX_SQUARINGS) -> int:
@@ -182,23 +181,14 @@ def sized_solver(solver, fx, dx, lags, speeds, alpha, formulation, minimum=DEFAU
 
 
 def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
-    """Z for unit sigma2 at each speed of the 1-D array ``speeds``: shape (S, n, n)."""
+    """Z for unit sigma2 at each speed of the 1-D array ``speeds``: shape (S, n, n), and the status."""
     fx, dx = vehicle_state_space(vehicle)
-    return covariance_of_blocks(fx, dx, vehicle.lag_distances, alpha, speeds, formulation, solver)
+    return variance_with_status(fx, dx, vehicle.lag_distances, alpha, speeds, None, formulation, solver)
 
 
-def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
-                         default_squarings=DEFAULT_MAX_SQUARINGS):
-    """Z for unit sigma2 of any system x' = fx x + dx h driven by the delayed terrain h.
-
-    ``fx``/``dx`` may be the vehicle block extended by output filters (e.g. ISO weightings
-    fed by a vehicle output): the forcing and the block elimination only need the system to
-    be driven through h. Returns shape (S, n, n) with n = fx.shape[0] + N. The forcing's
-    exponentials use ``solver.max_squarings`` (``default_squarings`` when it is None) and the
-    optional fixed diagonal ``balance`` (powers of 2, shape (n_x + 1,); see ``_forcing._propagate``).
-    """
-    if modes_from_kernel(formulation, solver):
-        return modal_covariance_unit(fx, dx, lags, alpha, speeds)
+def _elimination(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
+                 default_squarings=DEFAULT_MAX_SQUARINGS):
+    """Z (S, n, n) for unit sigma2 by block elimination with the Lyapunov ``solver`` (no checks)."""
     nx = fx.shape[0]
     squarings = forcing_squarings(solver, default_squarings)
 
@@ -217,29 +207,97 @@ def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver, balan
     return 0.5 * (z + jnp.swapaxes(z, -1, -2))  # exactly symmetric (rounding aside it already is)
 
 
+def _contract(z, rows):
+    return jnp.einsum("oi,sij,oj->so", rows, z, rows)
+
+
+def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver, balance=None,
+                         default_squarings=DEFAULT_MAX_SQUARINGS):
+    """(var or Z for unit sigma2, status) of x' = fx x + dx h driven by the delayed terrain h.
+
+    With ``rows`` (n_outputs, n), the variances of rows @ [x; h] (S, n_outputs); with
+    ``rows=None`` the covariance Z (S, n, n). ``fx``/``dx`` may be the vehicle block extended
+    by output filters. ``status`` (int scalar, see ``_auto``) is OK, NOT_STATIONARY or
+    MODAL_ILL_CONDITIONED (an explicit modal solver on a design it cannot solve exactly); the
+    result is NaN (values and gradients) unless it is OK, so a traced call never returns a
+    number that looks valid. Eager callers raise from ``status``.
+
+    Methods (the solver object decides): :class:`~trackride_jax.Auto` takes, per design, the
+    modal closed form where ``_auto.mode_diagnostics`` finds it exact and block elimination
+    with Bartels-Stewart otherwise (Kronecker on accelerators); :class:`~trackride_jax.Modal`
+    always the modal form; any other solver block elimination with that solver (on the CPU one
+    design after another under ``vmap``: ``_auto.design_map``). ``balance`` and
+    ``default_squarings`` configure the forcing's matrix exponentials (``_forcing._propagate``).
+    """
+    want_z = rows is None
+
+    def elimination_with(lyap):
+        def run(ops):
+            fx_, dx_, lags_, alpha_, speeds_, rows_ = ops[:6]
+            z = _elimination(fx_, dx_, lags_, alpha_, speeds_, formulation, lyap, balance, default_squarings)
+            return z if want_z else _contract(z, rows_)
+        return run
+
+    def modal(ops):
+        fx_, dx_, lags_, alpha_, speeds_, rows_, lam, v, w = ops
+        dec = attach_decomposition(fx_, lam, v, w)
+        if want_z:
+            return modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=dec)
+        return modal_output_variance_unit(fx_, dx_, lags_, alpha_, speeds_, rows_, decomposition=dec)
+
+    rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
+    ops = (fx, dx, lags, alpha, speeds, rows_op)
+    if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
+        lyap = solver if not isinstance(solver, (Auto, Modal, BartelsStewart)) else Kronecker(max_squarings=solver.max_squarings)
+        out = elimination_with(lyap)(ops)
+        status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
+    else:
+        lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
+        status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
+        modal_form = formulation == "exact"  # the closed form is of the exact delayed covariance
+        if isinstance(solver, Auto):
+            fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
+            if modal_form:
+                out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
+            else:
+                out = design_map(fallback, ops)
+        elif isinstance(solver, Modal):
+            out = modal(ops + (lam, v, w)) if modal_form else elimination_with(solver)(ops)
+            status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
+        else:
+            out = design_map(elimination_with(solver), ops)
+    status = jax.lax.stop_gradient(status)
+    return out * jnp.where(status == OK, 1.0, jnp.nan), status
+
+
+def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
+                         default_squarings=DEFAULT_MAX_SQUARINGS):
+    """Z for unit sigma2 of any system x' = fx x + dx h driven by the delayed terrain h.
+
+    Shape (S, n, n) with n = fx.shape[0] + N; NaN where the system has no stationary response
+    (see :func:`variance_with_status`, which also returns the status).
+    """
+    return variance_with_status(fx, dx, lags, alpha, speeds, None, formulation, solver, balance,
+                                default_squarings)[0]
+
+
 def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, solver, balance=None,
                               default_squarings=DEFAULT_MAX_SQUARINGS):
-    """var of the outputs rows @ [x; h] (S, n_outputs) for unit sigma2 (see covariance_of_blocks).
-
-    The modal solver with the exact formulation evaluates the quadratic forms directly in
-    modal coordinates (no n x n covariance is formed); other paths contract Z (``balance``,
-    ``default_squarings``: as :func:`covariance_of_blocks`).
-    """
-    if modes_from_kernel(formulation, solver):
-        return modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows)
-    z = covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver, balance, default_squarings)
-    return jnp.einsum("oi,sij,oj->so", rows, z, rows)
+    """var of the outputs rows @ [x; h] (S, n_outputs) for unit sigma2 (see :func:`variance_with_status`)."""
+    return variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver, balance,
+                                default_squarings)[0]
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _covariance_kernel(vehicle, terrain, speeds, formulation, solver):
     flat = speeds.reshape(-1)
-    z = terrain.sigma2 * _covariance_unit(vehicle, terrain.alpha, flat, formulation, solver)
-    return z.reshape(speeds.shape + z.shape[-2:])
+    z, status = _covariance_unit(vehicle, terrain.alpha, flat, formulation, solver)
+    z = terrain.sigma2 * z
+    return z.reshape(speeds.shape + z.shape[-2:]), status
 
 
 def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
-                          solver="kronecker") -> jax.Array:
+                          solver="auto") -> jax.Array:
     """Stationary covariance Z = E[X_a X_a^T] of the augmented state at each speed.
 
     X_a = [y_h, y_h', theta_h, theta_h', y_1, y_1', ..., y_N, y_N', h_1, ..., h_N] in SI
@@ -254,20 +312,24 @@ def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulatio
         formulation: ``"exact"`` (default): all wheel pairs, each with its own lag (the true
             stationary covariance); ``"paper"``: eq. (12) as printed (adjacent pairs only, lags
             measured from the leading wheel), kept to reproduce the paper.
-        solver: Lyapunov solver for the vehicle block: ``"kronecker"`` (default,
-            accelerator-ready), ``"bartels-stewart"`` (Schur, CPU) or ``"modal"``
-            (eigen-decomposition with the closed-form modal forcing: fastest on the CPU;
-            needs distinct modes).
+        solver: ``"auto"`` (default: per design the modal closed form where it is exact,
+            block elimination otherwise; see :class:`Auto`), ``"kronecker"``
+            (accelerator-ready), ``"bartels-stewart"`` (Schur, CPU), ``"modal"`` (always the
+            closed form; refuses designs with nearly repeated modes) or a solver object.
 
     Returns:
-        Z, shape ``speeds.shape + (3N+4, 3N+4)`` [SI units squared], float64.
+        Z, shape ``speeds.shape + (3N+4, 3N+4)`` [SI units squared], float64. Inside ``jit``
+        a design with no stationary response gives NaN (values and gradients).
 
     Raises:
         InvalidParameterError: bad speeds, unknown formulation or solver.
         NotStationaryError: the vehicle has an undamped, free or unstable mode (eager only).
+        ModalIllConditionedError: ``solver="modal"`` on a design with nearly repeated modes.
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
-    return _covariance_kernel(vehicle, terrain, speeds, formulation, solver)
+    z, status = _covariance_kernel(vehicle, terrain, speeds, formulation, solver)
+    check_kernel_status(status, vehicle)
+    return z
 
 
 def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str = "exact") -> jax.Array:
@@ -276,7 +338,7 @@ def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str =
     With F from :func:`augmented_system`, ``scipy.linalg.solve_continuous_lyapunov(F, -G)``
     reproduces :func:`stationary_covariance` (an independent check of the solvers).
     """
-    speed, solver = check_inputs(vehicle, terrain, speed, formulation)
+    speed, solver = check_inputs(vehicle, terrain, speed, formulation, stationary=True)
     if speed.ndim != 0:
         raise InvalidParameterError(f"speed must be a scalar [m/s], got shape {speed.shape}")
     fx, dx = vehicle_state_space(vehicle)

@@ -18,6 +18,11 @@ class NotStationaryError(ValueError):
     """The vehicle has no stationary random response (undamped, free or unstable mode)."""
 
 
+class ModalIllConditionedError(InvalidParameterError):
+    """``solver="modal"`` was asked for a design whose modes are nearly repeated (its closed form
+    would lose accuracy there); ``solver="auto"`` (the default) handles such designs."""
+
+
 class Float64Required(RuntimeError):
     """JAX is running with 64-bit floats disabled; trackride_jax refuses to compute in float32."""
 

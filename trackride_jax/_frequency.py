@@ -74,7 +74,7 @@ def output_psd(vehicle, terrain, speed, omega, rows, formulation="exact"):
     Exact with the delays (only the exact formulation has a PSD: eq. (12) is not the
     covariance of any process, so ``formulation="paper"`` is refused).
     """
-    speed, _ = check_inputs(vehicle, terrain, speed, formulation)
+    speed, _ = check_inputs(vehicle, terrain, speed, formulation, stationary=True)
     if formulation != "exact":
         raise InvalidParameterError(f"output_psd exists for formulation='exact' only, got {formulation!r}")
     rows = _check_rows(vehicle, rows)
@@ -102,7 +102,7 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     Returns:
         numpy array of variances, shape (n_outputs,) [output units^2].
     """
-    speed, _ = check_inputs(vehicle, terrain, speed)
+    speed, _ = check_inputs(vehicle, terrain, speed, stationary=True)
     rows = np.asarray(_check_rows(vehicle, rows))
     fx, dx = (np.asarray(m) for m in vehicle_state_space(vehicle))
     nx = fx.shape[0]

@@ -41,7 +41,10 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import lu_factor, lu_solve, schur, solve_triangular
 
-from ._errors import InvalidParameterError, require_x64
+import numpy as np
+
+from ._auto import design_map, mode_diagnostics
+from ._errors import InvalidParameterError, NotStationaryError, is_concrete, require_x64
 
 
 def _check_squarings(solver) -> None:
@@ -164,11 +167,48 @@ class Modal:
         return jnp.real(v @ (-qt / (lam[:, None] + lam[None, :])) @ v.T)
 
 
-SOLVERS = {"kronecker": Kronecker(), "bartels-stewart": BartelsStewart(), "modal": Modal()}
+@dataclasses.dataclass(frozen=True)
+class Auto:
+    """The default: per design, the fastest method whose result is exact for that design.
+
+    In the stationary-covariance functions (every public function of the package) it takes
+    the modal closed form (:class:`Modal`) where the design's eigenbasis is well conditioned and
+    its modes are distinct, and block elimination with :class:`BartelsStewart` otherwise (a
+    critically damped mode, repeated modes); on accelerators, where JAX has no ``eig``, always
+    block elimination with :class:`Kronecker`. The test is computed from the eigen-decomposition
+    the modal form needs anyway, inside ``jit`` and ``vmap`` too, with a threshold derived from
+    the error bounds of the modal form (values: u kappa_max^2 <= 1e-10; gradients:
+    u max|lambda| / min gap <= 1e-8; derivation in ``trackride_jax._auto``). Under ``vmap``
+    only the designs that need the fallback pay for it.
+
+    As a plain Lyapunov solver (:func:`solve_continuous_lyapunov`) it is Bartels-Stewart on
+    the CPU and Kronecker elsewhere: both are exact for any stable A.
+    """
+
+    name: str = "auto"
+    max_squarings: int | None = None
+
+    def __post_init__(self):
+        _check_squarings(self)
+
+    def _inner(self):
+        if jax.default_backend() == "cpu":
+            return BartelsStewart(max_squarings=self.max_squarings)
+        return Kronecker(max_squarings=self.max_squarings)
+
+    def factor(self, a):
+        return self._inner().factor(a)
+
+    def solve(self, factors, q, transpose=False):
+        return self._inner().solve(factors, q, transpose)
+
+
+SOLVERS = {"auto": Auto(), "kronecker": Kronecker(), "bartels-stewart": BartelsStewart(), "modal": Modal()}
+DEFAULT_SOLVER = "auto"
 
 
 def get_solver(solver):
-    """Return a solver object from a name (``"kronecker"``, ``"bartels-stewart"``) or an object."""
+    """Return a solver object from a name (``"auto"``, ``"kronecker"``, ``"bartels-stewart"``, ``"modal"``) or an object."""
     if isinstance(solver, str):
         try:
             return SOLVERS[solver.lower()]
@@ -202,39 +242,109 @@ def _solve_stack_bwd(solver, residuals, xbar):
 _solve_stack.defvjp(_solve_stack_fwd, _solve_stack_bwd)
 
 
-def solve_continuous_lyapunov(a, q, solver="kronecker"):
+def stationary_by_lyapunov(a):
+    """Stability test without ``eig`` (accelerators): A X + X A^T + I = 0 has a positive definite
+    solution iff A is stable (Lyapunov's theorem); its Cholesky factor is finite iff it is."""
+    n = a.shape[-1]
+    a = jax.lax.stop_gradient(a)
+    x = _solve_stack(Kronecker(), a, jnp.eye(n, dtype=a.dtype)[None])[0]
+    return jnp.all(jnp.isfinite(jnp.linalg.cholesky(0.5 * (x + x.T))))
+
+
+def is_stable(a):
+    """True when every eigenvalue of ``a`` is certainly in the open left half-plane (no gradient).
+
+    On the CPU the per-mode test of ``trackride_jax._auto.mode_diagnostics``; elsewhere
+    :func:`stationary_by_lyapunov`.
+    """
+    if jax.default_backend() != "cpu":
+        return stationary_by_lyapunov(a)
+    return jnp.all(mode_diagnostics(a)[3])
+
+
+_stable_stack = jax.jit(jax.vmap(is_stable))
+
+
+def _as_real_matrix(name, x):
+    if isinstance(x, jax.core.Tracer):
+        dtype = x.dtype
+    else:
+        try:
+            dtype = np.asarray(x).dtype
+        except Exception:  # noqa: BLE001 - anything that is not array-like
+            raise InvalidParameterError(f"{name} must be a real array of numbers, got {type(x).__name__}") from None
+    if jnp.issubdtype(dtype, jnp.complexfloating):
+        raise InvalidParameterError(
+            f"{name} must be real (the package solves real Lyapunov equations), got dtype {dtype}; "
+            "solve the real and imaginary parts as a real system of twice the size")
+    if not (jnp.issubdtype(dtype, jnp.floating) or jnp.issubdtype(dtype, jnp.integer) or dtype == bool):
+        raise InvalidParameterError(f"{name} must be a real array of numbers, got dtype {dtype}")
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+def solve_continuous_lyapunov(a, q, solver="auto", allow_unstable: bool = False):
     """Solve A X + X A^T + Q = 0 for X, differentiably in A and Q.
 
     Args:
-        a: real matrix, shape (n, n) or (..., n, n); must be stable (all eigenvalues in the
-            open left half-plane) for X to be a covariance. Not checked here.
+        a: real matrix, shape (n, n) or (..., n, n). Must be stable (every eigenvalue in the
+            open left half-plane; then X is the stationary covariance of x' = A x + w for white
+            noise w of intensity Q) unless ``allow_unstable``.
         q: real matrix, shape (..., n, n). With a 2-D ``a``, any number of leading batch
             dimensions is solved with a single factorisation of ``a``; with a batched ``a``
             the batch dimensions of ``a`` and ``q`` must match.
-        solver: ``"kronecker"`` (default, accelerator-ready), ``"bartels-stewart"``, or a
-            solver object with ``factor``/``solve``.
+        solver: ``"auto"`` (default: Bartels-Stewart on the CPU, Kronecker on accelerators),
+            ``"kronecker"``, ``"bartels-stewart"``, ``"modal"`` or a solver object with
+            ``factor``/``solve``.
+        allow_unstable: False (default): an unstable or marginal ``a`` (an eigenvalue with real
+            part >= 0 within its rounding error) raises :class:`NotStationaryError` eagerly and
+            gives NaN inside ``jit``. True: return the algebraic solution whenever it is unique
+            (lambda_i + lambda_j != 0 for all pairs); it is then not a covariance.
 
     Returns:
-        X with the shape of ``q``, float64.
+        X with the shape of ``q``, float64 (0 x 0 for n = 0).
 
     Raises:
-        InvalidParameterError: non-square or mismatched shapes, or an unknown solver.
+        InvalidParameterError: complex, non-numeric, NaN or infinite entries; non-square or
+            mismatched shapes; an unknown solver.
+        NotStationaryError: ``a`` is not stable (eager only; see ``allow_unstable``).
     """
     require_x64()
     solver = get_solver(solver)
-    a = jnp.asarray(a, dtype=jnp.float64)
-    q = jnp.asarray(q, dtype=jnp.float64)
+    a = _as_real_matrix("a", a)
+    q = _as_real_matrix("q", q)
     if a.ndim < 2 or a.shape[-1] != a.shape[-2]:
         raise InvalidParameterError(f"a must be a square matrix (..., n, n), got shape {a.shape}")
     n = a.shape[-1]
     if q.ndim < 2 or q.shape[-2:] != (n, n):
         raise InvalidParameterError(f"q must have shape (..., {n}, {n}) to match a, got shape {q.shape}")
-    if a.ndim == 2:
-        batch = q.shape[:-2]
-        return _solve_stack(solver, a, q.reshape((-1, n, n))).reshape(batch + (n, n))
-    if a.shape[:-2] != q.shape[:-2]:
+    if a.ndim > 2 and a.shape[:-2] != q.shape[:-2]:
         raise InvalidParameterError(
             f"batch shapes of a {a.shape[:-2]} and q {q.shape[:-2]} must match")
-    flat = jax.vmap(lambda ai, qi: _solve_stack(solver, ai, qi[None])[0])(
-        a.reshape((-1, n, n)), q.reshape((-1, n, n)))
+    for name, x in (("a", a), ("q", q)):
+        if is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
+            raise InvalidParameterError(f"{name} must be finite, got NaN or infinite entries")
+    if n == 0:
+        return jnp.zeros(q.shape, dtype=jnp.float64)
+    a_flat = a.reshape((-1, n, n))
+    if not allow_unstable:
+        stable = jax.vmap(is_stable)(a_flat) if not is_concrete(a) else _stable_stack(a_flat)
+        if is_concrete(a) and not bool(np.all(np.asarray(stable))):
+            i = int(np.argmin(np.asarray(stable)))
+            lam = np.linalg.eigvals(np.asarray(a_flat[i]))
+            worst = lam[np.argmax(lam.real)]
+            where = f" (matrix {i} of the batch)" if a.ndim > 2 else ""
+            raise NotStationaryError(
+                f"a{where} is not stable: its eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has a real part "
+                ">= 0 within rounding, so A X + X A^T + Q = 0 has no covariance solution; pass "
+                "allow_unstable=True for the algebraic solution")
+    if a.ndim == 2:
+        batch = q.shape[:-2]
+        x = _solve_stack(solver, a, q.reshape((-1, n, n))).reshape(batch + (n, n))
+        if not allow_unstable:
+            x = x * jnp.where(stable[0], 1.0, jnp.nan)
+        return x
+    flat = jax.vmap(lambda ai, qi: design_map(lambda ops: _solve_stack(solver, ops[0], ops[1][None])[0], (ai, qi)))(
+        a_flat, q.reshape((-1, n, n)))
+    if not allow_unstable:
+        flat = flat * jnp.where(stable, 1.0, jnp.nan)[:, None, None]
     return flat.reshape(q.shape)

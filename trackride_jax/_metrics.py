@@ -21,9 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import check_inputs, modes_from_kernel, output_variance_of_blocks, sized_solver
+from ._covariance import check_inputs, check_kernel_status, modal_only, sized_solver, variance_with_status
 from ._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._errors import InvalidParameterError, format_value, is_concrete
+from ._response import safe_sqrt
 from ._filters import ABSORBED_POWER, COMFORT_BANDS, WE, WK
 from ._statespace import (HULL_PITCH_RATE, deflection_matrix, mass_damping_stiffness, static_wheel_loads,
                           vehicle_state_space)
@@ -144,11 +145,12 @@ def filtered_system(fx, dx, blocks):
 
 
 def output_variance_unit(vehicle, alpha, speeds, rows, filter_name, formulation, solver):
-    """var of rows @ X_a (filtered by FILTERS[filter_name] if given) for unit sigma2: (S, k)."""
+    """(var, status): var of rows @ X_a (filtered by FILTERS[filter_name] if given) for unit sigma2,
+    (S, k), NaN unless the status (``_auto``) is OK."""
     ext_fx, ext_dx, out_rows = _extended_system(vehicle, rows, filter_name)
-    return output_variance_of_blocks(ext_fx, ext_dx, vehicle.lag_distances, alpha, speeds, out_rows,
-                                     formulation, solver, default_squarings=(
-                                         DEFAULT_MAX_SQUARINGS if filter_name is None else FILTERED_MAX_SQUARINGS))
+    return variance_with_status(ext_fx, ext_dx, vehicle.lag_distances, alpha, speeds, out_rows,
+                                formulation, solver, default_squarings=(
+                                    DEFAULT_MAX_SQUARINGS if filter_name is None else FILTERED_MAX_SQUARINGS))
 
 
 def _extended_system(vehicle, rows, filter_name):
@@ -172,22 +174,25 @@ def _metric_rows(vehicle, stations, kind):
 @functools.partial(jax.jit, static_argnames=("kind", "filter_name", "formulation", "solver"))
 def _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver):
     rows = _metric_rows(vehicle, stations, kind)
-    var = terrain.sigma2 * output_variance_unit(vehicle, terrain.alpha, speeds.reshape(-1), rows, filter_name,
-                                                formulation, solver)
-    return jnp.maximum(var, 0.0).reshape(speeds.shape + (rows.shape[0],))
+    var, status = output_variance_unit(vehicle, terrain.alpha, speeds.reshape(-1), rows, filter_name,
+                                       formulation, solver)
+    var = terrain.sigma2 * jnp.where(var > 0, var, jnp.where(jnp.isnan(var), var, 0.0))
+    return var.reshape(speeds.shape + (rows.shape[0],)), status
 
 
 def _variance(vehicle, terrain, speeds, kind, filter_name=None, station=0.0, formulation="exact",
-              solver="kronecker"):
+              solver="auto"):
     filtered = filter_name is not None
     # a filter-extended system has larger norms: its squarings are sized on it, not on F_X
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver, size=not filtered)
     stations = resolve_stations(vehicle, station) if kind == "station_acceleration" else jnp.zeros(1)
-    if filtered and not modes_from_kernel(formulation, solver) and is_concrete(vehicle, terrain, speeds, stations):
+    if filtered and not modal_only(formulation, solver) and is_concrete(vehicle, terrain, speeds, stations):
         fx, dx, _ = _extended_system_jit(vehicle, stations, kind, filter_name)
         solver = sized_solver(solver, np.asarray(fx), np.asarray(dx), vehicle.lag_distances, speeds,
                               terrain.alpha, formulation, minimum=FILTERED_MAX_SQUARINGS)
-    return _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver)
+    var, status = _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver)
+    check_kernel_status(status, vehicle)
+    return var
 
 
 @functools.partial(jax.jit, static_argnames=("kind", "filter_name"))
@@ -202,10 +207,11 @@ _COMMON_ARGS = """
         vehicle: the design; terrain: the random profile (sigma2 [m^2], alpha [rad/m]).
         speeds: speed(s) V [m/s], > 0, any shape.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
-        solver: ``"kronecker"`` (default) or ``"bartels-stewart"``."""
+        solver: ``"auto"`` (default; exact for every design, see :class:`Auto`), ``"modal"``,
+            ``"bartels-stewart"``, ``"kronecker"`` or a solver object."""
 
 
-def rms_station_acceleration(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="kronecker"):
+def rms_station_acceleration(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="auto"):
     """rms vertical hull acceleration [m/s^2] at longitudinal station(s) (e.g. the driver's seat).
     {common}
         station: x [m from the C.G., rearwards +], a name (``"cg"``, ``"leading_wheel"``,
@@ -214,7 +220,7 @@ def rms_station_acceleration(vehicle, terrain, speeds, station=0.0, formulation=
     Returns:
         shape ``speeds.shape + (n_stations,)`` [m/s^2].
     """
-    return jnp.sqrt(_variance(vehicle, terrain, speeds, "station_acceleration", None, station, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "station_acceleration", None, station, formulation, solver))
 
 
 class ISOWeightedRMS(NamedTuple):
@@ -230,7 +236,7 @@ class ISOWeightedRMS(NamedTuple):
     pitch: jax.Array
 
 
-def iso_weighted_rms(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="kronecker"):
+def iso_weighted_rms(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="auto"):
     """ISO 2631-1 weighted rms: Wk on vertical acceleration at station(s), We on pitch acceleration.
 
     Exact: the weighting filters (ISO 2631-1:1997 Annex A; see ``trackride_jax._filters``) are
@@ -243,10 +249,10 @@ def iso_weighted_rms(vehicle, terrain, speeds, station=0.0, formulation="exact",
     """
     vert = _variance(vehicle, terrain, speeds, "station_acceleration", "wk", station, formulation, solver)
     pitch = _variance(vehicle, terrain, speeds, "pitch_acceleration", "we", 0.0, formulation, solver)
-    return ISOWeightedRMS(jnp.sqrt(vert), jnp.sqrt(pitch[..., 0]))
+    return ISOWeightedRMS(safe_sqrt(vert), safe_sqrt(pitch[..., 0]))
 
 
-def absorbed_power(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="kronecker"):
+def absorbed_power(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="auto"):
     """Absorbed power [W] from vertical acceleration at station(s) (Pradko-Lee criterion).
 
     Mean square of H_AP(s) = 14.5 s (s+44)/((s+63)(s^2+24s+750)) applied to the vertical
@@ -261,11 +267,11 @@ def absorbed_power(vehicle, terrain, speeds, station=0.0, formulation="exact", s
     return _variance(vehicle, terrain, speeds, "station_acceleration", "absorbed_power", station, formulation, solver)
 
 
-def rms_suspension_deflection(vehicle, terrain, speeds, formulation="exact", solver="kronecker"):
+def rms_suspension_deflection(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """rms suspension deflection y_h + a_i theta_h - y_i per wheel [m], shape ``speeds.shape + (N,)``.
     {common}
     """
-    return jnp.sqrt(_variance(vehicle, terrain, speeds, "suspension_deflection", None, 0.0, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "suspension_deflection", None, 0.0, formulation, solver))
 
 
 def _check_positive(name, value, unit):
@@ -275,7 +281,7 @@ def _check_positive(name, value, unit):
     return value
 
 
-def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formulation="exact", solver="kronecker"):
+def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formulation="exact", solver="auto"):
     """Probability that |suspension deflection| exceeds ``travel_limit`` at a given instant, per wheel.
 
     The stationary response is zero-mean Gaussian, so P(|d_i| > L) = erfc(L / (sqrt(2) sigma_i)).
@@ -304,23 +310,23 @@ class WheelLoad(NamedTuple):
     ratio: jax.Array
 
 
-def wheel_load(vehicle, terrain, speeds, formulation="exact", solver="kronecker"):
+def wheel_load(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """rms dynamic wheel load through k_w per wheel and its ratio to the static load.
     {common}
 
     Returns:
         :class:`WheelLoad`.
     """
-    rms = jnp.sqrt(_variance(vehicle, terrain, speeds, "dynamic_wheel_load", None, 0.0, formulation, solver))
+    rms = safe_sqrt(_variance(vehicle, terrain, speeds, "dynamic_wheel_load", None, 0.0, formulation, solver))
     static = static_wheel_loads(vehicle)
     return WheelLoad(rms, static, rms / static)
 
 
-def rms_wheel_acceleration(vehicle, terrain, speeds, formulation="exact", solver="kronecker"):
+def rms_wheel_acceleration(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """rms vertical acceleration of each road wheel [m/s^2], shape ``speeds.shape + (N,)``.
     {common}
     """
-    return jnp.sqrt(_variance(vehicle, terrain, speeds, "wheel_acceleration", None, 0.0, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "wheel_acceleration", None, 0.0, formulation, solver))
 
 
 for _f in (rms_station_acceleration, iso_weighted_rms, absorbed_power, rms_suspension_deflection,
@@ -367,7 +373,7 @@ class RideLimitingSpeed(NamedTuple):
 
 
 def ride_limiting_speed(vehicle, terrain, threshold=DEFAULT_ABSORBED_POWER_LIMIT, station=0.0,
-                        speed_range=(0.5, 30.0), n_grid=60, formulation="exact", solver="kronecker",
+                        speed_range=(0.5, 30.0), n_grid=60, formulation="exact", solver="auto",
                         xtol=1e-6) -> RideLimitingSpeed:
     """Lowest speed at which absorbed power at ``station`` reaches ``threshold`` (default 6 W).
 

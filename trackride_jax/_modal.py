@@ -63,7 +63,7 @@ def _decomposition_tangent(lam, v, w, da):
     # normalisation does not matter.
     dm = w @ da.astype(v.dtype) @ v
     gap = lam[None, :] - lam[:, None]
-    off = ~jnp.eye(lam.shape[0], dtype=bool)
+    off = ~jnp.eye(lam.shape[0], dtype=bool) & (gap != 0)
     g = jnp.where(off, 1.0 / jnp.where(off, gap, 1.0), 0.0)
     gdm = g * dm
     return jnp.diagonal(dm), v @ gdm, -(gdm @ w)
@@ -85,10 +85,10 @@ def _eig_jvp(primals, tangents):
     return (lam, v, w), _decomposition_tangent(lam, v, w, da)
 
 
-def _modal_blocks(fx, dx, lags, alpha, speeds):
+def _modal_blocks(fx, dx, lags, alpha, speeds, decomposition=None):
     """Per speed: modal second moments S = E[xi xi^T] (S, nx, nx), K = E[xi h^T] (S, nx, N) and
     the terrain correlation E = E[h h^T] (S, N, N), for unit sigma2; plus V."""
-    lam, v, w = eig(fx)
+    lam, v, w = eig(fx) if decomposition is None else decomposition
     bt = w @ dx.astype(v.dtype)  # (nx, N)
     lam3 = lam[:, None, None]
     inv_s = 1.0 / (lam[:, None] + lam[None, :])  # speed independent: once per design
@@ -116,9 +116,13 @@ def _modal_blocks(fx, dx, lags, alpha, speeds):
     return v, s, k, jnp.broadcast_to(e, speeds.shape + e.shape)
 
 
-def modal_covariance_unit(fx, dx, lags, alpha, speeds):
-    """Z (S, n, n) of the augmented state for unit sigma2, exact formulation, by the closed form."""
-    v, s, k, e = _modal_blocks(fx, dx, lags, alpha, speeds)
+def modal_covariance_unit(fx, dx, lags, alpha, speeds, decomposition=None):
+    """Z (S, n, n) of the augmented state for unit sigma2, exact formulation, by the closed form.
+
+    ``decomposition``: (lambda, V, W) of ``fx`` if already computed (differentiable in ``fx``,
+    see ``_auto.attach_decomposition``); by default :func:`eig` is called.
+    """
+    v, s, k, e = _modal_blocks(fx, dx, lags, alpha, speeds, decomposition)
     z_xx = jnp.real(jnp.einsum("ia,sab,jb->sij", v, s, v))
     z_xh = jnp.real(jnp.einsum("ia,sak->sik", v, k))
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
@@ -161,7 +165,7 @@ def _step_factors_real(lam, beta, delta, decay):
     return jnp.exp(lam * delta), psi
 
 
-def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=False):
+def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=False, decomposition=None):
     """var of rows @ [x; h] (S, n_outputs) for unit sigma2, exact formulation, without forming Z.
 
     Contracting the closed form of the module docstring with the outputs (u = r_x V, r = r_h,
@@ -181,10 +185,10 @@ def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=F
     (E B~^T)_ia = B~_ai + L_ai + R_ai. Per speed: (N - 1) n_x exponentials and O(n_x N) work,
     independent of the number of wheel pairs; every factor has modulus <= 1 except psi, which
     is evaluated without cancellation. With ``return_modes`` also returns the eigenvalues of
-    ``fx`` (used by the callers' stationarity check: no second decomposition).
+    ``fx``. ``decomposition``: as :func:`modal_covariance_unit`.
     """
     nx, n = dx.shape
-    lam, v, w = _paired_modes(*eig(fx))
+    lam, v, w = _paired_modes(*(eig(fx) if decomposition is None else decomposition))
     bt = w @ dx.astype(v.dtype)  # B~ (nx, N)
     r_h = rows[:, nx:]
     u = rows[:, :nx].astype(v.dtype) @ v  # outputs in modal coordinates (O, nx)

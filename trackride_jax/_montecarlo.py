@@ -103,7 +103,7 @@ def _simulate(keys, phi, g0, g1, rows, offsets, sigma, rho, n_steps, n_burn, max
 
 
 def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
-    speed, _ = check_inputs(vehicle, terrain, speed)
+    speed, _ = check_inputs(vehicle, terrain, speed, stationary=True)
     for name, value in (("dt", dt), ("duration", duration), ("burn_in", burn_in)):
         if not (np.isfinite(value) and value > (0 if name != "burn_in" else -1e-300)):
             raise InvalidParameterError(f"{name} must be positive and finite [s], got {format_value(value)}")

@@ -8,9 +8,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._covariance import check_inputs, check_kernel_modes, modes_from_kernel, output_variance_of_blocks
+from ._covariance import check_inputs, check_kernel_status, variance_with_status
 from ._errors import InvalidParameterError
-from ._modal import modal_output_variance_unit
 from ._statespace import hull_acceleration_rows, vehicle_state_space
 from ._terrain import Terrain
 from ._vehicle import Vehicle
@@ -28,29 +27,33 @@ class HullAccelerations(NamedTuple):
     pitch: jax.Array
 
 
-def _output_variance_unit(vehicle, alpha, speeds, rows, formulation, solver):
+def safe_sqrt(x):
+    """sqrt(max(x, 0)) with a zero (not NaN) derivative at 0: rms of an output with no variance."""
+    pos = x > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), jnp.where(jnp.isnan(x), x, 0.0))
+
+
+def rms_from_unit_variance(sigma2, var):
+    """rms = sqrt(sigma2) sqrt(var): finite derivatives in the design at sigma2 = 0 (the rms is 0 there)."""
+    return safe_sqrt(sigma2) * safe_sqrt(var)
+
+
+def _output_variance_and_status(vehicle, alpha, speeds, rows, formulation, solver):
+    """(var for unit sigma2 (S, n_outputs), status) of rows @ X_a; NaN unless the status is OK."""
     fx, dx = vehicle_state_space(vehicle)
-    return output_variance_of_blocks(fx, dx, vehicle.lag_distances, alpha, speeds, rows, formulation, solver)
-
-
-def _output_variance_and_modes(vehicle, alpha, speeds, rows, formulation, solver):
-    """(var, eigenvalues of F_X) on the modal exact path, (var, None) on the others."""
-    if modes_from_kernel(formulation, solver):
-        fx, dx = vehicle_state_space(vehicle)
-        return modal_output_variance_unit(fx, dx, vehicle.lag_distances, alpha, speeds, rows, return_modes=True)
-    return _output_variance_unit(vehicle, alpha, speeds, rows, formulation, solver), None
+    return variance_with_status(fx, dx, vehicle.lag_distances, alpha, speeds, rows, formulation, solver)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _hull_kernel(vehicle, terrain, speeds, formulation, solver):
     rows = hull_acceleration_rows(vehicle)
-    var, lam = _output_variance_and_modes(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
-    rms = jnp.sqrt(terrain.sigma2 * var).reshape(speeds.shape + (2,))
-    return HullAccelerations(rms[..., 0], rms[..., 1]), lam
+    var, status = _output_variance_and_status(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
+    rms = rms_from_unit_variance(terrain.sigma2, var).reshape(speeds.shape + (2,))
+    return HullAccelerations(rms[..., 0], rms[..., 1]), status
 
 
 def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
-                           solver="kronecker") -> HullAccelerations:
+                           solver="auto") -> HullAccelerations:
     """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration at the C.G. (paper eqs. 13-14).
 
     Exact stationary response to the random terrain at constant speed, differentiable in every
@@ -62,35 +65,36 @@ def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulati
         speeds: speed(s) V [m/s], > 0, any shape; a scalar gives scalars.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed; see
             :func:`stationary_covariance`).
-        solver: ``"kronecker"`` (default) or ``"bartels-stewart"``.
+        solver: ``"auto"`` (default; exact for every design, see :class:`Auto`),
+            ``"modal"``, ``"bartels-stewart"``, ``"kronecker"`` or a solver object.
 
     Returns:
-        ``HullAccelerations(bounce, pitch)``, each shaped like ``speeds``.
+        ``HullAccelerations(bounce, pitch)``, each shaped like ``speeds``. Inside ``jit`` /
+        ``vmap`` a design with no stationary response gives NaN in every output and gradient.
 
     Raises:
         InvalidParameterError: bad speeds, unknown formulation or solver.
-        NotStationaryError: the vehicle has an undamped, free or unstable mode (eager only;
-            inside ``jit`` call :func:`check_stationary` on concrete values first).
+        NotStationaryError: the vehicle has an undamped, free or unstable mode (eager only).
+        ModalIllConditionedError: ``solver="modal"`` on a design with nearly repeated modes.
 
     Example:
         >>> import trackride_jax as tr
         >>> bounce, pitch = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), 10.0)
     """
-    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver,
-                                  stationary=not modes_from_kernel(formulation, solver))
-    result, lam = _hull_kernel(vehicle, terrain, speeds, formulation, solver)
-    check_kernel_modes(lam, vehicle)
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
+    result, status = _hull_kernel(vehicle, terrain, speeds, formulation, solver)
+    check_kernel_status(status, vehicle)
     return result
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _output_kernel(vehicle, terrain, speeds, rows, formulation, solver):
-    var, lam = _output_variance_and_modes(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
-    return jnp.sqrt(jnp.maximum(terrain.sigma2 * var, 0.0)).reshape(speeds.shape + (rows.shape[0],)), lam
+    var, status = _output_variance_and_status(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
+    return rms_from_unit_variance(terrain.sigma2, var).reshape(speeds.shape + (rows.shape[0],)), status
 
 
 def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: str = "exact",
-                solver="kronecker") -> jax.Array:
+                solver="auto") -> jax.Array:
     """rms of the linear outputs y = rows @ X_a at each speed.
 
     Args:
@@ -101,12 +105,11 @@ def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: s
     Returns:
         rms values, shape ``speeds.shape + (n_outputs,)`` [units of y].
     """
-    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver,
-                                  stationary=not modes_from_kernel(formulation, solver))
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
     rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
     n = 3 * vehicle.n_wheels + 4
     if rows.ndim != 2 or rows.shape[1] != n:
         raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
-    out, lam = _output_kernel(vehicle, terrain, speeds, rows, formulation, solver)
-    check_kernel_modes(lam, vehicle)
+    out, status = _output_kernel(vehicle, terrain, speeds, rows, formulation, solver)
+    check_kernel_status(status, vehicle)
     return out

@@ -398,7 +398,7 @@ def _assemble(vehicle, rms, iso, power, names):
     return jnp.concatenate(out, axis=0)
 
 
-def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exact", solver="kronecker"):
+def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exact", solver="auto"):
     """All outputs ``names`` at all speeds, shape (O, S) (rows as :func:`output_labels`).
 
     The function :func:`sensitivities` differentiates. Traceable in every Vehicle and Terrain
@@ -460,7 +460,7 @@ def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
 
 
 def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
-                  bands=DEFAULT_BANDS, formulation: str = "exact", solver="kronecker") -> Sensitivities:
+                  bands=DEFAULT_BANDS, formulation: str = "exact", solver="auto") -> Sensitivities:
     """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
 
     One ``jax.jacrev`` over a function that evaluates all ``outputs`` at all ``speeds`` gives
@@ -482,7 +482,7 @@ def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OU
             :data:`DEFAULT_BANDS` (low 1-6, mid 6-12, high 12-18 m/s).
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
-            (``"kronecker"``, the default, ``"bartels-stewart"`` or ``"modal"``).
+            (``"auto"``, the default, ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``).
 
     Returns:
         :class:`Sensitivities`.

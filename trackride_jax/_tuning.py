@@ -57,10 +57,11 @@ wheels whose baseline ``c_s`` is 0.
 
 Speed. The cost evaluates all speeds and terrains in one vectorised call: one covariance per
 distinct terrain ``alpha``, all speeds at once, and every output (comfort, deflections, wheel
-loads) read from the same covariance. With ``solver="modal"`` (the default on a CPU when the
-system's eigenvalues are distinct) that is the core's closed modal form
-(``trackride_jax._covariance.output_variance_of_blocks``). Otherwise it is the core's exact
-block elimination (``covariance_of_blocks``), whose forcing exponentials (``_forcing.expm_fixed``)
+loads) read from the same covariance. With ``solver="auto"`` (the default, as everywhere in the
+package) that is, per design and inside the compiled cost, the core's closed modal form where it
+is exact and the core's block elimination otherwise
+(``trackride_jax._covariance.variance_with_status``). Block elimination (the fallback, or
+``"bartels-stewart"`` / ``"kronecker"``) has forcing exponentials (``_forcing.expm_fixed``) that
 get two problem-level settings: a fixed power-of-2 balancing of the baseline's forcing
 matrix (a ~100x smaller norm, so fewer squarings) and a static number of squarings sized
 for every design within the bounds (``_balance_and_squarings``). The values agree with the
@@ -209,7 +210,6 @@ class MissionProfile:
                 and np.array_equal(self.shares, other.shares))
 
 
-_MODAL_MIN_GAP = 1e-6  # relative eigenvalue separation below which "auto" avoids the modal solver
 _EXTRA_SQUARINGS = 1  # head-room over the squarings the bound designs need (norms may grow 2x)
 
 
@@ -477,14 +477,14 @@ class TuningProblem:
         constraint_margin: m, the relative safety margin of the penalty target (0 <= m < 1;
             default 0.01).
         solver: ``"auto"`` (default), ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
-            ``"modal"`` (CPU only) is the core's closed form in modal coordinates (no matrix
-            exponential, no Lyapunov solve; fastest), which needs distinct eigenvalues of the
-            filter-extended system: ISO weightings at several stations, or Wk with We (they
-            share their band-limiting poles), repeat eigenvalues. The other two use the
-            core's block elimination with a balanced, sized forcing. ``"auto"`` takes
-            ``"modal"`` on a CPU when the baseline's eigenvalues are separated (relative gap > 1e-6: e.g. the ``"hull"``
-            measure), else ``"bartels-stewart"`` on a CPU, and ``"kronecker"`` on
-            accelerators. Same results to rounding. On a CPU whose cores are shared, the
+            ``"auto"`` decides per design, inside the compiled cost, as everywhere in the
+            package (:class:`~trackride_jax.Auto`): the closed form in modal coordinates (no
+            matrix exponential, no Lyapunov solve; fastest) where the filter-extended system's
+            eigenbasis is well conditioned and its modes distinct (ISO weightings at several
+            stations, or Wk with We, share their band-limiting poles and repeat eigenvalues),
+            block elimination with a balanced, sized forcing otherwise (Bartels-Stewart on a
+            CPU, Kronecker on accelerators). ``"modal"`` always takes the closed form and gives
+            NaN where it cannot be exact. Same results to rounding. On a CPU whose cores are shared, the
             Kronecker operator's LU (324 x 324 for seven wheels) goes through multi-threaded
             LAPACK and slows down several-fold.
 
@@ -567,7 +567,7 @@ class TuningProblem:
         lo = np.array([self.k_bounds[0]] * len(k_groups) + [self.c_bounds[0]] * len(c_groups))
         hi = np.array([self.k_bounds[1]] * len(k_groups) + [self.c_bounds[1]] * len(c_groups))
         self.lower, self.upper = lo, hi
-        self.solver = get_solver("bartels-stewart" if solver == "auto" else solver)  # "auto": decided below
+        self.solver = get_solver(solver)
         # data (dynamic jit arguments)
         alphas, alpha_index = np.unique(np.array([float(t.alpha) for t in terrains]), return_inverse=True)
         f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
@@ -591,9 +591,6 @@ class TuningProblem:
         base_design = self.vehicle_from_values(self.initial_values)
         check_stationary(vehicle)
         check_stationary(base_design)
-        if solver == "auto":
-            self.solver = get_solver(self._auto_solver(stations))
-            self._static = self._static._replace(solver=self.solver)
         balance, squarings = self._balance_and_squarings(stations, alphas)
         data["balance"] = jnp.asarray(np.asarray(balance, dtype=np.float64))
         self.solver = dataclasses.replace(self.solver, max_squarings=squarings)
@@ -697,17 +694,6 @@ class TuningProblem:
             balanced = m * scale[None, :] / scale[:, None]
             worst = max(worst, _rows_norm(balanced) * delta)
         return np.asarray(scale, dtype=float), squarings_for(worst) + _EXTRA_SQUARINGS
-
-    def _auto_solver(self, stations):
-        """``"modal"`` on a CPU when the (filter-extended) system has well separated eigenvalues,
-        ``"bartels-stewart"`` on a CPU otherwise, ``"kronecker"`` on accelerators."""
-        if jax.default_backend() != "cpu":
-            return "kronecker"
-        fx_ext = np.asarray(_forcing_matrix_jit(self._static, self.vehicle, jnp.asarray(stations), 1.0))[:-1, :-1]
-        lam = np.linalg.eigvals(fx_ext)
-        gap = np.abs(lam[:, None] - lam[None, :]) + np.diag(np.full(lam.size, np.inf))
-        separated = np.min(gap) > _MODAL_MIN_GAP * max(1.0, float(np.max(np.abs(lam))))
-        return "modal" if separated else "bartels-stewart"
 
     # -- public API
     @property

@@ -51,6 +51,9 @@ def _vehicle_from_args(args):
     return vehicle.replace(**changes) if changes else vehicle
 
 
+SOLVER_CHOICES = ("auto", "modal", "bartels-stewart", "kronecker")
+
+
 def _add_common(p, solver=True):
     p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
@@ -59,8 +62,8 @@ def _add_common(p, solver=True):
     p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
     p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
     if solver:
-        p.add_argument("--solver", default="modal",
-                       help="modal (default, fastest on CPU), bartels-stewart (robust to repeated modes) or kronecker")
+        p.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,
+                       help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
 
 
 def cmd_rms(args) -> int:

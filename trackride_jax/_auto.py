@@ -1,0 +1,314 @@
+"""The ``"auto"`` choice between the modal closed form and block elimination, per design.
+
+Two questions are answered here for a vehicle block F_X (or a filter-extended one), from one
+LAPACK ``geev`` with left and right eigenvectors (the decomposition the modal closed form needs
+anyway, so the choice costs nothing on the modal path):
+
+1. **Is there a stationary response?** (:func:`mode_diagnostics`, ``stationary``) Mode a is
+   accepted when its real part is certainly negative:
+
+       -Re(lambda_a) > kappa_a u ||F_X||_F,
+
+   the first-order bound on the rounding error of a computed eigenvalue (Wilkinson:
+   |d lambda_a| <= kappa_a ||E|| for a backward error E with ||E|| ~ u ||F_X||), where
+   kappa_a = 1 / |l_a^H v_a| (unit left and right eigenvectors) is the condition number of
+   lambda_a and u = 2^-53. Each mode is judged on its own, so a stiff but damped mode (tiny
+   pitch inertia) and a lightly damped one (c_s = 1e-3 N s/m: damping ratios ~1e-9) are
+   accepted, while an undamped (Re = 0), free (lambda = 0) or unstable mode is refused.
+
+2. **Is the modal closed form exact for this design?** (``modal_ok``) The closed form maps
+   through V and W = V^-1, so its rounding error grows like u kappa_max^2 (measured on
+   critically damped designs: actual error 0.006-0.02 x u kappa_max^2 over eight decades);
+   its gradient goes through the eigenvector derivative, which divides by
+   lambda_b - lambda_a, so its rounding error grows like u rho / gap_min (rho = max |lambda|,
+   gap_min the smallest distance between two modes; measured: 0.05-0.1 x u rho / gap_min).
+   The modal form is used when both bounds are within the package's accuracy targets:
+
+       u kappa_max^2 <= 1e-10          (values; kappa_max <= 674)
+       u rho / gap_min <= 1e-8         (gradients; gap_min / rho >= 2.2e-8)
+
+   which leaves one to two orders of margin below the 1e-9 (values) and 1e-6 (gradients)
+   agreement the tests ask of the default path. A critically damped mode (a Jordan block:
+   kappa -> inf) and exactly repeated modes (identical wheels with k_tt = 0: gap -> 0) fail
+   it; every other design takes the modal form.
+
+:func:`design_cond` then runs ``lax.cond(ok, modal, fallback)`` per design, with the two
+properties a plain ``lax.cond`` lacks: reverse-mode that keeps the taken branch's residuals
+(no recomputation), and a batching rule under ``vmap`` that runs the fast branch batched
+over all designs and the fallback one design at a time (``lax.map``) only where it is
+needed - a plain ``cond`` with a batched predicate would run both branches for every design.
+The same machinery gives LU-based solvers a sequential batching rule on the CPU (see
+:func:`design_map`): concurrent batched LAPACK calls deadlock jaxlib 0.10 on CPU.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.custom_batching import custom_vmap
+
+UNIT_ROUNDOFF = 2.0 ** -53
+VALUE_TOLERANCE = 1e-10  # u kappa_max^2 at most this for the modal form (values)
+GRADIENT_TOLERANCE = 1e-8  # u rho / gap_min at most this for the modal form (gradients)
+MAX_EIGENVECTOR_CONDITION = float(np.sqrt(VALUE_TOLERANCE / UNIT_ROUNDOFF))  # 674
+MIN_RELATIVE_GAP = UNIT_ROUNDOFF / GRADIENT_TOLERANCE  # 1.1e-8
+
+# status codes of a design, returned by the kernels and turned into errors by the eager callers
+OK, NOT_STATIONARY, MODAL_ILL_CONDITIONED = 0, 1, 2
+
+
+def decompose(a):
+    """(lambda, V, W = V^{-1}, kappa) of a real square matrix from one LAPACK geev.
+
+    kappa_a = ||l_a|| ||v_a|| / |l_a^H v_a| is the condition number of eigenvalue a (>= 1).
+    Left eigenvectors l_a (l_a^H A = lambda_a l_a^H) are orthogonal to every right one but
+    their own, so W = diag(1 / (l_a^H v_a)) L^H is V^{-1} without an LU factorisation.
+    """
+    lam, vl, vr = jax.lax.linalg.eig(a, compute_left_eigenvectors=True, compute_right_eigenvectors=True)
+    lh = jnp.conj(vl).T
+    dots = jnp.sum(lh * vr.T, axis=1)
+    norms = jnp.linalg.norm(vl, axis=0) * jnp.linalg.norm(vr, axis=0)
+    kappa = norms / jnp.maximum(jnp.abs(dots), jnp.finfo(a.dtype).tiny)
+    return lam, vr, lh / dots[:, None], kappa
+
+
+def mode_diagnostics(a):
+    """Per-mode stationarity and the modal-form test of ``a`` (see the module docstring).
+
+    Returns:
+        (lam, V, W, stationary, modal_ok): the decomposition, a (n,) bool array (mode certainly
+        damped) and a bool scalar (modal closed form within its error bounds). No gradient
+        flows through any of them (they are decisions; the modal branch re-attaches the
+        derivative of the decomposition with :func:`attach_decomposition`).
+    """
+    a = jax.lax.stop_gradient(a)
+    lam, v, w, kappa = decompose(a)
+    finite = jnp.all(jnp.isfinite(a))
+    scale = UNIT_ROUNDOFF * jnp.linalg.norm(jnp.where(finite, a, 0.0))
+    stationary = finite & jnp.isfinite(lam) & (-jnp.real(lam) > kappa * scale)
+    n = lam.shape[0]
+    gap = jnp.abs(lam[:, None] - lam[None, :]) + jnp.where(jnp.eye(n, dtype=bool), jnp.inf, 0.0)
+    rho = jnp.max(jnp.abs(lam))
+    modal_ok = (jnp.max(kappa) <= MAX_EIGENVECTOR_CONDITION) & (jnp.min(gap) >= MIN_RELATIVE_GAP * rho)
+    modal_ok = modal_ok & jnp.all(stationary) & jnp.all(jnp.isfinite(v)) & jnp.all(jnp.isfinite(w))
+    return lam, v, w, stationary, modal_ok
+
+
+@jax.custom_jvp
+def attach_decomposition(a, lam, v, w):
+    """Returns (lam, V, W) unchanged, with the derivative of the eigen-decomposition of ``a``.
+
+    The decomposition is computed once (:func:`mode_diagnostics`, no gradient) and reused by
+    the modal branch; this function gives it the derivative it would have had.
+    With A V = V Lambda and W = V^{-1}, dM = W dA V: d lambda = diag(dM),
+    dV = V (G o dM) with G_ab = 1 / (lambda_b - lambda_a) (a != b, 0 on the diagonal: the
+    normalisation diag(W dV) = 0), and dW = -W dV W = -(G o dM) W. Every quantity the package
+    builds on the decomposition is invariant to the scaling of the eigenvectors, so the
+    normalisation does not matter. Needs distinct eigenvalues: the modal branch is only taken
+    when they are (``modal_ok``); coinciding ones get G = 0 instead of a division by zero, so
+    a branch computed but not selected (under ``vmap``) stays finite.
+    """
+    return lam, v, w
+
+
+@attach_decomposition.defjvp
+def _attach_jvp(primals, tangents):
+    a, lam, v, w = primals
+    da = tangents[0]
+    dm = w @ da.astype(v.dtype) @ v
+    gap = lam[None, :] - lam[:, None]
+    off = ~jnp.eye(lam.shape[0], dtype=bool) & (gap != 0)
+    g = jnp.where(off, 1.0 / jnp.where(off, gap, 1.0), 0.0)
+    gdm = g * dm
+    return (lam, v, w), (jnp.diagonal(dm), v @ gdm, -(gdm @ w))
+
+
+# -- per-design branching with reverse mode and a batching rule ---------------------------------
+
+def _zeros(shapes):
+    return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+
+def _broadcast(axis_size, batched, tree):
+    batched = tuple(batched) if isinstance(batched, list) and isinstance(tree, tuple) else batched
+    return jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + jnp.shape(x)), tree, batched)
+
+
+def _batched(axis_size, shapes):
+    return jax.tree.map(lambda s: jax.ShapeDtypeStruct((axis_size,) + s.shape, s.dtype), shapes)
+
+
+def _select(ok, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(ok.reshape(ok.shape + (1,) * (x.ndim - 1)), x, y), a, b)
+
+
+def on_cpu() -> bool:
+    """True when JAX computes on the CPU (LAPACK eig and Schur are CPU-only in JAX)."""
+    return jax.default_backend() == "cpu"
+
+
+def design_cond(ok, fast, safe, operands):
+    """``fast(operands)`` where ``ok`` else ``safe(operands)``, for one design; see the module docstring.
+
+    ``ok`` is a bool scalar (no gradient); ``fast`` and ``safe`` map the operand PyTree to
+    output PyTrees of the same structure. Reverse mode: the forward pass keeps the residuals
+    of the branch it took (``jax.vjp`` inside the branch, its pullback's leaves carried
+    through the ``cond``) and the backward pass runs that branch's pullback. Under ``vmap``
+    (a user's or the package's), ``fast`` runs batched over all designs and ``safe`` one
+    design at a time only where ``ok`` is False. ``fast=None``: always ``safe``, one design
+    at a time under ``vmap`` (:func:`design_map`).
+    """
+    ok = jax.lax.stop_gradient(jnp.asarray(ok, dtype=bool))
+    names = ("safe",) if fast is None else ("fast", "safe")
+    fns = {"fast": fast, "safe": safe}
+    pullback_defs = {}  # treedefs of the branch pullbacks, recorded while the branch is traced
+
+    def run(name, ops):
+        out, pull = jax.vjp(fns[name], ops)
+        leaves, pullback_defs[name] = jax.tree_util.tree_flatten(pull)
+        return out, leaves
+
+    shapes = {name: jax.eval_shape(lambda o, name=name: run(name, o), operands) for name in names}
+    out_shape = shapes["safe"][0]
+    res_shape = {name: shapes[name][1] for name in names}
+
+    def pull(name, leaves, ct):
+        return jax.tree_util.tree_unflatten(pullback_defs[name], leaves)(ct)[0]
+
+    # -- values only
+    def value_one(ok, ops):
+        if fast is None:
+            return safe(ops)
+        return jax.lax.cond(ok, fast, safe, ops)
+
+    def shared_design(in_batched):
+        """True when neither ``ok`` nor the design (the first operand) varies over the batch."""
+        ok_b, ops_b = in_batched
+        return not ok_b and not any(jax.tree.leaves(ops_b[0]))
+
+    def value_rule(axis_size, in_batched, ok, ops):
+        if shared_design(in_batched):  # one design, batched inputs (speeds, terrain): branch once
+            ops = _broadcast(axis_size, in_batched[1], ops)
+            out = jax.vmap(safe)(ops) if fast is None else jax.lax.cond(ok, jax.vmap(fast), jax.vmap(safe), ops)
+            return out, jax.tree.map(lambda _: True, out)
+        ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
+        out_safe = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda o: _zeros(out_shape), safe, args[1]),
+                               (ok, ops))
+        if fast is None:
+            return out_safe, jax.tree.map(lambda _: True, out_safe)
+        out = _select(ok, jax.vmap(fast)(ops), out_safe)
+        return out, jax.tree.map(lambda _: True, out)
+
+    # -- forward pass with residuals
+    def fwd_one(ok, ops):
+        if fast is None:
+            out, leaves = run("safe", ops)
+            return out, (ok, leaves)
+
+        def take_fast(o):
+            out, leaves = run("fast", o)
+            return out, leaves, _zeros(res_shape["safe"])
+
+        def take_safe(o):
+            out, leaves = run("safe", o)
+            return out, _zeros(res_shape["fast"]), leaves
+
+        out, lf, ls = jax.lax.cond(ok, take_fast, take_safe, ops)
+        return out, (ok, lf, ls)
+
+    def fwd_rule(axis_size, in_batched, ok, ops):
+        if shared_design(in_batched):
+            ops = _broadcast(axis_size, in_batched[1], ops)
+            ok_all = jnp.broadcast_to(ok, (axis_size,))
+            if fast is None:
+                out, ls = jax.vmap(lambda o: run("safe", o))(ops)
+                res = (ok_all, ls)
+            else:
+                def take_fast(o):
+                    out, lf = jax.vmap(lambda x: run("fast", x))(o)
+                    return out, lf, _zeros(_batched(axis_size, res_shape["safe"]))
+
+                def take_safe(o):
+                    out, ls = jax.vmap(lambda x: run("safe", x))(o)
+                    return out, _zeros(_batched(axis_size, res_shape["fast"])), ls
+
+                out, lf, ls = jax.lax.cond(ok, take_fast, take_safe, ops)
+                res = (ok_all, lf, ls)
+            return (out, res), jax.tree.map(lambda _: True, (out, res))
+        ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
+        out_s, ls = jax.lax.map(
+            lambda args: jax.lax.cond(args[0], lambda o: (_zeros(out_shape), _zeros(res_shape["safe"])),
+                                      lambda o: run("safe", o), args[1]), (ok, ops))
+        if fast is None:
+            res = (ok, ls)
+            out = out_s
+        else:
+            out_f, lf = jax.vmap(lambda o: run("fast", o))(ops)
+            out = _select(ok, out_f, out_s)
+            res = (ok, lf, ls)
+        return (out, res), jax.tree.map(lambda _: True, (out, res))
+
+    # -- backward pass
+    def bwd_one(res, ct):
+        if fast is None:
+            ok, ls = res
+            return pull("safe", ls, ct)
+        ok, lf, ls = res
+        return jax.lax.cond(ok, lambda: pull("fast", lf, ct), lambda: pull("safe", ls, ct))
+
+    def bwd_rule(axis_size, in_batched, res, ct):
+        if not in_batched[0][0]:  # one design (e.g. the cotangent basis of jax.jacrev): branch once
+            res, ct = _broadcast(axis_size, in_batched, (res, ct))
+            if fast is None:
+                g = jax.vmap(lambda ls, c: pull("safe", ls, c))(res[1], ct)
+            else:
+                g = jax.lax.cond(res[0][0], lambda: jax.vmap(lambda lf, c: pull("fast", lf, c))(res[1], ct),
+                                 lambda: jax.vmap(lambda ls, c: pull("safe", ls, c))(res[2], ct))
+            return g, jax.tree.map(lambda _: True, g)
+        res, ct = _broadcast(axis_size, in_batched, (res, ct))
+        ok, ls = res[0], res[-1]
+        zero = _zeros(ops_shape)
+        g_s = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda: zero, lambda: pull("safe", args[1], args[2])),
+                          (ok, ls, ct))
+        if fast is None:
+            return g_s, jax.tree.map(lambda _: True, g_s)
+        g_f = jax.vmap(lambda lf, c: pull("fast", lf, c))(res[1], ct)
+        g = _select(ok, g_f, g_s)
+        return g, jax.tree.map(lambda _: True, g)
+
+    ops_shape = jax.tree.map(lambda o: jax.ShapeDtypeStruct(jnp.shape(o), jnp.result_type(o)), operands)
+
+    value_v = custom_vmap(value_one)
+    value_v.def_vmap(value_rule)
+    fwd_v = custom_vmap(fwd_one)
+    fwd_v.def_vmap(fwd_rule)
+    bwd_v = custom_vmap(bwd_one)
+    bwd_v.def_vmap(bwd_rule)
+
+    @jax.custom_vjp
+    def branch(ok, ops):
+        return value_v(ok, ops)
+
+    def branch_fwd(ok, ops):
+        return fwd_v(ok, ops)
+
+    def branch_bwd(res, ct):
+        return None, bwd_v(res, ct)
+
+    branch.defvjp(branch_fwd, branch_bwd)
+    return branch(ok, operands)
+
+
+def design_map(safe, operands):
+    """``safe(operands)`` for one design; under ``vmap`` on the CPU, one design after another.
+
+    For the LU-based solvers (Kronecker, Bartels-Stewart): with jaxlib 0.10 the CPU LAPACK
+    kernels split a *batched* factorisation over XLA's intra-op thread pool and block until
+    it is done; as many such calls at once as the pool has threads (a vmapped Kronecker LU
+    beside the vmapped per-speed solves) deadlock the process. Mapping designs one after
+    another keeps at most one batched call in flight. Elsewhere, plain ``vmap`` batching.
+    """
+    if not on_cpu():
+        return safe(operands)
+    return design_cond(False, None, safe, operands)

@@ -1,0 +1,119 @@
+"""Error messages that name the mode at fault and the design parameter that dominates it.
+
+Eager and on the error path only (numpy/scipy on concrete values); the decision itself is made
+by the kernels' own test (``_auto.mode_diagnostics``), so this module only explains it.
+Wheels are numbered from 1 (the leading wheel) in every message.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import scipy.linalg as sla
+
+from ._auto import MAX_EIGENVECTOR_CONDITION, MIN_RELATIVE_GAP, UNIT_ROUNDOFF
+from ._errors import format_value
+from ._statespace import vehicle_state_space
+
+# typical magnitudes (the paper's vehicle, Table 1) to weigh a parameter that is zero
+_REFERENCE = {"k_s": 115675.0, "c_s": 22520.0, "k_w": 918000.0, "k_tt": 65672.0, "hull_mass": 25000.0,
+              "hull_pitch_inertia": 190890.0, "wheel_mass": 450.0}
+_FIELDS = ("c_s", "k_s", "k_w", "k_tt", "hull_mass", "hull_pitch_inertia", "wheel_mass")
+
+
+def _modes(fx):
+    lam, vl, vr = sla.eig(fx, left=True, right=True)
+    vl = vl / np.linalg.norm(vl, axis=0)
+    vr = vr / np.linalg.norm(vr, axis=0)
+    dots = np.sum(np.conj(vl) * vr, axis=0)
+    kappa = 1.0 / np.maximum(np.abs(dots), 1e-300)
+    return lam, vl, vr, dots, kappa
+
+
+def _dof_name(vehicle, v) -> str:
+    """The coordinate that dominates a mode shape (positions only; pitch weighed by the lever arm)."""
+    n = vehicle.n_wheels
+    lever = max(float(np.max(np.abs(np.asarray(vehicle.wheel_x)))), 1e-3)
+    mags = [abs(v[0]), abs(v[2]) * lever] + [abs(v[4 + 2 * i]) for i in range(n)]
+    k = int(np.argmax(mags))
+    return ["hull bounce", "hull pitch"][k] if k < 2 else f"wheel {k - 1} (1 = leading) hop"
+
+
+def _describe(lam) -> str:
+    freq = abs(lam.imag) / (2 * np.pi)
+    zeta = -lam.real / abs(lam) if abs(lam) > 0 else 0.0
+    return f"eigenvalue {lam.real:.4g}{lam.imag:+.4g}j (|f| = {freq:.4g} Hz, damping ratio {zeta:.3g})"
+
+
+def _dominant_parameter(vehicle, lam, vl, vr, dot) -> str:
+    """The parameter whose typical-size change moves the real part of ``lam`` most."""
+    best, best_score = None, -1.0
+    for name in _FIELDS:
+        value = np.asarray(getattr(vehicle, name), dtype=float)
+        jac = np.asarray(jax.jacfwd(lambda p, name=name: vehicle_state_space(vehicle.replace(**{name: p})).F_X)(
+            jax.numpy.asarray(value)))
+        flat_vals = value.reshape(-1)
+        jac = jac.reshape(jac.shape[:2] + (flat_vals.size,))
+        mean = float(np.mean(np.abs(flat_vals)))
+        for j in range(flat_vals.size):
+            d_lam = np.conj(vl) @ jac[:, :, j] @ vr / dot
+            scale = abs(flat_vals[j]) or mean or _REFERENCE[name]
+            score = abs(d_lam.real) * scale
+            if score > best_score:
+                label = name if flat_vals.size == 1 else f"{name} of wheel {j + 1}"
+                best, best_score = (label, flat_vals[j]), score
+    return f"{best[0]} (= {best[1]:.6g})"
+
+
+def not_stationary_message(who: str, vehicle) -> str:
+    """Why ``vehicle`` has no stationary response: the worst mode, its kind and its cause."""
+    fx = np.asarray(vehicle_state_space(vehicle).F_X)
+    if not np.all(np.isfinite(fx)):
+        return (f"{who} has no stationary response: its system matrix is not finite (check the masses "
+                "and the inertia)")
+    lam, vl, vr, dots, kappa = _modes(fx)
+    bound = kappa * UNIT_ROUNDOFF * np.linalg.norm(fx)
+    bad = ~(-lam.real > bound)
+    if not np.any(bad):  # the kernel's arithmetic and scipy's disagree within rounding
+        bad = -lam.real <= 2 * bound
+    a = int(np.argmax(np.where(bad, lam.real + 0.0, -np.inf)))
+    dof = _dof_name(vehicle, vr[:, a])
+    k_s, c_s, k_w = (np.asarray(getattr(vehicle, f)) for f in ("k_s", "c_s", "k_w"))
+    if abs(lam[a]) <= 1e3 * bound[a] or np.any(k_w == 0):
+        kind = "a free (rigid-body) mode: nothing holds it in place"
+        if np.any(k_w == 0):
+            cause = f"k_w = 0 on wheel(s) {[int(i) + 1 for i in np.nonzero(k_w == 0)[0]]} (the wheel floats above the track)"
+        elif np.all(k_s == 0):
+            cause = "k_s = 0 on every wheel (the hull rests on no spring)"
+        else:
+            cause = "the stiffness that holds the " + dof + "; most sensitive parameter: " + _dominant_parameter(
+                vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+    elif lam[a].real > bound[a]:
+        kind = "an unstable mode (it grows without bound)"
+        cause = "most sensitive parameter: " + _dominant_parameter(vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+    else:
+        kind = "an undamped mode (it oscillates without decay)"
+        if np.all(c_s == 0):
+            cause = "c_s = 0 on every wheel (no damper)"
+        else:
+            cause = "no damper acts on it; most sensitive parameter: " + _dominant_parameter(
+                vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+    return (f"{who} has no stationary response: its {dof} mode, {_describe(lam[a])}, is {kind}. "
+            f"Cause: {cause}. k_s={format_value(k_s)}, c_s={format_value(c_s)}, k_w={format_value(k_w)}")
+
+
+def ill_conditioned_message(who: str, vehicle) -> str:
+    """Why ``solver="modal"`` refuses ``vehicle``: the nearly repeated (or defective) pair of modes."""
+    fx = np.asarray(vehicle_state_space(vehicle).F_X)
+    lam, vl, vr, dots, kappa = _modes(fx)
+    n = lam.size
+    gap = np.abs(lam[:, None] - lam[None, :]) + np.diag(np.full(n, np.inf))
+    i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    rho = float(np.max(np.abs(lam)))
+    detail = (f"modes {_describe(lam[i])} ({_dof_name(vehicle, vr[:, i])}) and {_describe(lam[j])} "
+              f"({_dof_name(vehicle, vr[:, j])}) nearly coincide (gap {gap[i, j]:.3g} rad/s, "
+              f"{gap[i, j] / rho:.3g} of the largest |eigenvalue|; limit {MIN_RELATIVE_GAP:.2g}), "
+              f"eigenvector condition number {float(np.max(kappa)):.3g} (limit {MAX_EIGENVECTOR_CONDITION:.0f})")
+    return (f"solver='modal' cannot solve {who} exactly: {detail}. This happens for a critically damped mode "
+            "or identical wheels without track tension. Use solver='auto' (the default), which takes block "
+            "elimination for such designs, or solver='bartels-stewart'.")
