@@ -32,3 +32,41 @@ VEHICLES = {"n2": vehicle_n2, "n3": vehicle_n3, "n7": vehicle_n7, "paper": tr.pa
 def rel_err(a, b):
     a, b = np.asarray(a), np.asarray(b)
     return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+def scipy_output_rms(vehicle, terrain, speed, rows):
+    """rms of rows @ X_a from scipy alone: the full augmented F, the exact forcing summed pair by
+    pair with scipy's expm (theory notes s.3), scipy's Lyapunov solver. Shares only the model
+    assembly (``augmented_system``) with the package."""
+    import scipy.linalg as sl
+
+    f, d = (np.asarray(m) for m in tr.augmented_system(vehicle, terrain, speed))
+    q = 2.0 * float(terrain.sigma2) * float(terrain.alpha) * speed
+    tau = np.asarray(vehicle.lag_distances) / speed
+    g = sum(q * np.outer(d[:, i], d[:, i]) for i in range(d.shape[1]))
+    for j in range(d.shape[1]):
+        for k in range(j + 1, d.shape[1]):
+            term = sl.expm(f * (tau[k] - tau[j])) @ np.outer(d[:, j], d[:, k]) * q
+            g = g + term + term.T
+    z = sl.solve_continuous_lyapunov(f, -g)
+    rows = np.atleast_2d(np.asarray(rows))
+    return np.sqrt(np.einsum("oi,ij,oj->o", rows, z, rows))
+
+
+def critical_damping(make_vehicle, lo, hi):
+    """The smallest c in [lo, hi] at which a complex pair of F_X(make_vehicle(c)) turns real (bisection)."""
+    def n_complex(c):
+        lam = np.linalg.eigvals(np.asarray(tr.vehicle_state_space(make_vehicle(c)).F_X))
+        return int(np.sum(np.abs(lam.imag) > 0))
+
+    n_lo = n_complex(lo)
+    assert n_complex(hi) != n_lo
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if n_complex(mid) == n_lo:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 4e-16 * hi:
+            break
+    return hi

@@ -18,13 +18,16 @@ from ._covariance import forcing_matrix as forcing_matrix
 from ._covariance import stationary_covariance as stationary_covariance
 from ._errors import Float64Required as Float64Required
 from ._errors import InvalidParameterError as InvalidParameterError
+from ._errors import ModalIllConditionedError as ModalIllConditionedError
 from ._errors import NotStationaryError as NotStationaryError
 from ._forcing import FORMULATIONS as FORMULATIONS
 from ._frequency import frequency_domain_variance as frequency_domain_variance
 from ._frequency import frequency_response as frequency_response
 from ._frequency import output_psd as output_psd
+from ._lyapunov import Auto as Auto
 from ._lyapunov import BartelsStewart as BartelsStewart
 from ._lyapunov import Kronecker as Kronecker
+from ._lyapunov import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._lyapunov import Modal as Modal
 from ._lyapunov import solve_continuous_lyapunov as solve_continuous_lyapunov
 from ._metrics import ISOWeightedRMS as ISOWeightedRMS

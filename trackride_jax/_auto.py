@@ -7,30 +7,33 @@ anyway, so the choice costs nothing on the modal path):
 1. **Is there a stationary response?** (:func:`mode_diagnostics`, ``stationary``) Mode a is
    accepted when its real part is certainly negative:
 
-       -Re(lambda_a) > kappa_a u ||F_X||_F,
+       -Re(lambda_a) > u |l_a|^T |F_X| |v_a| / |l_a^H v_a|,
 
-   the first-order bound on the rounding error of a computed eigenvalue (Wilkinson:
-   |d lambda_a| <= kappa_a ||E|| for a backward error E with ||E|| ~ u ||F_X||), where
-   kappa_a = 1 / |l_a^H v_a| (unit left and right eigenvectors) is the condition number of
-   lambda_a and u = 2^-53. Each mode is judged on its own, so a stiff but damped mode (tiny
+   the first-order bound on the change of lambda_a under a componentwise relative
+   perturbation of F_X of one rounding unit (|d lambda| <= |l|^T |E| |v| / |l^H v| for
+   |E| <= u |F_X|), u = 2^-53. The bound is invariant to a diagonal scaling of the states (LAPACK
+   balances the matrix before it computes the eigenvalues), so mixed units (m, rad, filter
+   states) do not inflate it. Each mode is judged on its own, so a stiff but damped mode (tiny
    pitch inertia) and a lightly damped one (c_s = 1e-3 N s/m: damping ratios ~1e-9) are
    accepted, while an undamped (Re = 0), free (lambda = 0) or unstable mode is refused.
 
 2. **Is the modal closed form exact for this design?** (``modal_ok``) The closed form maps
-   through V and W = V^-1, so its rounding error grows like u kappa_max^2 (measured on
-   critically damped designs: actual error 0.006-0.02 x u kappa_max^2 over eight decades);
-   its gradient goes through the eigenvector derivative, which divides by
-   lambda_b - lambda_a, so its rounding error grows like u rho / gap_min (rho = max |lambda|,
-   gap_min the smallest distance between two modes; measured: 0.05-0.1 x u rho / gap_min).
-   The modal form is used when both bounds are within the package's accuracy targets:
+   through V and W = V^-1, so its rounding error grows like u kappa^2 with the componentwise
+   eigenvalue condition number kappa_a = |l_a|^T |v_a| / |l_a^H v_a| (>= 1, invariant to a
+   diagonal scaling; measured on critically damped designs: actual error 2-5 x u kappa_max^2
+   over six decades of kappa). Its gradient goes through the eigenvector derivative, which
+   divides by lambda_b - lambda_a, so that rounding error grows like u rho / gap_min (rho =
+   max |lambda|, gap_min the smallest distance between two modes; measured: 0.05-0.1 x
+   u rho / gap_min on designs with nearly repeated wheel modes). The modal form is used when
 
-       u kappa_max^2 <= 1e-10          (values; kappa_max <= 674)
-       u rho / gap_min <= 1e-8         (gradients; gap_min / rho >= 2.2e-8)
+       u kappa_max^2 <= 1e-11          (values; kappa_max <= 300)
+       u rho / gap_min <= 1e-8         (gradients; gap_min / rho >= 1.1e-8)
 
-   which leaves one to two orders of margin below the 1e-9 (values) and 1e-6 (gradients)
-   agreement the tests ask of the default path. A critically damped mode (a Jordan block:
-   kappa -> inf) and exactly repeated modes (identical wheels with k_tt = 0: gap -> 0) fail
-   it; every other design takes the modal form.
+   which leaves more than an order of magnitude of margin below the 1e-9 (values) and 1e-6
+   (gradients) agreement the tests ask of the default path. A critically damped mode (a
+   Jordan block: kappa -> inf) and exactly repeated modes (identical wheels with k_tt = 0:
+   gap -> 0) fail it; ordinary designs (the paper's vehicle: kappa_max = 1.45, gap_min / rho
+   = 0.016, also with ISO or absorbed-power filters appended) take the modal form.
 
 :func:`design_cond` then runs ``lax.cond(ok, modal, fallback)`` per design, with the two
 properties a plain ``lax.cond`` lacks: reverse-mode that keeps the taken branch's residuals
@@ -49,9 +52,9 @@ import numpy as np
 from jax.custom_batching import custom_vmap
 
 UNIT_ROUNDOFF = 2.0 ** -53
-VALUE_TOLERANCE = 1e-10  # u kappa_max^2 at most this for the modal form (values)
+VALUE_TOLERANCE = 1e-11  # u kappa_max^2 at most this for the modal form (values)
 GRADIENT_TOLERANCE = 1e-8  # u rho / gap_min at most this for the modal form (gradients)
-MAX_EIGENVECTOR_CONDITION = float(np.sqrt(VALUE_TOLERANCE / UNIT_ROUNDOFF))  # 674
+MAX_EIGENVECTOR_CONDITION = float(np.sqrt(VALUE_TOLERANCE / UNIT_ROUNDOFF))  # 300
 MIN_RELATIVE_GAP = UNIT_ROUNDOFF / GRADIENT_TOLERANCE  # 1.1e-8
 
 # status codes of a design, returned by the kernels and turned into errors by the eager callers
@@ -59,18 +62,22 @@ OK, NOT_STATIONARY, MODAL_ILL_CONDITIONED = 0, 1, 2
 
 
 def decompose(a):
-    """(lambda, V, W = V^{-1}, kappa) of a real square matrix from one LAPACK geev.
+    """(lambda, V, W = V^{-1}, kappa, bound) of a real square matrix from one LAPACK geev.
 
-    kappa_a = ||l_a|| ||v_a|| / |l_a^H v_a| is the condition number of eigenvalue a (>= 1).
+    kappa_a = |l_a|^T |v_a| / |l_a^H v_a| is the componentwise condition number of eigenvalue a
+    (>= 1) and bound_a = u |l_a|^T |a| |v_a| / |l_a^H v_a| the first-order change of lambda_a
+    under a one-rounding-unit componentwise perturbation of ``a`` (see the module docstring).
     Left eigenvectors l_a (l_a^H A = lambda_a l_a^H) are orthogonal to every right one but
     their own, so W = diag(1 / (l_a^H v_a)) L^H is V^{-1} without an LU factorisation.
     """
     lam, vl, vr = jax.lax.linalg.eig(a, compute_left_eigenvectors=True, compute_right_eigenvectors=True)
     lh = jnp.conj(vl).T
     dots = jnp.sum(lh * vr.T, axis=1)
-    norms = jnp.linalg.norm(vl, axis=0) * jnp.linalg.norm(vr, axis=0)
-    kappa = norms / jnp.maximum(jnp.abs(dots), jnp.finfo(a.dtype).tiny)
-    return lam, vr, lh / dots[:, None], kappa
+    den = jnp.maximum(jnp.abs(dots), jnp.finfo(a.dtype).tiny)
+    abs_l, abs_v = jnp.abs(vl), jnp.abs(vr)
+    kappa = jnp.sum(abs_l * abs_v, axis=0) / den
+    bound = UNIT_ROUNDOFF * jnp.sum(abs_l * (jnp.abs(a) @ abs_v), axis=0) / den
+    return lam, vr, lh / dots[:, None], kappa, bound
 
 
 def mode_diagnostics(a):
@@ -83,10 +90,9 @@ def mode_diagnostics(a):
         derivative of the decomposition with :func:`attach_decomposition`).
     """
     a = jax.lax.stop_gradient(a)
-    lam, v, w, kappa = decompose(a)
     finite = jnp.all(jnp.isfinite(a))
-    scale = UNIT_ROUNDOFF * jnp.linalg.norm(jnp.where(finite, a, 0.0))
-    stationary = finite & jnp.isfinite(lam) & (-jnp.real(lam) > kappa * scale)
+    lam, v, w, kappa, bound = decompose(jnp.where(finite, a, 0.0))
+    stationary = finite & jnp.isfinite(lam) & (-jnp.real(lam) > bound)
     n = lam.shape[0]
     gap = jnp.abs(lam[:, None] - lam[None, :]) + jnp.where(jnp.eye(n, dtype=bool), jnp.inf, 0.0)
     rho = jnp.max(jnp.abs(lam))
@@ -152,29 +158,56 @@ def design_cond(ok, fast, safe, operands):
     """``fast(operands)`` where ``ok`` else ``safe(operands)``, for one design; see the module docstring.
 
     ``ok`` is a bool scalar (no gradient); ``fast`` and ``safe`` map the operand PyTree to
-    output PyTrees of the same structure. Reverse mode: the forward pass keeps the residuals
-    of the branch it took (``jax.vjp`` inside the branch, its pullback's leaves carried
-    through the ``cond``) and the backward pass runs that branch's pullback. Under ``vmap``
-    (a user's or the package's), ``fast`` runs batched over all designs and ``safe`` one
-    design at a time only where ``ok`` is False. ``fast=None``: always ``safe``, one design
-    at a time under ``vmap`` (:func:`design_map`).
+    output PyTrees of the same structure; the first operand is the design's system matrix.
+
+    Reverse mode: the forward pass keeps the residuals of ``fast`` when it takes it (``jax.vjp``
+    inside the branch; its pullback's leaves travel through the ``cond``), and only the operands
+    when it takes ``safe``, whose backward pass then recomputes its forward (``safe`` is the
+    rare fallback; storing its residuals, zero-filled, would cost every ``fast`` design a few MB
+    of writes). Under ``vmap`` (a user's or the package's), ``fast`` runs batched over all
+    designs and ``safe`` one design at a time (``lax.map`` + ``cond``) only where ``ok`` is
+    False; when neither ``ok`` nor the design is batched (e.g. ``jax.jacrev``'s cotangent basis,
+    or a vmap over speeds) one ``cond`` picks the branch for the whole batch.
+
+    ``fast=None``: always ``safe``, with its residuals stored, one design at a time under
+    ``vmap`` (:func:`design_map`).
     """
     ok = jax.lax.stop_gradient(jnp.asarray(ok, dtype=bool))
-    names = ("safe",) if fast is None else ("fast", "safe")
-    fns = {"fast": fast, "safe": safe}
-    pullback_defs = {}  # treedefs of the branch pullbacks, recorded while the branch is traced
+    pullback_defs = {}  # treedef of a pullback, recorded while its branch is traced
+    cache = {}
+    ops_shape = jax.tree.map(lambda o: jax.ShapeDtypeStruct(jnp.shape(o), jnp.result_type(o)), operands)
+    all_batched = lambda tree: jax.tree.map(lambda _: True, tree)  # noqa: E731
 
-    def run(name, ops):
-        out, pull = jax.vjp(fns[name], ops)
-        leaves, pullback_defs[name] = jax.tree_util.tree_flatten(pull)
+    def run(fn, name, ops, record=True):
+        out, pullback = jax.vjp(fn, ops)
+        leaves, treedef = jax.tree_util.tree_flatten(pullback)
+        if record:  # only a real trace's pullback is rebuilt in the backward pass
+            pullback_defs[name] = treedef
         return out, leaves
-
-    shapes = {name: jax.eval_shape(lambda o, name=name: run(name, o), operands) for name in names}
-    out_shape = shapes["safe"][0]
-    res_shape = {name: shapes[name][1] for name in names}
 
     def pull(name, leaves, ct):
         return jax.tree_util.tree_unflatten(pullback_defs[name], leaves)(ct)[0]
+
+    def fast_residual_shapes():  # traced lazily: a plain forward call needs none of this
+        if "fast" not in cache:
+            cache["fast"] = jax.eval_shape(lambda o: run(fast, "fast", o, record=False), operands)[1]
+        return cache["fast"]
+
+    def out_shape():
+        if "out" not in cache:
+            cache["out"] = jax.eval_shape(safe, operands)
+        return cache["out"]
+
+    def safe_pullback(ops, ct):  # the fallback's backward pass, forward recomputed
+        return jax.vjp(safe, ops)[1](ct)[0]
+
+    def shared_design(ok_batched, ops_batched):
+        """True when neither ``ok`` nor the design (the first operand) varies over the batch."""
+        return not ok_batched and not any(jax.tree.leaves(ops_batched[0]))
+
+    def safe_where_needed(ok, ops):  # one design at a time, only where not ok
+        return jax.lax.map(lambda args: jax.lax.cond(args[0], lambda o: _zeros(out_shape()), safe, args[1]),
+                           (ok, ops))
 
     # -- values only
     def value_one(ok, ops):
@@ -182,102 +215,85 @@ def design_cond(ok, fast, safe, operands):
             return safe(ops)
         return jax.lax.cond(ok, fast, safe, ops)
 
-    def shared_design(in_batched):
-        """True when neither ``ok`` nor the design (the first operand) varies over the batch."""
-        ok_b, ops_b = in_batched
-        return not ok_b and not any(jax.tree.leaves(ops_b[0]))
-
     def value_rule(axis_size, in_batched, ok, ops):
-        if shared_design(in_batched):  # one design, batched inputs (speeds, terrain): branch once
+        if shared_design(*in_batched):
             ops = _broadcast(axis_size, in_batched[1], ops)
             out = jax.vmap(safe)(ops) if fast is None else jax.lax.cond(ok, jax.vmap(fast), jax.vmap(safe), ops)
-            return out, jax.tree.map(lambda _: True, out)
+            return out, all_batched(out)
         ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
-        out_safe = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda o: _zeros(out_shape), safe, args[1]),
-                               (ok, ops))
         if fast is None:
-            return out_safe, jax.tree.map(lambda _: True, out_safe)
-        out = _select(ok, jax.vmap(fast)(ops), out_safe)
-        return out, jax.tree.map(lambda _: True, out)
+            out = jax.lax.map(safe, ops)
+        else:
+            out = _select(ok, jax.vmap(fast)(ops), safe_where_needed(ok, ops))
+        return out, all_batched(out)
 
     # -- forward pass with residuals
     def fwd_one(ok, ops):
         if fast is None:
-            out, leaves = run("safe", ops)
+            out, leaves = run(safe, "safe", ops)
             return out, (ok, leaves)
 
         def take_fast(o):
-            out, leaves = run("fast", o)
-            return out, leaves, _zeros(res_shape["safe"])
+            return run(fast, "fast", o)
 
         def take_safe(o):
-            out, leaves = run("safe", o)
-            return out, _zeros(res_shape["fast"]), leaves
+            return safe(o), _zeros(fast_residual_shapes())
 
-        out, lf, ls = jax.lax.cond(ok, take_fast, take_safe, ops)
-        return out, (ok, lf, ls)
+        out, lf = jax.lax.cond(ok, take_fast, take_safe, ops)
+        return out, (ok, lf, ops)
 
     def fwd_rule(axis_size, in_batched, ok, ops):
-        if shared_design(in_batched):
-            ops = _broadcast(axis_size, in_batched[1], ops)
-            ok_all = jnp.broadcast_to(ok, (axis_size,))
-            if fast is None:
-                out, ls = jax.vmap(lambda o: run("safe", o))(ops)
-                res = (ok_all, ls)
-            else:
-                def take_fast(o):
-                    out, lf = jax.vmap(lambda x: run("fast", x))(o)
-                    return out, lf, _zeros(_batched(axis_size, res_shape["safe"]))
-
-                def take_safe(o):
-                    out, ls = jax.vmap(lambda x: run("safe", x))(o)
-                    return out, _zeros(_batched(axis_size, res_shape["fast"])), ls
-
-                out, lf, ls = jax.lax.cond(ok, take_fast, take_safe, ops)
-                res = (ok_all, lf, ls)
-            return (out, res), jax.tree.map(lambda _: True, (out, res))
-        ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
-        out_s, ls = jax.lax.map(
-            lambda args: jax.lax.cond(args[0], lambda o: (_zeros(out_shape), _zeros(res_shape["safe"])),
-                                      lambda o: run("safe", o), args[1]), (ok, ops))
+        ok_b, ops_b = in_batched
         if fast is None:
-            res = (ok, ls)
-            out = out_s
-        else:
-            out_f, lf = jax.vmap(lambda o: run("fast", o))(ops)
-            out = _select(ok, out_f, out_s)
-            res = (ok, lf, ls)
-        return (out, res), jax.tree.map(lambda _: True, (out, res))
+            ops = _broadcast(axis_size, ops_b, ops)
+            if shared_design(ok_b, ops_b):
+                out, ls = jax.vmap(lambda o: run(safe, "safe", o))(ops)
+            else:
+                out, ls = jax.lax.map(lambda o: run(safe, "safe", o), ops)
+            res = (jnp.broadcast_to(ok, (axis_size,)), ls)
+            return (out, res), all_batched((out, res))
+        if shared_design(ok_b, ops_b):
+            ops = _broadcast(axis_size, ops_b, ops)
+
+            def take_fast(o):
+                return jax.vmap(lambda x: run(fast, "fast", x))(o)
+
+            def take_safe(o):
+                return jax.vmap(safe)(o), _zeros(_batched(axis_size, fast_residual_shapes()))
+
+            out, lf = jax.lax.cond(ok, take_fast, take_safe, ops)
+            res = (jnp.broadcast_to(ok, (axis_size,)), lf, ops)
+            return (out, res), all_batched((out, res))
+        ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
+        out_f, lf = jax.vmap(lambda o: run(fast, "fast", o))(ops)
+        out = _select(ok, out_f, safe_where_needed(ok, ops))
+        res = (ok, lf, ops)
+        return (out, res), all_batched((out, res))
 
     # -- backward pass
     def bwd_one(res, ct):
         if fast is None:
-            ok, ls = res
-            return pull("safe", ls, ct)
-        ok, lf, ls = res
-        return jax.lax.cond(ok, lambda: pull("fast", lf, ct), lambda: pull("safe", ls, ct))
+            return pull("safe", res[1], ct)
+        ok, lf, ops = res
+        return jax.lax.cond(ok, lambda: pull("fast", lf, ct), lambda: safe_pullback(ops, ct))
 
     def bwd_rule(axis_size, in_batched, res, ct):
-        if not in_batched[0][0]:  # one design (e.g. the cotangent basis of jax.jacrev): branch once
-            res, ct = _broadcast(axis_size, in_batched, (res, ct))
-            if fast is None:
-                g = jax.vmap(lambda ls, c: pull("safe", ls, c))(res[1], ct)
-            else:
-                g = jax.lax.cond(res[0][0], lambda: jax.vmap(lambda lf, c: pull("fast", lf, c))(res[1], ct),
-                                 lambda: jax.vmap(lambda ls, c: pull("safe", ls, c))(res[2], ct))
-            return g, jax.tree.map(lambda _: True, g)
+        res_b = in_batched[0]
+        shared = not res_b[0] and (fast is not None and not any(jax.tree.leaves(res_b[2][0])))
         res, ct = _broadcast(axis_size, in_batched, (res, ct))
-        ok, ls = res[0], res[-1]
-        zero = _zeros(ops_shape)
-        g_s = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda: zero, lambda: pull("safe", args[1], args[2])),
-                          (ok, ls, ct))
         if fast is None:
-            return g_s, jax.tree.map(lambda _: True, g_s)
-        g_f = jax.vmap(lambda lf, c: pull("fast", lf, c))(res[1], ct)
+            g = jax.vmap(lambda ls, c: pull("safe", ls, c))(res[1], ct)  # triangular solves only: no LU
+            return g, all_batched(g)
+        ok, lf, ops = res
+        g_f = jax.vmap(lambda l_, c: pull("fast", l_, c))(lf, ct)
+        if shared:  # one design for the whole batch: one cond
+            g = jax.lax.cond(ok[0], lambda: g_f, lambda: jax.vmap(safe_pullback)(ops, ct))
+            return g, all_batched(g)
+        zero = _zeros(ops_shape)
+        g_s = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda: zero, lambda: safe_pullback(args[1], args[2])),
+                          (ok, ops, ct))
         g = _select(ok, g_f, g_s)
-        return g, jax.tree.map(lambda _: True, g)
-
-    ops_shape = jax.tree.map(lambda o: jax.ShapeDtypeStruct(jnp.shape(o), jnp.result_type(o)), operands)
+        return g, all_batched(g)
 
     value_v = custom_vmap(value_one)
     value_v.def_vmap(value_rule)

@@ -146,22 +146,55 @@ def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", s
 
 
 def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, size=True):
-    """The eager sizing that needs F_X, D_X (one vehicle or a stack): the forcing's squarings.
+    """The eager settings that need F_X, D_X (one vehicle or a stack): method and squarings.
 
-    ``system_fn(vehicle)`` returns (F_X, D_X); it is only called when needed. With ``size``
-    and a path that may need the forcing's matrix exponentials, returns ``solver`` with
-    ``max_squarings`` sized to these inputs (:func:`sized_solver`), else ``solver`` itself.
+    ``system_fn(vehicle)`` returns (F_X, D_X); it is only called when needed. With ``size``,
+    an undecided :class:`Auto` gets its method fixed (:func:`resolve_auto`), and a path that
+    may need the forcing's matrix exponentials gets ``max_squarings`` sized to these inputs
+    (:func:`sized_solver`); ``size=False`` leaves both to the caller (a caller that extends
+    the system by filters decides on the extended one).
     """
-    size = size and not modal_only(formulation, solver) and is_concrete(terrain.alpha, speeds, vehicle)
-    if not size:
+    if not is_concrete(vehicle):
         return solver
-    fx, dx = (np.asarray(m) for m in system_fn(vehicle))
-    return sized_solver(solver, fx, dx, np.asarray(vehicle.lag_distances), speeds, terrain.alpha, formulation)
+    fx, dx = None, None
+    if size and isinstance(solver, Auto) and solver.method is None:  # size=False: the caller decides too
+        fx, dx = system_fn(vehicle)
+        solver = resolve_auto(solver, fx, formulation)
+    if not (size and not modal_only(formulation, solver) and is_concrete(terrain.alpha, speeds)):
+        return solver
+    if fx is None:
+        fx, dx = system_fn(vehicle)
+    return sized_solver(solver, np.asarray(fx), np.asarray(dx), np.asarray(vehicle.lag_distances), speeds,
+                        terrain.alpha, formulation)
+
+
+_modal_ok = jax.jit(lambda fx: mode_diagnostics(fx)[4])
+_modal_ok_stack = jax.jit(jax.vmap(lambda fx: mode_diagnostics(fx)[4]))
+
+
+def resolve_auto(solver, fx, formulation="exact"):
+    """``Auto`` with its method fixed from concrete system matrices ``fx`` ((n, n) or (B, n, n)).
+
+    The same test the compiled code makes (``_auto.mode_diagnostics``), made once before
+    compiling, so that an eager call compiles only the method it runs. Other solvers, traced
+    matrices, accelerators and a stack whose designs disagree are returned unchanged.
+    """
+    if not (isinstance(solver, Auto) and solver.method is None and is_concrete(fx) and on_cpu()):
+        return solver
+    if formulation != "exact":
+        return dataclasses.replace(solver, method="elimination")
+    fx = jnp.asarray(fx)
+    ok = np.asarray(_modal_ok(fx) if fx.ndim == 2 else _modal_ok_stack(fx))
+    if np.all(ok):
+        return dataclasses.replace(solver, method="modal")
+    if not np.any(ok):
+        return dataclasses.replace(solver, method="elimination")
+    return solver
 
 
 def modal_only(formulation, solver) -> bool:
     """True where no forcing exponential is ever computed (explicit modal solver, exact formulation)."""
-    return formulation == "exact" and isinstance(solver, Modal)
+    return formulation == "exact" and (isinstance(solver, Modal) or getattr(solver, "method", None) == "modal")
 
 
 def forcing_squarings(solver, default=DEFAULT_MAX_SQUARINGS) -> int:
@@ -257,8 +290,11 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
         modal_form = formulation == "exact"  # the closed form is of the exact delayed covariance
         if isinstance(solver, Auto):
             fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
-            if modal_form:
+            if modal_form and solver.method is None:
                 out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
+            elif modal_form and solver.method == "modal":  # decided eagerly (``resolve_auto``)
+                out = modal(ops + (lam, v, w))
+                status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
             else:
                 out = design_map(fallback, ops)
         elif isinstance(solver, Modal):

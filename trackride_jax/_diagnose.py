@@ -22,12 +22,16 @@ _FIELDS = ("c_s", "k_s", "k_w", "k_tt", "hull_mass", "hull_pitch_inertia", "whee
 
 
 def _modes(fx):
+    """Eigenvalues, unit left/right eigenvectors, l^H v, componentwise condition numbers and
+    rounding bounds of the eigenvalues (as ``_auto.decompose``)."""
     lam, vl, vr = sla.eig(fx, left=True, right=True)
     vl = vl / np.linalg.norm(vl, axis=0)
     vr = vr / np.linalg.norm(vr, axis=0)
     dots = np.sum(np.conj(vl) * vr, axis=0)
-    kappa = 1.0 / np.maximum(np.abs(dots), 1e-300)
-    return lam, vl, vr, dots, kappa
+    den = np.maximum(np.abs(dots), 1e-300)
+    kappa = np.sum(np.abs(vl) * np.abs(vr), axis=0) / den
+    bound = UNIT_ROUNDOFF * np.sum(np.abs(vl) * (np.abs(fx) @ np.abs(vr)), axis=0) / den
+    return lam, vl, vr, dots, kappa, bound
 
 
 def _dof_name(vehicle, v) -> str:
@@ -71,8 +75,7 @@ def not_stationary_message(who: str, vehicle) -> str:
     if not np.all(np.isfinite(fx)):
         return (f"{who} has no stationary response: its system matrix is not finite (check the masses "
                 "and the inertia)")
-    lam, vl, vr, dots, kappa = _modes(fx)
-    bound = kappa * UNIT_ROUNDOFF * np.linalg.norm(fx)
+    lam, vl, vr, dots, kappa, bound = _modes(fx)
     bad = ~(-lam.real > bound)
     if not np.any(bad):  # the kernel's arithmetic and scipy's disagree within rounding
         bad = -lam.real <= 2 * bound
@@ -88,7 +91,7 @@ def not_stationary_message(who: str, vehicle) -> str:
         else:
             cause = "the stiffness that holds the " + dof + "; most sensitive parameter: " + _dominant_parameter(
                 vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
-    elif lam[a].real > bound[a]:
+    elif lam[a].real > 1e3 * bound[a] + 1e-9 * abs(lam[a]):  # beyond rounding: it grows
         kind = "an unstable mode (it grows without bound)"
         cause = "most sensitive parameter: " + _dominant_parameter(vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
     else:
@@ -105,7 +108,7 @@ def not_stationary_message(who: str, vehicle) -> str:
 def ill_conditioned_message(who: str, vehicle) -> str:
     """Why ``solver="modal"`` refuses ``vehicle``: the nearly repeated (or defective) pair of modes."""
     fx = np.asarray(vehicle_state_space(vehicle).F_X)
-    lam, vl, vr, dots, kappa = _modes(fx)
+    lam, vl, vr, dots, kappa, _ = _modes(fx)
     n = lam.size
     gap = np.abs(lam[:, None] - lam[None, :]) + np.diag(np.full(n, np.inf))
     i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)

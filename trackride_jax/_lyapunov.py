@@ -44,7 +44,7 @@ from jax.scipy.linalg import lu_factor, lu_solve, schur, solve_triangular
 import numpy as np
 
 from ._auto import design_map, mode_diagnostics
-from ._errors import InvalidParameterError, NotStationaryError, is_concrete, require_x64
+from ._errors import InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete, require_x64
 
 
 def _check_squarings(solver) -> None:
@@ -181,15 +181,23 @@ class Auto:
     u max|lambda| / min gap <= 1e-8; derivation in ``trackride_jax._auto``). Under ``vmap``
     only the designs that need the fallback pay for it.
 
+    Eager calls (concrete values) make the same decision before compiling and fix it in
+    ``method`` (``"modal"`` or ``"elimination"``; a stack of designs that disagree keeps
+    ``None``), so the compiled code holds only the method it runs (shorter compilation).
+
     As a plain Lyapunov solver (:func:`solve_continuous_lyapunov`) it is Bartels-Stewart on
     the CPU and Kronecker elsewhere: both are exact for any stable A.
     """
 
     name: str = "auto"
     max_squarings: int | None = None
+    method: str | None = None  # None: decided per design in the compiled code; "modal" / "elimination": fixed
 
     def __post_init__(self):
         _check_squarings(self)
+        if self.method not in (None, "modal", "elimination"):
+            raise InvalidParameterError(
+                f"Auto: method must be None (decide per design), 'modal' or 'elimination', got {self.method!r}")
 
     def _inner(self):
         if jax.default_backend() == "cpu":
@@ -337,6 +345,17 @@ def solve_continuous_lyapunov(a, q, solver="auto", allow_unstable: bool = False)
                 f"a{where} is not stable: its eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has a real part "
                 ">= 0 within rounding, so A X + X A^T + Q = 0 has no covariance solution; pass "
                 "allow_unstable=True for the algebraic solution")
+    if isinstance(solver, Modal):  # the eigenbasis must be well conditioned (see ``_auto``)
+        modal_ok = jax.vmap(lambda m: mode_diagnostics(m)[4])(a_flat)
+        if is_concrete(a) and not bool(np.all(np.asarray(modal_ok))):
+            i = int(np.argmin(np.asarray(modal_ok)))
+            where = f" (matrix {i} of the batch)" if a.ndim > 2 else ""
+            raise ModalIllConditionedError(
+                f"solver='modal' cannot solve this equation exactly: a{where} has nearly repeated or defective "
+                "eigenvalues (ill-conditioned eigenvectors) or is not stable; use solver='auto' (the default) "
+                "or 'bartels-stewart'")
+        stable = modal_ok if allow_unstable else stable & modal_ok
+        allow_unstable = False
     if a.ndim == 2:
         batch = q.shape[:-2]
         x = _solve_stack(solver, a, q.reshape((-1, n, n))).reshape(batch + (n, n))

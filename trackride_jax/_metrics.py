@@ -21,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import check_inputs, check_kernel_status, modal_only, sized_solver, variance_with_status
+from ._covariance import (check_inputs, check_kernel_status, modal_only, resolve_auto, sized_solver,
+                          variance_with_status)
 from ._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._errors import InvalidParameterError, format_value, is_concrete
 from ._response import safe_sqrt
@@ -186,10 +187,12 @@ def _variance(vehicle, terrain, speeds, kind, filter_name=None, station=0.0, for
     # a filter-extended system has larger norms: its squarings are sized on it, not on F_X
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver, size=not filtered)
     stations = resolve_stations(vehicle, station) if kind == "station_acceleration" else jnp.zeros(1)
-    if filtered and not modal_only(formulation, solver) and is_concrete(vehicle, terrain, speeds, stations):
+    if filtered and is_concrete(vehicle, terrain, speeds, stations):  # decide and size on the extended system
         fx, dx, _ = _extended_system_jit(vehicle, stations, kind, filter_name)
-        solver = sized_solver(solver, np.asarray(fx), np.asarray(dx), vehicle.lag_distances, speeds,
-                              terrain.alpha, formulation, minimum=FILTERED_MAX_SQUARINGS)
+        solver = resolve_auto(solver, fx, formulation)
+        if not modal_only(formulation, solver):
+            solver = sized_solver(solver, np.asarray(fx), np.asarray(dx), vehicle.lag_distances, speeds,
+                                  terrain.alpha, formulation, minimum=FILTERED_MAX_SQUARINGS)
     var, status = _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver)
     check_kernel_status(status, vehicle)
     return var

@@ -1,0 +1,305 @@
+"""Trust along an optimiser's path: the default solver is exact for every design, eagerly and in jit.
+
+References: scipy alone on the full augmented system (``helpers.scipy_output_rms``), central
+finite differences, and Bartels-Stewart block elimination (``solver="bartels-stewart"``).
+"""
+
+import inspect
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+import trackride_jax as tr
+from helpers import critical_damping, rel_err, scipy_output_rms
+
+TERRAIN = tr.Terrain(0.01, 1.5)
+
+
+def two_wheel(c):
+    return tr.Vehicle(hull_mass=5000.0, hull_pitch_inertia=8000.0, wheel_mass=300.0, wheel_x=[-1.0, 1.2],
+                      k_s=60000.0, c_s=c, k_w=500000.0, k_tt=0.0)
+
+
+@pytest.fixture(scope="module")
+def c_crit():
+    return critical_damping(two_wheel, 15000.0, 25000.0)
+
+
+def _hull_rms(v, speeds, solver="auto"):
+    r = tr.rms_hull_accelerations(v, TERRAIN, speeds, solver=solver)
+    return np.stack([np.asarray(r.bounce), np.asarray(r.pitch)], axis=-1)
+
+
+def _scipy_hull(v, speeds):
+    rows = np.asarray(tr.hull_acceleration_rows(v))
+    return np.stack([scipy_output_rms(v, TERRAIN, s, rows) for s in speeds])
+
+
+@pytest.mark.parametrize("rel", [0.0, 1e-12, -1e-12, 1e-10, 1e-8, 1e-6, 1e-3])
+def test_critically_damped_wheel_hop_default_is_exact(c_crit, rel):
+    v = two_wheel(c_crit * (1 + rel))
+    speeds = np.array([1.0, 10.0])
+    ref = _scipy_hull(v, speeds)
+    assert rel_err(_hull_rms(v, speeds), ref) < 1e-9
+    assert rel_err(_hull_rms(v, speeds, "bartels-stewart"), ref) < 1e-9
+
+
+def test_explicit_modal_refuses_a_critically_damped_design_eagerly_and_gives_nan_in_jit(c_crit):
+    v = two_wheel(c_crit)
+    with pytest.raises(tr.ModalIllConditionedError, match="nearly coincide"):
+        tr.rms_hull_accelerations(v, TERRAIN, 10.0, solver="modal")
+    jitted = jax.jit(lambda c: tr.rms_hull_accelerations(two_wheel(c), TERRAIN, 10.0, solver="modal").bounce)
+    assert np.isnan(jitted(c_crit))
+    assert np.isfinite(jitted(0.5 * c_crit))
+
+
+def test_gradient_across_the_modal_fallback_boundary_matches_finite_differences(c_crit):
+    speeds = jnp.array([1.0, 10.0])
+
+    def cost(c, solver="auto"):
+        r = tr.rms_hull_accelerations(two_wheel(c), TERRAIN, speeds, solver=solver)
+        return jnp.sum(r.bounce ** 2 + r.pitch)
+
+    grad = jax.jit(jax.grad(cost))
+    ref_cost = jax.jit(lambda c: cost(c, "bartels-stewart"))
+    for c in c_crit * np.array([1 - 1e-3, 1 - 1e-7, 1.0, 1 + 1e-7, 1 + 1e-3]):
+        h = 1e-4 * c
+        fd = (8 * (ref_cost(c + h) - ref_cost(c - h)) - (ref_cost(c + 2 * h) - ref_cost(c - 2 * h))) / (12 * h)
+        assert abs(float(grad(c)) - float(fd)) < 1e-6 * abs(float(fd))
+
+
+def test_repeated_modes_gradients_are_exact():
+    """Identical wheels and k_tt = 0: exactly repeated wheel-hop modes (the modal eig JVP is singular)."""
+    v = tr.paper_vehicle().replace(k_tt=0.0)
+    speeds = jnp.array([2.0, 10.0])
+
+    def cost(k, solver):
+        r = tr.rms_hull_accelerations(v.replace(k_s=k), TERRAIN, speeds, solver=solver)
+        return jnp.sum(r.bounce ** 2 + r.pitch ** 2)
+
+    g = np.asarray(jax.grad(cost)(v.k_s, "auto"))
+    g_bs = np.asarray(jax.grad(cost)(v.k_s, "bartels-stewart"))
+    assert np.linalg.norm(g - g_bs) < 1e-6 * np.linalg.norm(g_bs)
+    h = 1e-3 * float(v.k_s[2])
+    e = np.zeros(7)
+    e[2] = h
+    f = jax.jit(lambda k: cost(k, "bartels-stewart"))
+    fd = (float(f(v.k_s + e)) - float(f(v.k_s - e))) / (2 * h)
+    assert abs(g[2] - fd) < 1e-6 * np.max(np.abs(g))
+    with pytest.raises(tr.ModalIllConditionedError):
+        tr.rms_hull_accelerations(v, TERRAIN, 10.0, solver="modal")
+
+
+@pytest.mark.parametrize("solver", ["auto", "kronecker", "bartels-stewart", "modal"])
+@pytest.mark.parametrize("field,value", [("c_s", 0.0), ("c_s", -5000.0), ("k_w", 0.0)])
+def test_no_stationary_response_gives_nan_inside_jit(solver, field, value):
+    v = tr.paper_vehicle()
+
+    def bounce(x):
+        r = tr.rms_hull_accelerations(v.replace(**{field: x * jnp.ones(7)}), TERRAIN, jnp.array([1.0, 10.0]),
+                                      solver=solver)
+        return jnp.sum(r.bounce + r.pitch)
+
+    assert np.isnan(jax.jit(bounce)(value))
+    assert np.all(np.isnan(jax.jit(jax.grad(bounce))(value)))
+    assert np.isfinite(jax.jit(bounce)(float(getattr(tr.paper_vehicle(), field)[0])))
+    with pytest.raises((tr.NotStationaryError, tr.InvalidParameterError)):
+        tr.rms_hull_accelerations(v.replace(**{field: value}), TERRAIN, 10.0, solver=solver)
+
+
+def test_not_stationary_messages_name_the_mode_and_the_cause():
+    v = tr.paper_vehicle()
+    with pytest.raises(tr.NotStationaryError, match=r"undamped mode.*c_s = 0 on every wheel"):
+        tr.rms_hull_accelerations(v.replace(c_s=0.0), TERRAIN, 10.0)
+    with pytest.raises(tr.NotStationaryError, match=r"free \(rigid-body\) mode.*k_w = 0 on wheel\(s\) \[1, 2"):
+        tr.rms_hull_accelerations(v.replace(k_w=0.0), TERRAIN, 10.0)
+    with pytest.raises(tr.NotStationaryError, match=r"k_s = 0 on every wheel"):
+        tr.check_stationary(v.replace(k_s=0.0))
+
+
+def test_per_mode_stationarity_accepts_stiff_and_lightly_damped_designs_alike_eager_and_jit():
+    v = tr.paper_vehicle()
+    light = v.replace(c_s=1e-3)  # damping ratios ~1e-9: stationary
+    eager = _hull_rms(light, np.array([1.0]))[0]
+    jitted = jax.jit(lambda c: tr.rms_hull_accelerations(v.replace(c_s=c * jnp.ones(7)), TERRAIN, 1.0).bounce)(1e-3)
+    assert eager[0] == pytest.approx(1421.2613, rel=1e-7)
+    assert float(jitted) == pytest.approx(eager[0], rel=1e-12)
+    stiff = v.replace(hull_pitch_inertia=1e-3)  # a pitch mode at ~1e8 rad/s, heavily damped: stationary
+    tr.check_stationary(stiff)
+    bounce = _hull_rms(stiff, np.array([10.0]))[0, 0]
+    assert bounce == pytest.approx(_scipy_hull(stiff, [10.0])[0, 0], rel=1e-7)
+
+
+def test_zero_terrain_variance_gives_zero_values_and_finite_gradients():
+    v = tr.paper_vehicle()
+    flat = tr.Terrain(0.0, 1.5)
+
+    def cost(k):
+        r = tr.rms_hull_accelerations(v.replace(k_s=k), flat, jnp.array([5.0, 10.0]))
+        return jnp.sum(r.bounce + r.pitch)
+
+    assert float(cost(v.k_s)) == 0.0
+    g = np.asarray(jax.grad(cost)(v.k_s))
+    assert np.all(np.isfinite(g)) and np.all(g == 0.0)
+    g_iso = jax.grad(lambda k: jnp.sum(tr.iso_weighted_rms(v.replace(k_s=k), flat, 5.0).vertical))(v.k_s)
+    assert np.all(np.asarray(g_iso) == 0.0)
+
+
+def test_randomised_designs_default_matches_bartels_stewart_values_and_gradients(c_crit):
+    rng = np.random.default_rng(7)
+    speeds = jnp.array([1.5, 8.0, 20.0])
+    designs = []
+    for _ in range(4):
+        designs.append(tr.paper_vehicle(k_s=rng.uniform(5e4, 3e5, 7), c_s=rng.uniform(2e3, 6e4, 7)))
+    designs.append(tr.paper_vehicle().replace(k_tt=0.0))  # repeated modes
+    designs.append(two_wheel(c_crit * (1 + 1e-9)))  # near-critical
+    designs.append(two_wheel(c_crit * (1 - 1e-5)))
+    for v in designs:
+        def cost(k, c, solver):
+            r = tr.rms_hull_accelerations(v.replace(k_s=k, c_s=c), TERRAIN, speeds, solver=solver)
+            return jnp.sum(r.bounce ** 2 + 3.0 * r.pitch ** 2)
+
+        val, grad = jax.value_and_grad(cost, argnums=(0, 1))(v.k_s, v.c_s, "auto")
+        val_bs, grad_bs = jax.value_and_grad(cost, argnums=(0, 1))(v.k_s, v.c_s, "bartels-stewart")
+        assert abs(float(val) / float(val_bs) - 1) < 1e-9
+        for g, gb in zip(grad, grad_bs):
+            assert np.linalg.norm(np.asarray(g) - np.asarray(gb)) < 1e-6 * np.linalg.norm(np.asarray(gb))
+
+
+def test_user_vmap_over_mixed_designs_matches_bartels_stewart():
+    """Under a user's jit(vmap(...)) well-conditioned and fallback designs mix in one batch."""
+    v = tr.paper_vehicle()
+    k_tt = jnp.array([65672.0, 0.0, 30000.0, 0.0])  # designs 1 and 3 have repeated modes
+    speeds = jnp.array([2.0, 12.0])
+
+    def cost(kt, solver):
+        r = tr.rms_hull_accelerations(v.replace(k_tt=kt), TERRAIN, speeds, solver=solver)
+        return jnp.sum(r.bounce ** 2 + r.pitch ** 2)
+
+    vals = jax.jit(jax.vmap(lambda kt: cost(kt, "auto")))(k_tt)
+    grads = jax.jit(jax.vmap(jax.grad(lambda kt: cost(kt, "auto"))))(k_tt)
+    ref = [float(cost(kt, "bartels-stewart")) for kt in k_tt]
+    ref_g = [float(jax.grad(lambda kt: cost(kt, "bartels-stewart"))(kt)) for kt in k_tt]
+    assert rel_err(vals, ref) < 1e-9
+    assert rel_err(grads, ref_g) < 1e-6
+
+
+def test_batched_sweeps_mix_modal_and_fallback_designs():
+    designs = [tr.paper_vehicle(), tr.paper_vehicle().replace(k_tt=0.0), tr.paper_vehicle(k_s=90000.0)] * 6
+    stack = tr.stack_vehicles(designs)  # 18 designs: "auto" vmaps them
+    speeds = np.array([3.0, 11.0])
+    out = tr.sweep_hull_accelerations(stack, TERRAIN, speeds)
+    ref = tr.sweep_hull_accelerations(stack, TERRAIN, speeds, solver="bartels-stewart")
+    assert rel_err(out.bounce, ref.bounce) < 1e-9 and rel_err(out.pitch, ref.pitch) < 1e-9
+    bad = tr.stack_vehicles(designs[:2] + [tr.paper_vehicle().replace(c_s=0.0)])
+    with pytest.raises(tr.NotStationaryError, match="design 2"):
+        tr.sweep_hull_accelerations(bad, TERRAIN, speeds)
+
+
+# -- solve_continuous_lyapunov ---------------------------------------------------------------
+
+def _rotated(d, seed=0):
+    q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=d.shape))
+    return q @ d @ q.T
+
+
+def test_lyapunov_refuses_marginal_rigid_and_unstable_matrices():
+    marginal = _rotated(np.array([[0.0, 1.0, 0, 0], [-1.0, 0.0, 0, 0], [0, 0, -1.0, 0], [0, 0, 0, -2.0]]))
+    rigid = np.array([[0.0, 1.0], [0.0, -3.0]])  # a free rigid-body coordinate (eigenvalue 0)
+    unstable = _rotated(np.diag([0.5, -1.0, -2.0]), seed=1)
+    for a in (marginal, rigid, unstable):
+        q = np.eye(a.shape[0])
+        with pytest.raises(tr.NotStationaryError, match="not stable"):
+            tr.solve_continuous_lyapunov(a, q)
+        assert np.all(np.isnan(jax.jit(tr.solve_continuous_lyapunov)(a, q)))
+    x = tr.solve_continuous_lyapunov(unstable, np.eye(3), allow_unstable=True)
+    np.testing.assert_allclose(x, sl.solve_continuous_lyapunov(unstable, -np.eye(3)), rtol=1e-12, atol=1e-13)
+
+
+def test_lyapunov_input_errors_and_empty_matrix():
+    a = -np.eye(3)
+    for bad_a, bad_q in ((a + 0j, np.eye(3)), (a, np.eye(3) * (1 + 1j))):
+        with pytest.raises(tr.InvalidParameterError, match="must be real"):
+            tr.solve_continuous_lyapunov(bad_a, bad_q)
+    with pytest.raises(tr.InvalidParameterError, match="finite"):
+        tr.solve_continuous_lyapunov(np.where(np.eye(3) > 0, np.nan, 0.0), np.eye(3))
+    with pytest.raises(tr.InvalidParameterError, match="finite"):
+        tr.solve_continuous_lyapunov(a, np.full((3, 3), np.inf))
+    with pytest.raises(tr.InvalidParameterError, match="square"):
+        tr.solve_continuous_lyapunov(np.ones((2, 3)), np.eye(2))
+    with pytest.raises(tr.InvalidParameterError, match="to match a"):
+        tr.solve_continuous_lyapunov(a, np.eye(2))
+    with pytest.raises(tr.InvalidParameterError, match="must match"):
+        tr.solve_continuous_lyapunov(np.stack([a, a]), np.stack([np.eye(3)] * 3))
+    assert tr.solve_continuous_lyapunov(np.zeros((0, 0)), np.zeros((0, 0))).shape == (0, 0)
+
+
+def _ctlex_4_2(n, lam, s):
+    """CTLEX example 4.2 (Benner et al.): A = H S J S^-1 H, J a Jordan block at lam, S = diag(s^k),
+    H a Householder reflector; a defective (non-diagonalisable) but well-conditioned equation."""
+    j = lam * np.eye(n) + np.eye(n, k=1)
+    sc = np.diag(s ** np.arange(n, dtype=float))
+    e = np.ones((n, 1))
+    h = np.eye(n) - 2.0 / n * (e @ e.T)
+    a = h @ sc @ j @ np.linalg.inv(sc) @ h
+    c = h @ np.ones((n, n)) @ h
+    return a, c
+
+
+@pytest.mark.parametrize("solver", ["auto", "bartels-stewart", "kronecker"])
+def test_lyapunov_ctlex_defective_example_against_scipy(solver):
+    a, q = _ctlex_4_2(5, -1.0, 2.0)
+    ref = sl.solve_continuous_lyapunov(a, -q)
+    assert rel_err(tr.solve_continuous_lyapunov(a, q, solver=solver), ref) < 1e-10
+    with pytest.raises(tr.ModalIllConditionedError):
+        tr.solve_continuous_lyapunov(a, q, solver="modal")
+
+
+# -- one default everywhere; no hang -----------------------------------------------------------
+
+def test_one_default_solver_everywhere():
+    functions = [tr.rms_hull_accelerations, tr.rms_outputs, tr.stationary_covariance, tr.rms_station_acceleration,
+                 tr.iso_weighted_rms, tr.absorbed_power, tr.rms_suspension_deflection, tr.wheel_load,
+                 tr.rms_wheel_acceleration, tr.travel_exceedance_probability, tr.ride_limiting_speed,
+                 tr.sweep_hull_accelerations, tr.sweep_rms_outputs, tr.sharded_sweep_hull_accelerations,
+                 tr.sensitivities, tr.solve_continuous_lyapunov, tr.TuningProblem]
+    for fn in functions:
+        assert inspect.signature(fn).parameters["solver"].default == "auto", fn.__name__
+    assert tr.DEFAULT_SOLVER == "auto"
+    from trackride_jax import cli
+
+    parser = cli.build_parser()
+    for command in (["rms"], ["metrics"], ["modes"], ["sensitivity"], ["tune"]):
+        args = parser.parse_args(command)
+        if hasattr(args, "solver"):
+            assert args.solver == "auto", command
+
+
+_HANG_SCRIPT = textwrap.dedent("""
+    import jax, jax.numpy as jnp
+    import trackride_jax as tr
+    v = tr.paper_vehicle(); t = tr.Terrain(0.01, 1.5); speeds = jnp.arange(1.0, 19.0)
+    f = jax.jit(jax.vmap(lambda k: jnp.stack(tr.rms_hull_accelerations(
+        v.replace(k_s=k * jnp.ones(7)), t, speeds, solver="kronecker"))))
+    out = f(jnp.array([85675.0, 115675.0, 145675.0]))
+    out = out.block_until_ready()
+    assert out.shape == (3, 2, 18) and bool(jnp.all(jnp.isfinite(out)))
+    print("done")
+""")
+
+
+def test_users_own_jit_vmap_over_designs_does_not_hang():
+    """The batched-LU deadlock of jaxlib 0.10 on CPU: fresh processes, each with a timeout."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for _ in range(2):
+        proc = subprocess.run([sys.executable, "-c", _HANG_SCRIPT], capture_output=True, text=True, timeout=120,
+                              env=env)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert proc.stdout.strip().endswith("done")
