@@ -4,8 +4,8 @@
     python benchmarks/bench_sweeps.py --quick    # smaller batches, fewer repeats (about 2.5 min)
     python benchmarks/bench_sweeps.py --solvers modal --json out.json
 
-Each figure is measured for each trackride_jax Lyapunov solver in ``--solvers`` (default
-``kronecker,modal``), through the batched API of ``trackride_jax._batch``.
+Each figure is measured for each trackride_jax solver in ``--solvers`` (default ``auto,modal``:
+the default path and the explicit modal one, side by side in one run), through the batched API.
 
 The baseline is the paper's method written from the theory notes (sections 1-3) with numpy and
 scipy only: per (design, speed) point it builds the full augmented F (3N+4 = 25 square for
@@ -288,8 +288,9 @@ def main(argv=None) -> int:
     parser.add_argument("--blas-threads", default="1",
                         help="OpenBLAS/MKL/OMP threads for both sides ('default': leave the environment)")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
-    parser.add_argument("--solvers", default="kronecker,modal",
-                        help="comma-separated trackride_jax Lyapunov solvers to measure (default: kronecker,modal)")
+    parser.add_argument("--solvers", default="auto,modal",
+                        help="comma-separated trackride_jax solvers to measure (default: auto,modal - the default "
+                             "path beside the explicit modal one, in one run)")
     args = parser.parse_args(argv)
     quick = args.quick
     reps = 3 if quick else 7
@@ -479,7 +480,7 @@ def profile(tr, jax, jnp, reps):
     from trackride_jax._forcing import forcing_blocks
     from trackride_jax._lyapunov import Kronecker, Modal, _solve_stack
     from trackride_jax._modal import eig
-    from trackride_jax._response import _output_variance_unit
+    from trackride_jax._response import _output_variance_and_status
     from trackride_jax._statespace import hull_acceleration_rows, vehicle_state_space
 
     v = tr.paper_vehicle()
@@ -503,11 +504,11 @@ def profile(tr, jax, jnp, reps):
         "whole covariance (18 speeds)": (
             jax.jit(lambda v: _covariance_unit(v, ALPHA, speeds, "exact", solver)), (v,)),
         "whole rms sweep (18 speeds)": (
-            jax.jit(lambda v: _output_variance_unit(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", solver)),
+            jax.jit(lambda v: _output_variance_and_status(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", solver)),
             (v,)),
         "modal: eig of F_X with W = V^-1 (left vectors)": (jax.jit(eig), (fx,)),
         "modal: whole rms sweep (18 speeds)": (
-            jax.jit(lambda v: _output_variance_unit(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", Modal())),
+            jax.jit(lambda v: _output_variance_and_status(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", Modal())),
             (v,)),
     }
     out = {}

@@ -127,17 +127,27 @@ def _primitives(jaxpr):
     return names
 
 
-def test_accelerator_path_uses_no_cpu_only_decomposition_and_matches_bartels_stewart():
-    """The Kronecker path (value and gradient) contains neither schur nor eig, and agrees
-    with Bartels-Stewart to 1e-10; its gradients are checked against FD in test_gradients."""
+@pytest.mark.parametrize("solver", ["kronecker", "auto"])
+def test_accelerator_path_uses_no_cpu_only_decomposition_and_matches_bartels_stewart(solver, monkeypatch):
+    """The accelerator path (value and gradient; traced here with the platform test switched to
+    "not a CPU") contains neither schur nor eig - its stationarity test is a Lyapunov solve - and
+    agrees with Bartels-Stewart to 1e-10; its gradients are checked against FD in test_gradients."""
+    import trackride_jax._covariance as cov
+
     v, terrain = VEHICLES["n7"](), tr.Terrain(0.01, 1.5)
     speeds = jnp.array([2.0, 9.0, 17.0])
 
     def cost(veh):
-        r = tr.rms_hull_accelerations(veh, terrain, speeds, solver="kronecker")
+        r = tr.rms_hull_accelerations(veh, terrain, speeds, solver=solver)
         return jnp.sum(r.bounce + r.pitch)
 
-    names = _primitives(jax.make_jaxpr(jax.value_and_grad(cost))(v).jaxpr)
+    with monkeypatch.context() as m:
+        m.setattr(cov, "on_cpu", lambda: False)
+        jax.clear_caches()  # no trace of the CPU path may be reused
+        names = _primitives(jax.make_jaxpr(jax.value_and_grad(cost))(v).jaxpr)
+        value = jax.jit(cost)(v)  # the accelerator arithmetic, run here on the CPU
+    jax.clear_caches()  # and none of this one afterwards
+    assert float(value) == pytest.approx(float(cost(v)), rel=1e-10)
     assert not {n for n in names if "schur" in n or "eig" in n}, names
     assert "lu" in names
     zk = tr.stationary_covariance(v, terrain, speeds, solver="kronecker")

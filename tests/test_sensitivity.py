@@ -368,7 +368,7 @@ def test_sensitivity_command_writes_files(results, tmp_path, capsys):
     tio.save_vehicle(toml, vehicle, name="paper")
     out = tmp_path / "report"
     args = _parser().parse_args(["sensitivity", "--vehicle", str(toml), "--speeds", "3:15:6", "--outputs",
-                                 "bounce,pitch", "--solver", "kronecker", "--out", str(out)])
+                                 "bounce,pitch", "--out", str(out)])
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     names = sorted(p.name for p in out.iterdir())

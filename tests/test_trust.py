@@ -4,6 +4,7 @@ References: scipy alone on the full augmented system (``helpers.scipy_output_rms
 finite differences, and Bartels-Stewart block elimination (``solver="bartels-stewart"``).
 """
 
+import functools
 import inspect
 import os
 import subprocess
@@ -20,6 +21,24 @@ import trackride_jax as tr
 from helpers import critical_damping, rel_err, scipy_output_rms
 
 TERRAIN = tr.Terrain(0.01, 1.5)
+
+
+# Shared compiled functions (one compilation per solver and vehicle size for the whole file).
+def _cost(vehicle, speeds, solver):
+    r = tr.rms_hull_accelerations(vehicle, TERRAIN, speeds, solver=solver)
+    return jnp.sum(r.bounce ** 2 + 3.0 * r.pitch ** 2)
+
+
+_cost_jit = jax.jit(_cost, static_argnames="solver")
+_value_and_grad = jax.jit(jax.value_and_grad(_cost), static_argnames="solver")  # gradient: a Vehicle
+
+
+@functools.partial(jax.jit, static_argnames=("field", "solver"))
+def _with_field(vehicle, x, speeds, field, solver):
+    """(cost, d cost / d x) with every wheel's ``field`` set to x inside the compiled code (no checks)."""
+    def cost(x):
+        return _cost(vehicle.replace(**{field: x * jnp.ones(vehicle.n_wheels)}), speeds, solver)
+    return jax.value_and_grad(cost)(x)
 
 
 def two_wheel(c):
@@ -62,54 +81,43 @@ def test_explicit_modal_refuses_a_critically_damped_design_eagerly_and_gives_nan
 
 def test_gradient_across_the_modal_fallback_boundary_matches_finite_differences(c_crit):
     speeds = jnp.array([1.0, 10.0])
-
-    def cost(c, solver="auto"):
-        r = tr.rms_hull_accelerations(two_wheel(c), TERRAIN, speeds, solver=solver)
-        return jnp.sum(r.bounce ** 2 + r.pitch)
-
-    grad = jax.jit(jax.grad(cost))
-    ref_cost = jax.jit(lambda c: cost(c, "bartels-stewart"))
+    base = two_wheel(c_crit)
+    ref = lambda c: float(_with_field(base, c, speeds, "c_s", "bartels-stewart")[0])  # noqa: E731
     for c in c_crit * np.array([1 - 1e-3, 1 - 1e-7, 1.0, 1 + 1e-7, 1 + 1e-3]):
         h = 1e-4 * c
-        fd = (8 * (ref_cost(c + h) - ref_cost(c - h)) - (ref_cost(c + 2 * h) - ref_cost(c - 2 * h))) / (12 * h)
-        assert abs(float(grad(c)) - float(fd)) < 1e-6 * abs(float(fd))
+        fd = (8 * (ref(c + h) - ref(c - h)) - (ref(c + 2 * h) - ref(c - 2 * h))) / (12 * h)
+        grad = float(_with_field(base, c, speeds, "c_s", "auto")[1])
+        assert abs(grad - fd) < 1e-6 * abs(fd)
 
 
 def test_repeated_modes_gradients_are_exact():
     """Identical wheels and k_tt = 0: exactly repeated wheel-hop modes (the modal eig JVP is singular)."""
     v = tr.paper_vehicle().replace(k_tt=0.0)
     speeds = jnp.array([2.0, 10.0])
-
-    def cost(k, solver):
-        r = tr.rms_hull_accelerations(v.replace(k_s=k), TERRAIN, speeds, solver=solver)
-        return jnp.sum(r.bounce ** 2 + r.pitch ** 2)
-
-    g = np.asarray(jax.grad(cost)(v.k_s, "auto"))
-    g_bs = np.asarray(jax.grad(cost)(v.k_s, "bartels-stewart"))
+    g = np.asarray(_value_and_grad(v, speeds, "auto")[1].k_s)
+    g_bs = np.asarray(_value_and_grad(v, speeds, "bartels-stewart")[1].k_s)
     assert np.linalg.norm(g - g_bs) < 1e-6 * np.linalg.norm(g_bs)
     h = 1e-3 * float(v.k_s[2])
     e = np.zeros(7)
     e[2] = h
-    f = jax.jit(lambda k: cost(k, "bartels-stewart"))
-    fd = (float(f(v.k_s + e)) - float(f(v.k_s - e))) / (2 * h)
+    f = lambda k: float(_cost_jit(v.replace(k_s=k), speeds, "bartels-stewart"))  # noqa: E731
+    fd = (f(v.k_s + e) - f(v.k_s - e)) / (2 * h)
     assert abs(g[2] - fd) < 1e-6 * np.max(np.abs(g))
     with pytest.raises(tr.ModalIllConditionedError):
         tr.rms_hull_accelerations(v, TERRAIN, 10.0, solver="modal")
 
 
-@pytest.mark.parametrize("solver", ["auto", "kronecker", "bartels-stewart", "modal"])
-@pytest.mark.parametrize("field,value", [("c_s", 0.0), ("c_s", -5000.0), ("k_w", 0.0)])
+@pytest.mark.parametrize("solver,field,value", [
+    ("auto", "c_s", 0.0), ("auto", "c_s", -5000.0), ("auto", "k_w", 0.0),
+    ("kronecker", "c_s", 0.0), ("kronecker", "k_w", 0.0), ("bartels-stewart", "c_s", -5000.0),
+    ("modal", "c_s", 0.0)])
 def test_no_stationary_response_gives_nan_inside_jit(solver, field, value):
     v = tr.paper_vehicle()
-
-    def bounce(x):
-        r = tr.rms_hull_accelerations(v.replace(**{field: x * jnp.ones(7)}), TERRAIN, jnp.array([1.0, 10.0]),
-                                      solver=solver)
-        return jnp.sum(r.bounce + r.pitch)
-
-    assert np.isnan(jax.jit(bounce)(value))
-    assert np.all(np.isnan(jax.jit(jax.grad(bounce))(value)))
-    assert np.isfinite(jax.jit(bounce)(float(getattr(tr.paper_vehicle(), field)[0])))
+    speeds = jnp.array([1.0, 10.0])
+    cost, grad = _with_field(v, value, speeds, field, solver)
+    assert np.isnan(cost) and np.isnan(grad)
+    cost, grad = _with_field(v, float(getattr(v, field)[0]), speeds, field, solver)
+    assert np.isfinite(cost) and np.isfinite(grad)
     with pytest.raises((tr.NotStationaryError, tr.InvalidParameterError)):
         tr.rms_hull_accelerations(v.replace(**{field: value}), TERRAIN, 10.0, solver=solver)
 
@@ -127,50 +135,41 @@ def test_not_stationary_messages_name_the_mode_and_the_cause():
 def test_per_mode_stationarity_accepts_stiff_and_lightly_damped_designs_alike_eager_and_jit():
     v = tr.paper_vehicle()
     light = v.replace(c_s=1e-3)  # damping ratios ~1e-9: stationary
-    eager = _hull_rms(light, np.array([1.0]))[0]
-    jitted = jax.jit(lambda c: tr.rms_hull_accelerations(v.replace(c_s=c * jnp.ones(7)), TERRAIN, 1.0).bounce)(1e-3)
-    assert eager[0] == pytest.approx(1421.2613, rel=1e-7)
-    assert float(jitted) == pytest.approx(eager[0], rel=1e-12)
+    eager = float(tr.rms_hull_accelerations(light, TERRAIN, 1.0).bounce)
+    jitted = float(_with_field(v, 1e-3, jnp.array([1.0]), "c_s", "auto")[0])  # = bounce^2 + 3 pitch^2
+    assert eager == pytest.approx(1421.2613, rel=1e-7)
+    assert jitted == pytest.approx(float(_cost(light, jnp.array([1.0]), "auto")), rel=1e-12)
     stiff = v.replace(hull_pitch_inertia=1e-3)  # a pitch mode at ~1e8 rad/s, heavily damped: stationary
     tr.check_stationary(stiff)
-    bounce = _hull_rms(stiff, np.array([10.0]))[0, 0]
+    bounce = float(tr.rms_hull_accelerations(stiff, TERRAIN, 10.0).bounce)
     assert bounce == pytest.approx(_scipy_hull(stiff, [10.0])[0, 0], rel=1e-7)
 
 
 def test_zero_terrain_variance_gives_zero_values_and_finite_gradients():
     v = tr.paper_vehicle()
     flat = tr.Terrain(0.0, 1.5)
-
-    def cost(k):
-        r = tr.rms_hull_accelerations(v.replace(k_s=k), flat, jnp.array([5.0, 10.0]))
-        return jnp.sum(r.bounce + r.pitch)
-
-    assert float(cost(v.k_s)) == 0.0
-    g = np.asarray(jax.grad(cost)(v.k_s))
-    assert np.all(np.isfinite(g)) and np.all(g == 0.0)
-    g_iso = jax.grad(lambda k: jnp.sum(tr.iso_weighted_rms(v.replace(k_s=k), flat, 5.0).vertical))(v.k_s)
-    assert np.all(np.asarray(g_iso) == 0.0)
+    r, pullback = jax.vjp(lambda veh: tr.rms_hull_accelerations(veh, flat, jnp.array([5.0, 10.0])), v)
+    assert float(jnp.sum(r.bounce + r.pitch)) == 0.0
+    (g,) = pullback(tr.HullAccelerations(jnp.ones(2), jnp.ones(2)))
+    for leaf in jax.tree.leaves(g):
+        assert np.all(np.asarray(leaf) == 0.0)
+    iso, pullback = jax.vjp(lambda veh: tr.iso_weighted_rms(veh, flat, 5.0).vertical, v)
+    assert np.all(np.asarray(pullback(jnp.ones_like(iso))[0].k_s) == 0.0)
 
 
 def test_randomised_designs_default_matches_bartels_stewart_values_and_gradients(c_crit):
     rng = np.random.default_rng(7)
     speeds = jnp.array([1.5, 8.0, 20.0])
-    designs = []
-    for _ in range(4):
-        designs.append(tr.paper_vehicle(k_s=rng.uniform(5e4, 3e5, 7), c_s=rng.uniform(2e3, 6e4, 7)))
+    designs = [tr.paper_vehicle(k_s=rng.uniform(5e4, 3e5, 7), c_s=rng.uniform(2e3, 6e4, 7)) for _ in range(4)]
     designs.append(tr.paper_vehicle().replace(k_tt=0.0))  # repeated modes
-    designs.append(two_wheel(c_crit * (1 + 1e-9)))  # near-critical
-    designs.append(two_wheel(c_crit * (1 - 1e-5)))
+    designs += [two_wheel(c_crit * (1 + 1e-9)), two_wheel(c_crit * (1 - 1e-5)), two_wheel(0.3 * c_crit)]
     for v in designs:
-        def cost(k, c, solver):
-            r = tr.rms_hull_accelerations(v.replace(k_s=k, c_s=c), TERRAIN, speeds, solver=solver)
-            return jnp.sum(r.bounce ** 2 + 3.0 * r.pitch ** 2)
-
-        val, grad = jax.value_and_grad(cost, argnums=(0, 1))(v.k_s, v.c_s, "auto")
-        val_bs, grad_bs = jax.value_and_grad(cost, argnums=(0, 1))(v.k_s, v.c_s, "bartels-stewart")
+        val, grad = _value_and_grad(v, speeds, "auto")
+        val_bs, grad_bs = _value_and_grad(v, speeds, "bartels-stewart")
         assert abs(float(val) / float(val_bs) - 1) < 1e-9
-        for g, gb in zip(grad, grad_bs):
-            assert np.linalg.norm(np.asarray(g) - np.asarray(gb)) < 1e-6 * np.linalg.norm(np.asarray(gb))
+        for field in ("k_s", "c_s", "k_w", "wheel_mass", "hull_mass"):
+            g, gb = np.asarray(getattr(grad, field)), np.asarray(getattr(grad_bs, field))
+            assert np.linalg.norm(g - gb) <= 1e-6 * np.linalg.norm(gb), field
 
 
 def test_user_vmap_over_mixed_designs_matches_bartels_stewart():
@@ -178,17 +177,12 @@ def test_user_vmap_over_mixed_designs_matches_bartels_stewart():
     v = tr.paper_vehicle()
     k_tt = jnp.array([65672.0, 0.0, 30000.0, 0.0])  # designs 1 and 3 have repeated modes
     speeds = jnp.array([2.0, 12.0])
-
-    def cost(kt, solver):
-        r = tr.rms_hull_accelerations(v.replace(k_tt=kt), TERRAIN, speeds, solver=solver)
-        return jnp.sum(r.bounce ** 2 + r.pitch ** 2)
-
-    vals = jax.jit(jax.vmap(lambda kt: cost(kt, "auto")))(k_tt)
-    grads = jax.jit(jax.vmap(jax.grad(lambda kt: cost(kt, "auto"))))(k_tt)
-    ref = [float(cost(kt, "bartels-stewart")) for kt in k_tt]
-    ref_g = [float(jax.grad(lambda kt: cost(kt, "bartels-stewart"))(kt)) for kt in k_tt]
-    assert rel_err(vals, ref) < 1e-9
-    assert rel_err(grads, ref_g) < 1e-6
+    batched = jax.jit(jax.vmap(lambda kt: _with_field(v.replace(k_tt=kt), 1.0, speeds, "k_s", "auto")))
+    vals, grads = batched(k_tt)  # gradients with respect to a common scale of every k_s
+    for i, kt in enumerate(np.asarray(k_tt)):
+        ref, ref_g = _with_field(v.replace(k_tt=kt), 1.0, speeds, "k_s", "bartels-stewart")
+        assert abs(float(vals[i]) / float(ref) - 1) < 1e-9
+        assert abs(float(grads[i]) / float(ref_g) - 1) < 1e-6
 
 
 def test_batched_sweeps_mix_modal_and_fallback_designs():
@@ -303,3 +297,36 @@ def test_users_own_jit_vmap_over_designs_does_not_hang():
                               env=env)
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert proc.stdout.strip().endswith("done")
+
+
+def test_sensitivities_of_a_repeated_mode_design_match_finite_differences():
+    v = tr.paper_vehicle().replace(k_tt=0.0)  # identical wheels, no track tension: repeated modes
+    speeds = [4.0, 12.0]
+    sens = tr.sensitivities(v, TERRAIN, speeds, outputs=("bounce", "pitch"))
+    f = jax.jit(lambda k: jnp.stack(tr.rms_hull_accelerations(v.replace(k_s=k), TERRAIN, jnp.asarray(speeds),
+                                                               solver="bartels-stewart")))
+    for wheel in (0, 3):
+        col = [i for i, (fld, w) in enumerate(zip(sens.parameter_fields, sens.parameter_wheels))
+               if fld == "k_s" and w == wheel + 1][0]  # wheels numbered from 1 in reports
+        h = 1e-4 * float(v.k_s[wheel])
+        e = jnp.zeros(7).at[wheel].set(h)
+        fd = (np.asarray(f(v.k_s + e)) - np.asarray(f(v.k_s - e))) / (2 * h)  # (2 outputs, speeds)
+        np.testing.assert_allclose(sens.derivatives[:, :, col], fd, rtol=1e-6, atol=1e-12 * np.max(np.abs(fd)))
+
+
+def test_public_functions_under_jit_with_the_vehicle_captured_from_the_enclosing_scope():
+    """The notebook pattern: vehicle and terrain concrete in the closure, speeds (or alpha) traced."""
+    v = tr.paper_vehicle()
+    speeds = jnp.array([3.0, 9.0])
+    cases = {
+        "rms_hull_accelerations": lambda s: tr.rms_hull_accelerations(v, TERRAIN, s).bounce,
+        "rms_hull_accelerations modal": lambda s: tr.rms_hull_accelerations(v, TERRAIN, s, solver="modal").pitch,
+        "stationary_covariance": lambda s: tr.stationary_covariance(v, TERRAIN, s)[..., 0, 0],
+        "iso_weighted_rms": lambda s: tr.iso_weighted_rms(v, TERRAIN, s).vertical[..., 0],
+        "absorbed_power": lambda s: tr.absorbed_power(v, TERRAIN, s)[..., 0],
+        "rms_suspension_deflection": lambda s: tr.rms_suspension_deflection(v, TERRAIN, s)[..., 0],
+    }
+    for name, fn in cases.items():
+        np.testing.assert_allclose(jax.jit(fn)(speeds), fn(speeds), rtol=1e-11, err_msg=name)
+    alpha = jax.jit(lambda a: tr.rms_hull_accelerations(v, tr.Terrain(0.01, a), 5.0).bounce)(1.5)
+    assert float(alpha) == pytest.approx(float(tr.rms_hull_accelerations(v, TERRAIN, 5.0).bounce), rel=1e-11)

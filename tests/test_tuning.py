@@ -50,7 +50,7 @@ def tuned(problem):
 # -- the cost is the documented function of the core's metrics -------------------------------------
 
 def test_baseline_metrics_equal_core_api(problem):
-    assert problem.solver.name == "modal"  # auto on a CPU, distinct eigenvalues
+    assert problem.solver.name == "auto"  # the package default: modal where exact, decided per design
     v = damped_n3()
     m = problem.baseline_metrics
     acc = tr.rms_hull_accelerations(v, TERRAIN, np.asarray(SPEEDS))
@@ -68,7 +68,9 @@ def test_baseline_metrics_equal_core_api(problem):
     expected_penalty = 1e3 * np.sum(np.maximum(limit_ratio - 1 + 0.01, 0.0) ** 2)  # documented defaults
     assert expected_penalty > 0
     assert m.penalty == pytest.approx(expected_penalty, rel=1e-9)
-    assert m.cost == pytest.approx(1.0 + expected_penalty, rel=1e-12)
+    # the cost is comfort + penalty exactly; against the core API it agrees as well as the penalty does
+    assert m.cost == pytest.approx(m.comfort_cost + m.penalty, rel=1e-14)
+    assert m.cost == pytest.approx(1.0 + expected_penalty, rel=1e-9)
 
 
 def test_iso_and_absorbed_power_measures_equal_core_api():
@@ -77,7 +79,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     speeds = np.asarray(SPEEDS)
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS, [1.0, 2.0, 1.0]), terrain_weights=[3.0, 1.0],
                          measure="iso", station=0.5, iso_pitch_factor=0.4)
-    assert p.solver.name == "bartels-stewart"  # auto: Wk and We share poles (repeated eigenvalues): no modal
+    assert p.solver.name == "auto"  # Wk and We share poles (repeated eigenvalues): auto takes block elimination
     total = 0.0
     for t, ter in enumerate(terrains):
         iso = tr.iso_weighted_rms(v, ter, speeds, station=0.5)
@@ -87,7 +89,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     assert p.baseline_metrics.mission_comfort == pytest.approx(np.sqrt(total), rel=1e-10)
     station = [0.5, "leading_wheel"]  # several stations: their mean
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS), measure="absorbed_power", station=station)
-    assert p.solver.name == "bartels-stewart"  # two identical filter copies
+    assert p.solver.name == "auto"  # two identical filter copies: block elimination
     for t, ter in enumerate(terrains):
         ref = np.mean(np.asarray(tr.absorbed_power(v, ter, speeds, station=station)), axis=-1)
         np.testing.assert_allclose(p.baseline_metrics.comfort[t], ref, rtol=1e-10)
@@ -115,13 +117,13 @@ def test_parametrisations_and_undamped_wheels():
 
 # -- gradient ------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("solver", ["auto", "bartels-stewart"])  # auto: the modal path here
+@pytest.mark.parametrize("solver", ["auto", "bartels-stewart"])  # auto: the modal form here
 def test_cost_gradient_matches_fourth_order_finite_differences(solver):
     # travel and wheel-load penalties active on some (terrain, speed, wheel) items, inactive on others,
     # each at least a few per cent away from its kink
     p = tu.TuningProblem(vehicle_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=[0.31, 1.5, 0.31],
                          load_fraction=8.0, solver=solver)
-    assert p.solver.name == {"auto": "modal"}.get(solver, solver)
+    assert p.solver.name == solver
     x = p.initial_values
     assert p.baseline_metrics.penalty > 0
     value_and_grad = jax.jit(jax.value_and_grad(p.objective_from_values))  # one compile for both

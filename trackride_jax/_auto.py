@@ -141,6 +141,16 @@ def _broadcast(axis_size, batched, tree):
     return jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + jnp.shape(x)), tree, batched)
 
 
+def _vmap_flags(fn, flags, *args):
+    """``jax.vmap(fn)(*args)`` mapping only the leaves whose flag is True (no broadcast copies of
+    the others: e.g. one design's residuals under ``jax.jacrev``'s cotangent basis)."""
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    flat_flags = jax.tree_util.tree_leaves(tuple(flags) if isinstance(flags, list) else flags)
+    assert len(flat_flags) == len(leaves)
+    axes = [0 if f else None for f in flat_flags]
+    return jax.vmap(lambda *ls: fn(*jax.tree_util.tree_unflatten(treedef, list(ls))), in_axes=axes)(*leaves)
+
+
 def _batched(axis_size, shapes):
     return jax.tree.map(lambda s: jax.ShapeDtypeStruct((axis_size,) + s.shape, s.dtype), shapes)
 
@@ -217,8 +227,12 @@ def design_cond(ok, fast, safe, operands):
 
     def value_rule(axis_size, in_batched, ok, ops):
         if shared_design(*in_batched):
-            ops = _broadcast(axis_size, in_batched[1], ops)
-            out = jax.vmap(safe)(ops) if fast is None else jax.lax.cond(ok, jax.vmap(fast), jax.vmap(safe), ops)
+            ops_b = in_batched[1]
+            if fast is None:
+                out = _vmap_flags(safe, (ops_b,), ops)
+            else:
+                out = jax.lax.cond(ok, lambda o: _vmap_flags(fast, (ops_b,), o), lambda o: _vmap_flags(safe, (ops_b,), o),
+                                   ops)
             return out, all_batched(out)
         ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
         if fast is None:
@@ -245,25 +259,20 @@ def design_cond(ok, fast, safe, operands):
     def fwd_rule(axis_size, in_batched, ok, ops):
         ok_b, ops_b = in_batched
         if fast is None:
-            ops = _broadcast(axis_size, ops_b, ops)
             if shared_design(ok_b, ops_b):
-                out, ls = jax.vmap(lambda o: run(safe, "safe", o))(ops)
+                out, ls = _vmap_flags(lambda o: run(safe, "safe", o), (ops_b,), ops)
             else:
-                out, ls = jax.lax.map(lambda o: run(safe, "safe", o), ops)
-            res = (jnp.broadcast_to(ok, (axis_size,)), ls)
-            return (out, res), all_batched((out, res))
+                out, ls = jax.lax.map(lambda o: run(safe, "safe", o), _broadcast(axis_size, ops_b, ops))
+            return (out, (ok, ls)), (all_batched(out), (ok_b, all_batched(ls)))
         if shared_design(ok_b, ops_b):
-            ops = _broadcast(axis_size, ops_b, ops)
-
             def take_fast(o):
-                return jax.vmap(lambda x: run(fast, "fast", x))(o)
+                return _vmap_flags(lambda x: run(fast, "fast", x), (ops_b,), o)
 
             def take_safe(o):
-                return jax.vmap(safe)(o), _zeros(_batched(axis_size, fast_residual_shapes()))
+                return _vmap_flags(safe, (ops_b,), o), _zeros(_batched(axis_size, fast_residual_shapes()))
 
             out, lf = jax.lax.cond(ok, take_fast, take_safe, ops)
-            res = (jnp.broadcast_to(ok, (axis_size,)), lf, ops)
-            return (out, res), all_batched((out, res))
+            return (out, (ok, lf, ops)), (all_batched(out), (False, all_batched(lf), ops_b))
         ok, ops = _broadcast(axis_size, in_batched, (ok, ops))
         out_f, lf = jax.vmap(lambda o: run(fast, "fast", o))(ops)
         out = _select(ok, out_f, safe_where_needed(ok, ops))
@@ -278,17 +287,18 @@ def design_cond(ok, fast, safe, operands):
         return jax.lax.cond(ok, lambda: pull("fast", lf, ct), lambda: safe_pullback(ops, ct))
 
     def bwd_rule(axis_size, in_batched, res, ct):
-        res_b = in_batched[0]
-        shared = not res_b[0] and (fast is not None and not any(jax.tree.leaves(res_b[2][0])))
-        res, ct = _broadcast(axis_size, in_batched, (res, ct))
-        if fast is None:
-            g = jax.vmap(lambda ls, c: pull("safe", ls, c))(res[1], ct)  # triangular solves only: no LU
+        res_b, ct_b = in_batched
+        res_b = tuple(res_b)
+        if fast is None:  # the stored pullback: triangular solves only, no LU factorisation
+            g = _vmap_flags(lambda ls, c: pull("safe", ls, c), (res_b[1], ct_b), res[1], ct)
             return g, all_batched(g)
         ok, lf, ops = res
-        g_f = jax.vmap(lambda l_, c: pull("fast", l_, c))(lf, ct)
-        if shared:  # one design for the whole batch: one cond
-            g = jax.lax.cond(ok[0], lambda: g_f, lambda: jax.vmap(safe_pullback)(ops, ct))
+        pull_fast = lambda: _vmap_flags(lambda l_, c: pull("fast", l_, c), (res_b[1], ct_b), lf, ct)  # noqa: E731
+        if not res_b[0] and not any(jax.tree.leaves(res_b[2][0])):  # one design for the whole batch: one cond
+            g = jax.lax.cond(ok, pull_fast, lambda: _vmap_flags(safe_pullback, (res_b[2], ct_b), ops, ct))
             return g, all_batched(g)
+        g_f = pull_fast()
+        ok, ops, ct = _broadcast(axis_size, (res_b[0], res_b[2], ct_b), (ok, ops, ct))
         zero = _zeros(ops_shape)
         g_s = jax.lax.map(lambda args: jax.lax.cond(args[0], lambda: zero, lambda: safe_pullback(args[1], args[2])),
                           (ok, ops, ct))

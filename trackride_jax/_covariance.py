@@ -264,22 +264,24 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     """
     want_z = rows is None
 
+    # every traced value a branch uses travels in ``ops`` (a branch's pullback must not close over
+    # a tracer of the trace it was built in); closures hold static settings only
     def elimination_with(lyap):
         def run(ops):
-            fx_, dx_, lags_, alpha_, speeds_, rows_ = ops[:6]
-            z = _elimination(fx_, dx_, lags_, alpha_, speeds_, formulation, lyap, balance, default_squarings)
+            fx_, dx_, lags_, alpha_, speeds_, rows_, balance_ = ops[:7]
+            z = _elimination(fx_, dx_, lags_, alpha_, speeds_, formulation, lyap, balance_, default_squarings)
             return z if want_z else _contract(z, rows_)
         return run
 
     def modal(ops):
-        fx_, dx_, lags_, alpha_, speeds_, rows_, lam, v, w = ops
+        fx_, dx_, lags_, alpha_, speeds_, rows_, _, lam, v, w = ops
         dec = attach_decomposition(fx_, lam, v, w)
         if want_z:
             return modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=dec)
         return modal_output_variance_unit(fx_, dx_, lags_, alpha_, speeds_, rows_, decomposition=dec)
 
     rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
-    ops = (fx, dx, lags, alpha, speeds, rows_op)
+    ops = (fx, dx, lags, alpha, speeds, rows_op, balance)
     if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
         lyap = solver if not isinstance(solver, (Auto, Modal, BartelsStewart)) else Kronecker(max_squarings=solver.max_squarings)
         out = elimination_with(lyap)(ops)
@@ -374,7 +376,8 @@ def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str =
     With F from :func:`augmented_system`, ``scipy.linalg.solve_continuous_lyapunov(F, -G)``
     reproduces :func:`stationary_covariance` (an independent check of the solvers).
     """
-    speed, solver = check_inputs(vehicle, terrain, speed, formulation, stationary=True)
+    # the forcing always needs its matrix exponentials: size them as block elimination does
+    speed, solver = check_inputs(vehicle, terrain, speed, formulation, Kronecker(), stationary=True)
     if speed.ndim != 0:
         raise InvalidParameterError(f"speed must be a scalar [m/s], got shape {speed.shape}")
     fx, dx = vehicle_state_space(vehicle)
