@@ -10,7 +10,7 @@ Floor: 500 steps in under 10 s on a 2-core CPU (measure "hull"). A plain script,
 
 ``--solver kronecker`` on a CPU whose cores are shared: jax's LU of the 324 x 324 Kronecker
 operator runs through scipy's multi-threaded OpenBLAS and can be several times slower; run it
-with OPENBLAS_NUM_THREADS=1 (the default solver, "auto", is Bartels-Stewart on a CPU).
+with OPENBLAS_NUM_THREADS=1 (the default solver, "auto", decides per design inside the compiled cost).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--measure", default="hull", choices=["hull", "iso", "absorbed_power"])
-    parser.add_argument("--solver", default="auto", choices=["auto", "kronecker", "bartels-stewart"])
+    parser.add_argument("--solver", default="auto", choices=["auto", "modal", "kronecker", "bartels-stewart"])
     args = parser.parse_args(argv)
 
     vehicle = tr.paper_vehicle()

@@ -153,8 +153,8 @@ def test_zero_terrain_variance_gives_zero_values_and_finite_gradients():
     (g,) = pullback(tr.HullAccelerations(jnp.ones(2), jnp.ones(2)))
     for leaf in jax.tree.leaves(g):
         assert np.all(np.asarray(leaf) == 0.0)
-    iso, pullback = jax.vjp(lambda veh: tr.iso_weighted_rms(veh, flat, 5.0).vertical, v)
-    assert np.all(np.asarray(pullback(jnp.ones_like(iso))[0].k_s) == 0.0)
+    rms, pullback = jax.vjp(lambda veh: tr.rms_suspension_deflection(veh, flat, 5.0), v)  # the metrics' sqrt
+    assert np.all(np.asarray(rms) == 0.0) and np.all(np.asarray(pullback(jnp.ones_like(rms))[0].k_s) == 0.0)
 
 
 def test_randomised_designs_default_matches_bartels_stewart_values_and_gradients(c_crit):
@@ -322,9 +322,7 @@ def test_public_functions_under_jit_with_the_vehicle_captured_from_the_enclosing
         "rms_hull_accelerations": lambda s: tr.rms_hull_accelerations(v, TERRAIN, s).bounce,
         "rms_hull_accelerations modal": lambda s: tr.rms_hull_accelerations(v, TERRAIN, s, solver="modal").pitch,
         "stationary_covariance": lambda s: tr.stationary_covariance(v, TERRAIN, s)[..., 0, 0],
-        "iso_weighted_rms": lambda s: tr.iso_weighted_rms(v, TERRAIN, s).vertical[..., 0],
-        "absorbed_power": lambda s: tr.absorbed_power(v, TERRAIN, s)[..., 0],
-        "rms_suspension_deflection": lambda s: tr.rms_suspension_deflection(v, TERRAIN, s)[..., 0],
+        "absorbed_power": lambda s: tr.absorbed_power(v, TERRAIN, s)[..., 0],  # a filter-extended system
     }
     for name, fn in cases.items():
         np.testing.assert_allclose(jax.jit(fn)(speeds), fn(speeds), rtol=1e-11, err_msg=name)

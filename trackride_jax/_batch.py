@@ -31,8 +31,9 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._covariance import (_vehicle_status, check_formulation, check_kernel_status, check_speeds, check_system,
-                          raise_for_status)
+                          raise_for_status, rerun_refused, sizer)
 from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ._auto import MODAL_ILL_CONDITIONED
 from ._lyapunov import Auto, Modal, get_solver
 from ._response import HullAccelerations, _output_variance_and_status, rms_from_unit_variance
 from ._statespace import hull_acceleration_rows, vehicle_state_space
@@ -304,7 +305,9 @@ def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formul
     """
     vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    result, status = _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, loop)
+    kernel = lambda v, s: _hull_sweep_kernel(v, terrain, speeds, formulation, s, loop)  # noqa: E731
+    result, status = rerun_refused(kernel, solver, *kernel(vehicles, solver), vehicles,
+                                   sizer(_stacked_system, terrain, speeds, formulation))
     check_kernel_status(status, vehicles)
     return result
 
@@ -346,7 +349,9 @@ def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Call
     if len(shape) not in (1, 2) or shape[-1] != n:
         raise InvalidParameterError(f"rows_fn must return rows of shape (n_outputs, {n}), got {shape}")
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    out, status = _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, loop)
+    kernel = lambda v, s: _outputs_kernel(v, terrain, speeds, rows_fn, formulation, s, loop)  # noqa: E731
+    out, status = rerun_refused(kernel, solver, *kernel(vehicles, solver), vehicles,
+                                sizer(_stacked_system, terrain, speeds, formulation))
     check_kernel_status(status, vehicles)
     return out
 
@@ -496,7 +501,14 @@ def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds
         else:
             result, lam = _run_devices_in_turn(part, terrain_h, flat, design_sharding, formulation, solver, loop)
         keep = min(chunk, b - lo)  # stationarity (and the modal solver's test) from the kernel's own status
-        raise_for_status(_to_host(lam)[:keep], jax.tree.map(lambda a: a[:keep], part), lo, b)
-        out[lo:lo + chunk] = _to_host(result)
+        rms, status = np.array(_to_host(result)), np.array(_to_host(lam))
+        if np.any(status[:keep] == MODAL_ILL_CONDITIONED):  # "auto": those designs again, by block elimination
+            kept = jax.tree.map(lambda a: a[:keep], part)
+            kernel = lambda v, s: _sweep_kernel(v, terrain_h, flat, formulation, s, loop)  # noqa: E731
+            fixed, fixed_status = rerun_refused(kernel, solver, rms[:keep], status[:keep], kept,
+                                                sizer(_stacked_system, terrain, speeds, formulation))
+            rms[:keep], status[:keep] = np.asarray(fixed), np.asarray(fixed_status)
+        raise_for_status(status[:keep], jax.tree.map(lambda a: a[:keep], part), lo, b)
+        out[lo:lo + chunk] = rms
     out = out[:b].reshape((b,) + speeds.shape + (2,))
     return HullAccelerations(out[..., 0], out[..., 1])

@@ -149,47 +149,68 @@ def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, size=
     """The eager settings that need F_X, D_X (one vehicle or a stack): method and squarings.
 
     ``system_fn(vehicle)`` returns (F_X, D_X); it is only called when needed. With ``size``,
-    an undecided :class:`Auto` gets its method fixed (:func:`resolve_auto`), and a path that
+    an undecided :class:`Auto` gets its first method (:func:`resolve_auto`), and a path that
     may need the forcing's matrix exponentials gets ``max_squarings`` sized to these inputs
     (:func:`sized_solver`); ``size=False`` leaves both to the caller (a caller that extends
     the system by filters decides on the extended one).
     """
     if not is_concrete(vehicle):
         return solver
-    fx, dx = None, None
-    if size and isinstance(solver, Auto) and solver.method is None:  # size=False: the caller decides too
-        fx, dx = system_fn(vehicle)
-        solver = resolve_auto(solver, fx, formulation)
+    if size and is_concrete(terrain, speeds):  # only a wholly eager call may rerun refused designs
+        solver = resolve_auto(solver, formulation)
     if not (size and not modal_only(formulation, solver) and is_concrete(terrain.alpha, speeds)):
         return solver
-    if fx is None:
-        fx, dx = system_fn(vehicle)
-    return sized_solver(solver, np.asarray(fx), np.asarray(dx), np.asarray(vehicle.lag_distances), speeds,
-                        terrain.alpha, formulation)
+    return sizer(system_fn, terrain, speeds, formulation)(solver, vehicle)
 
 
-_modal_ok = jax.jit(lambda fx: mode_diagnostics(fx)[4])
-_modal_ok_stack = jax.jit(jax.vmap(lambda fx: mode_diagnostics(fx)[4]))
+def resolve_auto(solver, formulation="exact"):
+    """An eager call's :class:`Auto`: the modal form first (``method="modal"``) on the CPU with the
+    exact formulation, block elimination otherwise.
 
-
-def resolve_auto(solver, fx, formulation="exact"):
-    """``Auto`` with its method fixed from concrete system matrices ``fx`` ((n, n) or (B, n, n)).
-
-    The same test the compiled code makes (``_auto.mode_diagnostics``), made once before
-    compiling, so that an eager call compiles only the method it runs. Other solvers, traced
-    matrices, accelerators and a stack whose designs disagree are returned unchanged.
+    The compiled code then holds only the method it runs (shorter compilation than the per-design
+    ``cond`` of a traced call). The modal kernel still makes the test of ``_auto`` and reports the
+    designs it cannot solve exactly (status MODAL_ILL_CONDITIONED); :func:`rerun_refused` runs those
+    again with block elimination, so the result is the same as the traced call's. Other solvers,
+    and an ``Auto`` whose method is already set, are returned unchanged.
     """
-    if not (isinstance(solver, Auto) and solver.method is None and is_concrete(fx) and on_cpu()):
+    if not (isinstance(solver, Auto) and solver.method is None):
         return solver
-    if formulation != "exact":
-        return dataclasses.replace(solver, method="elimination")
-    fx = jnp.asarray(fx)
-    ok = np.asarray(_modal_ok(fx) if fx.ndim == 2 else _modal_ok_stack(fx))
-    if np.all(ok):
-        return dataclasses.replace(solver, method="modal")
-    if not np.any(ok):
-        return dataclasses.replace(solver, method="elimination")
-    return solver
+    modal_first = formulation == "exact" and on_cpu()
+    return dataclasses.replace(solver, method="modal" if modal_first else "elimination")
+
+
+def sizer(system_fn, terrain, speeds, formulation, minimum=DEFAULT_MAX_SQUARINGS):
+    """``size(solver, vehicle)``: the solver with the forcing's squarings sized to these inputs."""
+    def size(solver, vehicle):
+        fx, dx = system_fn(vehicle)
+        return sized_solver(solver, np.asarray(fx), np.asarray(dx), np.asarray(vehicle.lag_distances), speeds,
+                            terrain.alpha, formulation, minimum)
+    return size
+
+
+def rerun_refused(kernel, solver, result, status, vehicle, size):
+    """Eager: the designs an optimistic modal pass refused, again with block elimination.
+
+    ``kernel(vehicle, solver)`` returns (result, status) with a leading design axis for a stack;
+    ``size(solver, vehicle)`` sizes the forcing's squarings. Only an ``Auto(method="modal")``
+    call is rerun, and only the refused designs of a stack (their results replace the NaNs).
+    """
+    if not (isinstance(solver, Auto) and solver.method == "modal" and is_concrete(status)):
+        return result, status
+    st = np.asarray(status)
+    refused = st == MODAL_ILL_CONDITIONED
+    if not np.any(refused):
+        return result, status
+    elimination = dataclasses.replace(solver, method="elimination")
+    if st.ndim == 0:
+        return kernel(vehicle, size(elimination, vehicle))
+    idx = np.nonzero(refused)[0]
+    part = jax.tree.map(lambda a: a[idx], vehicle)
+    new_result, new_status = kernel(part, size(elimination, part))
+    result = jax.tree.map(lambda a, b: jnp.asarray(a).at[idx].set(b), result, new_result)
+    st = st.copy()
+    st[idx] = np.asarray(new_status)
+    return result, st
 
 
 def modal_only(formulation, solver) -> bool:
@@ -283,7 +304,11 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
     ops = (fx, dx, lags, alpha, speeds, rows_op, balance)
     if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
-        lyap = solver if not isinstance(solver, (Auto, Modal, BartelsStewart)) else Kronecker(max_squarings=solver.max_squarings)
+        if isinstance(solver, (Modal, BartelsStewart)):
+            raise InvalidParameterError(
+                f"solver={solver.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
+                "use solver='auto' (the default: Kronecker there) or 'kronecker'")
+        lyap = Kronecker(max_squarings=solver.max_squarings) if isinstance(solver, Auto) else solver
         out = elimination_with(lyap)(ops)
         status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
     else:
@@ -294,7 +319,7 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
             fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
             if modal_form and solver.method is None:
                 out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
-            elif modal_form and solver.method == "modal":  # decided eagerly (``resolve_auto``)
+            elif modal_form and solver.method == "modal":  # an eager call's first pass (``resolve_auto``)
                 out = modal(ops + (lam, v, w))
                 status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
             else:
@@ -365,7 +390,9 @@ def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulatio
         ModalIllConditionedError: ``solver="modal"`` on a design with nearly repeated modes.
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
-    z, status = _covariance_kernel(vehicle, terrain, speeds, formulation, solver)
+    kernel = lambda v, s: _covariance_kernel(v, terrain, speeds, formulation, s)  # noqa: E731
+    z, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle,
+                              sizer(_system_matrices, terrain, speeds, formulation))
     check_kernel_status(status, vehicle)
     return z
 

@@ -143,10 +143,14 @@ class Modal:
 
     ``factor`` is one ``eig`` per A; each solve is three n x n products and an elementwise
     division, and the adjoint reuses the factors (A^T = V^{-T} diag(lambda) V^T). Requires a
-    diagonalisable A with a well-conditioned eigenvector matrix (true for damped vehicles
-    with distinct modes). In :func:`trackride_jax.stationary_covariance` with the exact
+    diagonalisable A with a well-conditioned eigenvector matrix and distinct eigenvalues (true
+    for damped vehicles with distinct modes; not for a critically damped mode or identical wheels
+    with k_tt = 0). In :func:`trackride_jax.stationary_covariance` with the exact
     formulation it also switches the delayed-input forcing to its closed modal form
-    (``trackride_jax._modal``): the fastest path on the CPU. JAX runs ``eig`` on the CPU only.
+    (``trackride_jax._modal``): the fastest path on the CPU. Where that form cannot be exact
+    (the test of ``trackride_jax._auto``) an eager call raises
+    :class:`~trackride_jax.ModalIllConditionedError` and a traced one gives NaN; the default
+    :class:`Auto` takes block elimination there instead. JAX runs ``eig`` on the CPU only.
     """
 
     name: str = "modal"

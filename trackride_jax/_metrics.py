@@ -21,8 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import (check_inputs, check_kernel_status, modal_only, resolve_auto, sized_solver,
-                          variance_with_status)
+from ._covariance import (_system_matrices, check_inputs, check_kernel_status, modal_only, rerun_refused,
+                          resolve_auto, sizer, variance_with_status)
 from ._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._errors import InvalidParameterError, format_value, is_concrete
 from ._response import safe_sqrt
@@ -187,13 +187,20 @@ def _variance(vehicle, terrain, speeds, kind, filter_name=None, station=0.0, for
     # a filter-extended system has larger norms: its squarings are sized on it, not on F_X
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver, size=not filtered)
     stations = resolve_stations(vehicle, station) if kind == "station_acceleration" else jnp.zeros(1)
-    if filtered and is_concrete(vehicle, terrain, speeds, stations):  # decide and size on the extended system
-        fx, dx, _ = _extended_system_jit(vehicle, stations, kind, filter_name)
-        solver = resolve_auto(solver, fx, formulation)
-        if not modal_only(formulation, solver):
-            solver = sized_solver(solver, np.asarray(fx), np.asarray(dx), vehicle.lag_distances, speeds,
-                                  terrain.alpha, formulation, minimum=FILTERED_MAX_SQUARINGS)
-    var, status = _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver)
+    concrete = is_concrete(vehicle, terrain, speeds, stations)
+    if filtered:  # squarings sized on the extended system, whose norms are larger than F_X's
+        def extended(v):
+            fx, dx, _ = _extended_system_jit(v, stations, kind, filter_name)
+            return fx, dx
+        size = sizer(extended, terrain, speeds, formulation, minimum=FILTERED_MAX_SQUARINGS)
+        if concrete:
+            solver = resolve_auto(solver, formulation)
+            if not modal_only(formulation, solver):
+                solver = size(solver, vehicle)
+    else:
+        size = sizer(_system_matrices, terrain, speeds, formulation)
+    kernel = lambda v, s: _metric_kernel(v, terrain, speeds, stations, kind, filter_name, formulation, s)  # noqa: E731
+    var, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle, size)
     check_kernel_status(status, vehicle)
     return var
 
