@@ -21,6 +21,7 @@ import trackride_jax as tr
 from helpers import critical_damping, rel_err, scipy_output_rms
 
 TERRAIN = tr.Terrain(0.01, 1.5)
+SPEEDS = jnp.array([1.5, 8.0, 20.0])  # one set of speeds: the shared compiled functions below compile once
 
 
 # Shared compiled functions (one compilation per solver and vehicle size for the whole file).
@@ -80,7 +81,7 @@ def test_explicit_modal_refuses_a_critically_damped_design_eagerly_and_gives_nan
 
 
 def test_gradient_across_the_modal_fallback_boundary_matches_finite_differences(c_crit):
-    speeds = jnp.array([1.0, 10.0])
+    speeds = SPEEDS
     base = two_wheel(c_crit)
     ref = lambda c: float(_with_field(base, c, speeds, "c_s", "bartels-stewart")[0])  # noqa: E731
     for c in c_crit * np.array([1 - 1e-3, 1 - 1e-7, 1.0, 1 + 1e-7, 1 + 1e-3]):
@@ -93,7 +94,7 @@ def test_gradient_across_the_modal_fallback_boundary_matches_finite_differences(
 def test_repeated_modes_gradients_are_exact():
     """Identical wheels and k_tt = 0: exactly repeated wheel-hop modes (the modal eig JVP is singular)."""
     v = tr.paper_vehicle().replace(k_tt=0.0)
-    speeds = jnp.array([2.0, 10.0])
+    speeds = SPEEDS
     g = np.asarray(_value_and_grad(v, speeds, "auto")[1].k_s)
     g_bs = np.asarray(_value_and_grad(v, speeds, "bartels-stewart")[1].k_s)
     assert np.linalg.norm(g - g_bs) < 1e-6 * np.linalg.norm(g_bs)
@@ -113,7 +114,7 @@ def test_repeated_modes_gradients_are_exact():
     ("modal", "c_s", 0.0)])
 def test_no_stationary_response_gives_nan_inside_jit(solver, field, value):
     v = tr.paper_vehicle()
-    speeds = jnp.array([1.0, 10.0])
+    speeds = SPEEDS
     cost, grad = _with_field(v, value, speeds, field, solver)
     assert np.isnan(cost) and np.isnan(grad)
     cost, grad = _with_field(v, float(getattr(v, field)[0]), speeds, field, solver)
@@ -136,9 +137,9 @@ def test_per_mode_stationarity_accepts_stiff_and_lightly_damped_designs_alike_ea
     v = tr.paper_vehicle()
     light = v.replace(c_s=1e-3)  # damping ratios ~1e-9: stationary
     eager = float(tr.rms_hull_accelerations(light, TERRAIN, 1.0).bounce)
-    jitted = float(_with_field(v, 1e-3, jnp.array([1.0]), "c_s", "auto")[0])  # = bounce^2 + 3 pitch^2
+    jitted = float(_with_field(v, 1e-3, SPEEDS, "c_s", "auto")[0])  # = sum of bounce^2 + 3 pitch^2
     assert eager == pytest.approx(1421.2613, rel=1e-7)
-    assert jitted == pytest.approx(float(_cost(light, jnp.array([1.0]), "auto")), rel=1e-12)
+    assert jitted == pytest.approx(float(_cost(light, SPEEDS, "auto")), rel=1e-12)
     stiff = v.replace(hull_pitch_inertia=1e-3)  # a pitch mode at ~1e8 rad/s, heavily damped: stationary
     tr.check_stationary(stiff)
     bounce = float(tr.rms_hull_accelerations(stiff, TERRAIN, 10.0).bounce)
@@ -159,7 +160,7 @@ def test_zero_terrain_variance_gives_zero_values_and_finite_gradients():
 
 def test_randomised_designs_default_matches_bartels_stewart_values_and_gradients(c_crit):
     rng = np.random.default_rng(7)
-    speeds = jnp.array([1.5, 8.0, 20.0])
+    speeds = SPEEDS
     designs = [tr.paper_vehicle(k_s=rng.uniform(5e4, 3e5, 7), c_s=rng.uniform(2e3, 6e4, 7)) for _ in range(4)]
     designs.append(tr.paper_vehicle().replace(k_tt=0.0))  # repeated modes
     designs += [two_wheel(c_crit * (1 + 1e-9)), two_wheel(c_crit * (1 - 1e-5)), two_wheel(0.3 * c_crit)]
@@ -176,7 +177,7 @@ def test_user_vmap_over_mixed_designs_matches_bartels_stewart():
     """Under a user's jit(vmap(...)) well-conditioned and fallback designs mix in one batch."""
     v = tr.paper_vehicle()
     k_tt = jnp.array([65672.0, 0.0, 30000.0, 0.0])  # designs 1 and 3 have repeated modes
-    speeds = jnp.array([2.0, 12.0])
+    speeds = SPEEDS
     batched = jax.jit(jax.vmap(lambda kt: _with_field(v.replace(k_tt=kt), 1.0, speeds, "k_s", "auto")))
     vals, grads = batched(k_tt)  # gradients with respect to a common scale of every k_s
     for i, kt in enumerate(np.asarray(k_tt)):

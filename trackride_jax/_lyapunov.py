@@ -185,9 +185,12 @@ class Auto:
     u max|lambda| / min gap <= 1e-8; derivation in ``trackride_jax._auto``). Under ``vmap``
     only the designs that need the fallback pay for it.
 
-    Eager calls (concrete values) make the same decision before compiling and fix it in
-    ``method`` (``"modal"`` or ``"elimination"``; a stack of designs that disagree keeps
-    ``None``), so the compiled code holds only the method it runs (shorter compilation).
+    ``method``: ``None`` (default) decides per design inside the compiled code (a ``cond``);
+    ``"elimination"`` always takes block elimination; ``"modal"`` takes the modal form and marks
+    the designs it cannot solve exactly. Eager calls (concrete values) use ``"modal"`` first and
+    rerun only the marked designs by block elimination, so the compiled code holds only the method
+    it runs (shorter compilation); inside ``jit`` a marked design gives NaN, so leave ``method``
+    at ``None`` there.
 
     As a plain Lyapunov solver (:func:`solve_continuous_lyapunov`) it is Bartels-Stewart on
     the CPU and Kronecker elsewhere: both are exact for any stable A.
