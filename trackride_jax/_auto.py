@@ -101,19 +101,33 @@ def mode_diagnostics(a):
     return lam, v, w, stationary, modal_ok
 
 
+def decomposition_tangent(lam, v, w, da):
+    """Tangent (d lambda, dV, dW) of the decomposition (lambda, V, W = V^{-1}) of A along dA.
+
+    With A V = V Lambda and W = V^{-1}, dM = W dA V: d lambda = diag(dM),
+    dV = V (G o dM) with G_ab = 1 / (lambda_b - lambda_a) (a != b, 0 on the diagonal: the
+    normalisation diag(W dV) = 0), and dW = -W dV W = -(G o dM) W. Every quantity the package
+    builds on the decomposition is invariant to the scaling of the eigenvectors, so the
+    normalisation does not matter. Needs distinct eigenvalues; exactly coinciding ones get
+    G = 0 instead of a division by zero, so that a branch computed but not selected (under
+    ``vmap``) stays finite.
+    """
+    dm = w @ da.astype(v.dtype) @ v
+    gap = lam[None, :] - lam[:, None]
+    off = ~jnp.eye(lam.shape[0], dtype=bool) & (gap != 0)
+    g = jnp.where(off, 1.0 / jnp.where(off, gap, 1.0), 0.0)
+    gdm = g * dm
+    return jnp.diagonal(dm), v @ gdm, -(gdm @ w)
+
+
 @jax.custom_jvp
 def attach_decomposition(a, lam, v, w):
     """Returns (lam, V, W) unchanged, with the derivative of the eigen-decomposition of ``a``.
 
     The decomposition is computed once (:func:`mode_diagnostics`, no gradient) and reused by
-    the modal branch; this function gives it the derivative it would have had.
-    With A V = V Lambda and W = V^{-1}, dM = W dA V: d lambda = diag(dM),
-    dV = V (G o dM) with G_ab = 1 / (lambda_b - lambda_a) (a != b, 0 on the diagonal: the
-    normalisation diag(W dV) = 0), and dW = -W dV W = -(G o dM) W. Every quantity the package
-    builds on the decomposition is invariant to the scaling of the eigenvectors, so the
-    normalisation does not matter. Needs distinct eigenvalues: the modal branch is only taken
-    when they are (``modal_ok``); coinciding ones get G = 0 instead of a division by zero, so
-    a branch computed but not selected (under ``vmap``) stays finite.
+    the modal branch; this function gives it the derivative it would have had
+    (:func:`decomposition_tangent`). The modal branch is only taken where the modes are
+    distinct (``modal_ok``).
     """
     return lam, v, w
 
@@ -121,13 +135,7 @@ def attach_decomposition(a, lam, v, w):
 @attach_decomposition.defjvp
 def _attach_jvp(primals, tangents):
     a, lam, v, w = primals
-    da = tangents[0]
-    dm = w @ da.astype(v.dtype) @ v
-    gap = lam[None, :] - lam[:, None]
-    off = ~jnp.eye(lam.shape[0], dtype=bool) & (gap != 0)
-    g = jnp.where(off, 1.0 / jnp.where(off, gap, 1.0), 0.0)
-    gdm = g * dm
-    return (lam, v, w), (jnp.diagonal(dm), v @ gdm, -(gdm @ w))
+    return (lam, v, w), decomposition_tangent(lam, v, w, tangents[0])
 
 
 # -- per-design branching with reverse mode and a batching rule ---------------------------------

@@ -30,8 +30,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ._covariance import (_vehicle_status, check_formulation, check_kernel_status, check_speeds, check_system,
-                          raise_for_status, rerun_refused, sizer)
+from ._covariance import (_vehicle_status, check_formulation, check_speeds, check_system, raise_for_status,
+                          rerun_refused, run_checked, sizer)
 from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ._auto import MODAL_ILL_CONDITIONED
 from ._lyapunov import Auto, Modal, get_solver
@@ -305,11 +305,8 @@ def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formul
     """
     vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    kernel = lambda v, s: _hull_sweep_kernel(v, terrain, speeds, formulation, s, loop)  # noqa: E731
-    result, status = rerun_refused(kernel, solver, *kernel(vehicles, solver), vehicles,
-                                   sizer(_stacked_system, terrain, speeds, formulation))
-    check_kernel_status(status, vehicles)
-    return result
+    return run_checked(lambda v, s: _hull_sweep_kernel(v, terrain, speeds, formulation, s, loop), solver, vehicles,
+                       sizer(_stacked_system, terrain, speeds, formulation))
 
 
 @functools.partial(jax.jit, static_argnames=("rows_fn", "formulation", "solver", "design_loop"))
@@ -349,11 +346,8 @@ def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Call
     if len(shape) not in (1, 2) or shape[-1] != n:
         raise InvalidParameterError(f"rows_fn must return rows of shape (n_outputs, {n}), got {shape}")
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
-    kernel = lambda v, s: _outputs_kernel(v, terrain, speeds, rows_fn, formulation, s, loop)  # noqa: E731
-    out, status = rerun_refused(kernel, solver, *kernel(vehicles, solver), vehicles,
-                                sizer(_stacked_system, terrain, speeds, formulation))
-    check_kernel_status(status, vehicles)
-    return out
+    return run_checked(lambda v, s: _outputs_kernel(v, terrain, speeds, rows_fn, formulation, s, loop), solver,
+                       vehicles, sizer(_stacked_system, terrain, speeds, formulation))
 
 
 # -- sharding -------------------------------------------------------------------------------

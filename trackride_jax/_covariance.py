@@ -117,8 +117,16 @@ def raise_for_status(status, vehicle, offset: int = 0, total: int | None = None)
 
 def check_kernel_status(status, vehicle) -> None:
     """After a kernel: raise from its status when the call was eager (concrete values)."""
-    if status is not None and is_concrete(vehicle, status):
+    if is_concrete(vehicle, status):
         raise_for_status(status, vehicle)
+
+
+def run_checked(kernel, solver, vehicle, size):
+    """``kernel(vehicle, solver)`` -> (result, status): rerun what an eager modal pass refused
+    (:func:`rerun_refused`), raise from the status when eager, return the result."""
+    result, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle, size)
+    check_kernel_status(status, vehicle)
+    return result
 
 
 def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", stationary=False, size=True):
@@ -333,17 +341,6 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     return out * jnp.where(status == OK, 1.0, jnp.nan), status
 
 
-def covariance_of_blocks(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
-                         default_squarings=DEFAULT_MAX_SQUARINGS):
-    """Z for unit sigma2 of any system x' = fx x + dx h driven by the delayed terrain h.
-
-    Shape (S, n, n) with n = fx.shape[0] + N; NaN where the system has no stationary response
-    (see :func:`variance_with_status`, which also returns the status).
-    """
-    return variance_with_status(fx, dx, lags, alpha, speeds, None, formulation, solver, balance,
-                                default_squarings)[0]
-
-
 def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, solver, balance=None,
                               default_squarings=DEFAULT_MAX_SQUARINGS):
     """var of the outputs rows @ [x; h] (S, n_outputs) for unit sigma2 (see :func:`variance_with_status`)."""
@@ -390,11 +387,8 @@ def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulatio
         ModalIllConditionedError: ``solver="modal"`` on a design with nearly repeated modes.
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
-    kernel = lambda v, s: _covariance_kernel(v, terrain, speeds, formulation, s)  # noqa: E731
-    z, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle,
-                              sizer(_system_matrices, terrain, speeds, formulation))
-    check_kernel_status(status, vehicle)
-    return z
+    return run_checked(lambda v, s: _covariance_kernel(v, terrain, speeds, formulation, s), solver, vehicle,
+                       sizer(_system_matrices, terrain, speeds, formulation))
 
 
 def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str = "exact") -> jax.Array:

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import jax
 import numpy as np
-import scipy.linalg as sla
 
-from ._auto import MAX_EIGENVECTOR_CONDITION, MIN_RELATIVE_GAP, UNIT_ROUNDOFF
+from ._auto import MAX_EIGENVECTOR_CONDITION, MIN_RELATIVE_GAP, decompose
 from ._errors import format_value
 from ._statespace import vehicle_state_space
 
@@ -21,17 +20,12 @@ _REFERENCE = {"k_s": 115675.0, "c_s": 22520.0, "k_w": 918000.0, "k_tt": 65672.0,
 _FIELDS = ("c_s", "k_s", "k_w", "k_tt", "hull_mass", "hull_pitch_inertia", "wheel_mass")
 
 
+_decompose = jax.jit(decompose)
+
+
 def _modes(fx):
-    """Eigenvalues, unit left/right eigenvectors, l^H v, componentwise condition numbers and
-    rounding bounds of the eigenvalues (as ``_auto.decompose``)."""
-    lam, vl, vr = sla.eig(fx, left=True, right=True)
-    vl = vl / np.linalg.norm(vl, axis=0)
-    vr = vr / np.linalg.norm(vr, axis=0)
-    dots = np.sum(np.conj(vl) * vr, axis=0)
-    den = np.maximum(np.abs(dots), 1e-300)
-    kappa = np.sum(np.abs(vl) * np.abs(vr), axis=0) / den
-    bound = UNIT_ROUNDOFF * np.sum(np.abs(vl) * (np.abs(fx) @ np.abs(vr)), axis=0) / den
-    return lam, vl, vr, dots, kappa, bound
+    """(lambda, V, W, kappa, bound) as numpy: the same decomposition and bounds the kernels use."""
+    return tuple(np.asarray(x) for x in _decompose(fx))
 
 
 def _dof_name(vehicle, v) -> str:
@@ -49,8 +43,9 @@ def _describe(lam) -> str:
     return f"eigenvalue {lam.real:.4g}{lam.imag:+.4g}j (|f| = {freq:.4g} Hz, damping ratio {zeta:.3g})"
 
 
-def _dominant_parameter(vehicle, lam, vl, vr, dot) -> str:
-    """The parameter whose typical-size change moves the real part of ``lam`` most."""
+def _dominant_parameter(vehicle, w_a, v_a) -> str:
+    """The parameter whose typical-size change moves the real part of the eigenvalue most
+    (d lambda_a / d p = W[a] (dF/dp) V[:, a], with the left row W[a] and right vector V[:, a])."""
     best, best_score = None, -1.0
     for name in _FIELDS:
         value = np.asarray(getattr(vehicle, name), dtype=float)
@@ -60,7 +55,7 @@ def _dominant_parameter(vehicle, lam, vl, vr, dot) -> str:
         jac = jac.reshape(jac.shape[:2] + (flat_vals.size,))
         mean = float(np.mean(np.abs(flat_vals)))
         for j in range(flat_vals.size):
-            d_lam = np.conj(vl) @ jac[:, :, j] @ vr / dot
+            d_lam = w_a @ jac[:, :, j] @ v_a
             scale = abs(flat_vals[j]) or mean or _REFERENCE[name]
             score = abs(d_lam.real) * scale
             if score > best_score:
@@ -75,32 +70,32 @@ def not_stationary_message(who: str, vehicle) -> str:
     if not np.all(np.isfinite(fx)):
         return (f"{who} has no stationary response: its system matrix is not finite (check the masses "
                 "and the inertia)")
-    lam, vl, vr, dots, kappa, bound = _modes(fx)
+    lam, v, w, kappa, bound = _modes(fx)
     bad = ~(-lam.real > bound)
-    if not np.any(bad):  # the kernel's arithmetic and scipy's disagree within rounding
+    if not np.any(bad):  # a stack's status came from a batched call: its rounding may differ slightly
         bad = -lam.real <= 2 * bound
     a = int(np.argmax(np.where(bad, lam.real + 0.0, -np.inf)))
-    dof = _dof_name(vehicle, vr[:, a])
+    dof = _dof_name(vehicle, v[:, a])
     k_s, c_s, k_w = (np.asarray(getattr(vehicle, f)) for f in ("k_s", "c_s", "k_w"))
     if abs(lam[a]) <= 1e3 * bound[a] or np.any(k_w == 0):
         kind = "a free (rigid-body) mode: nothing holds it in place"
         if np.any(k_w == 0):
-            cause = f"k_w = 0 on wheel(s) {[int(i) + 1 for i in np.nonzero(k_w == 0)[0]]} (the wheel floats above the track)"
+            wheels = [int(i) + 1 for i in np.nonzero(k_w == 0)[0]]
+            cause = f"k_w = 0 on wheel(s) {wheels} (the wheel floats above the track)"
         elif np.all(k_s == 0):
             cause = "k_s = 0 on every wheel (the hull rests on no spring)"
         else:
-            cause = "the stiffness that holds the " + dof + "; most sensitive parameter: " + _dominant_parameter(
-                vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+            cause = (f"the stiffness that holds the {dof}; most sensitive parameter: "
+                     + _dominant_parameter(vehicle, w[a], v[:, a]))
     elif lam[a].real > 1e3 * bound[a] + 1e-9 * abs(lam[a]):  # beyond rounding: it grows
         kind = "an unstable mode (it grows without bound)"
-        cause = "most sensitive parameter: " + _dominant_parameter(vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+        cause = "most sensitive parameter: " + _dominant_parameter(vehicle, w[a], v[:, a])
     else:
         kind = "an undamped mode (it oscillates without decay)"
         if np.all(c_s == 0):
             cause = "c_s = 0 on every wheel (no damper)"
         else:
-            cause = "no damper acts on it; most sensitive parameter: " + _dominant_parameter(
-                vehicle, lam[a], vl[:, a], vr[:, a], dots[a])
+            cause = "no damper acts on it; most sensitive parameter: " + _dominant_parameter(vehicle, w[a], v[:, a])
     return (f"{who} has no stationary response: its {dof} mode, {_describe(lam[a])}, is {kind}. "
             f"Cause: {cause}. k_s={format_value(k_s)}, c_s={format_value(c_s)}, k_w={format_value(k_w)}")
 
@@ -108,13 +103,13 @@ def not_stationary_message(who: str, vehicle) -> str:
 def ill_conditioned_message(who: str, vehicle) -> str:
     """Why ``solver="modal"`` refuses ``vehicle``: the nearly repeated (or defective) pair of modes."""
     fx = np.asarray(vehicle_state_space(vehicle).F_X)
-    lam, vl, vr, dots, kappa, _ = _modes(fx)
+    lam, v, _, kappa, _ = _modes(fx)
     n = lam.size
     gap = np.abs(lam[:, None] - lam[None, :]) + np.diag(np.full(n, np.inf))
     i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
     rho = float(np.max(np.abs(lam)))
-    detail = (f"modes {_describe(lam[i])} ({_dof_name(vehicle, vr[:, i])}) and {_describe(lam[j])} "
-              f"({_dof_name(vehicle, vr[:, j])}) nearly coincide (gap {gap[i, j]:.3g} rad/s, "
+    detail = (f"modes {_describe(lam[i])} ({_dof_name(vehicle, v[:, i])}) and {_describe(lam[j])} "
+              f"({_dof_name(vehicle, v[:, j])}) nearly coincide (gap {gap[i, j]:.3g} rad/s, "
               f"{gap[i, j] / rho:.3g} of the largest |eigenvalue|; limit {MIN_RELATIVE_GAP:.2g}), "
               f"eigenvector condition number {float(np.max(kappa)):.3g} (limit {MAX_EIGENVECTOR_CONDITION:.0f})")
     return (f"solver='modal' cannot solve {who} exactly: {detail}. This happens for a critically damped mode "

@@ -43,7 +43,7 @@ from jax.scipy.linalg import lu_factor, lu_solve, schur, solve_triangular
 
 import numpy as np
 
-from ._auto import design_map, mode_diagnostics
+from ._auto import design_map, mode_diagnostics, on_cpu
 from ._errors import InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete, require_x64
 
 
@@ -207,7 +207,7 @@ class Auto:
                 f"Auto: method must be None (decide per design), 'modal' or 'elimination', got {self.method!r}")
 
     def _inner(self):
-        if jax.default_backend() == "cpu":
+        if on_cpu():
             return BartelsStewart(max_squarings=self.max_squarings)
         return Kronecker(max_squarings=self.max_squarings)
 
@@ -272,7 +272,7 @@ def is_stable(a):
     On the CPU the per-mode test of ``trackride_jax._auto.mode_diagnostics``; elsewhere
     :func:`stationary_by_lyapunov`.
     """
-    if jax.default_backend() != "cpu":
+    if not on_cpu():
         return stationary_by_lyapunov(a)
     return jnp.all(mode_diagnostics(a)[3])
 

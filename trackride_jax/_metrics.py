@@ -21,8 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import (_system_matrices, check_inputs, check_kernel_status, modal_only, rerun_refused,
-                          resolve_auto, sizer, variance_with_status)
+from ._covariance import (_system_matrices, check_inputs, modal_only, resolve_auto, run_checked, sizer,
+                          variance_with_status)
 from ._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._errors import InvalidParameterError, format_value, is_concrete
 from ._response import safe_sqrt
@@ -199,10 +199,8 @@ def _variance(vehicle, terrain, speeds, kind, filter_name=None, station=0.0, for
                 solver = size(solver, vehicle)
     else:
         size = sizer(_system_matrices, terrain, speeds, formulation)
-    kernel = lambda v, s: _metric_kernel(v, terrain, speeds, stations, kind, filter_name, formulation, s)  # noqa: E731
-    var, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle, size)
-    check_kernel_status(status, vehicle)
-    return var
+    return run_checked(lambda v, s: _metric_kernel(v, terrain, speeds, stations, kind, filter_name, formulation, s),
+                       solver, vehicle, size)
 
 
 @functools.partial(jax.jit, static_argnames=("kind", "filter_name"))

@@ -33,8 +33,9 @@ Decomposition: one LAPACK geev with left and right eigenvectors; W = V^{-1} from
 (no LU). Gradients: ``eig`` has no eigenvector derivative in JAX, so :func:`eig` carries a
 custom JVP (d lambda = diag(W dA V), dV = V (G o (W dA V)), dW = -(G o (W dA V)) W with
 G_ab = 1/(lambda_b - lambda_a), a != b). It needs distinct eigenvalues: a vehicle with exactly
-repeated modes (e.g. identical wheels and k_tt = 0) has no unique eigenvectors; use the
-Kronecker path there. ``eig`` runs on the CPU only (JAX); accelerators use the Kronecker path.
+repeated modes (e.g. identical wheels and k_tt = 0) has no unique eigenvectors, and a
+critically damped mode no eigenbasis at all; the default solver ``"auto"`` takes block
+elimination there (``_auto``). ``eig`` runs on the CPU only (JAX); accelerators use Kronecker.
 """
 
 from __future__ import annotations
@@ -42,47 +43,24 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-
-def _decompose(a):
-    """(lambda, V, W = V^{-1}) from one LAPACK geev with left and right eigenvectors.
-
-    Left eigenvectors l_a (l_a^H A = lambda_a l_a^H) are orthogonal to every right one but their
-    own, so W = diag(1 / (l_a^H v_a)) L^H is V^{-1} without an LU factorisation (cheaper, and
-    no batched LU: see the deadlock note in ``_batch``).
-    """
-    lam, vl, vr = jax.lax.linalg.eig(a, compute_left_eigenvectors=True, compute_right_eigenvectors=True)
-    lh = jnp.conj(vl).T
-    return lam, vr, lh / jnp.sum(lh * vr.T, axis=1)[:, None]
-
-
-def _decomposition_tangent(lam, v, w, da):
-    # With A V = V Lambda and W = V^{-1}, dM = W dA V: d lambda = diag(dM),
-    # dV = V (G o dM) with G_ab = 1 / (lambda_b - lambda_a) (a != b, 0 on the diagonal: the
-    # normalisation diag(W dV) = 0), and dW = -W dV W = -(G o dM) W.  Every quantity built on
-    # the decomposition here is invariant to the scaling of the eigenvectors, so the
-    # normalisation does not matter.
-    dm = w @ da.astype(v.dtype) @ v
-    gap = lam[None, :] - lam[:, None]
-    off = ~jnp.eye(lam.shape[0], dtype=bool) & (gap != 0)
-    g = jnp.where(off, 1.0 / jnp.where(off, gap, 1.0), 0.0)
-    gdm = g * dm
-    return jnp.diagonal(dm), v @ gdm, -(gdm @ w)
+from ._auto import decompose, decomposition_tangent
 
 
 @jax.custom_jvp
 def eig(a):
     """Eigen-decomposition (lambda, V, W = V^{-1}) of a real square matrix, differentiable.
 
-    Needs distinct eigenvalues (the JVP divides by their differences).
+    One LAPACK geev with left and right eigenvectors (``_auto.decompose``: W from the left
+    vectors, no LU); the JVP is ``_auto.decomposition_tangent`` and needs distinct eigenvalues.
     """
-    return _decompose(a)
+    return decompose(a)[:3]
 
 
 @eig.defjvp
 def _eig_jvp(primals, tangents):
     (a,), (da,) = primals, tangents
     lam, v, w = eig(a)
-    return (lam, v, w), _decomposition_tangent(lam, v, w, da)
+    return (lam, v, w), decomposition_tangent(lam, v, w, da)
 
 
 def _modal_blocks(fx, dx, lags, alpha, speeds, decomposition=None):
@@ -165,7 +143,7 @@ def _step_factors_real(lam, beta, delta, decay):
     return jnp.exp(lam * delta), psi
 
 
-def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=False, decomposition=None):
+def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, decomposition=None):
     """var of rows @ [x; h] (S, n_outputs) for unit sigma2, exact formulation, without forming Z.
 
     Contracting the closed form of the module docstring with the outputs (u = r_x V, r = r_h,
@@ -184,8 +162,7 @@ def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=F
     with L_i = sum_{j<i} B~_j e^{-beta (tau_i - tau_j)} (and its mirror for j > i), so that
     (E B~^T)_ia = B~_ai + L_ai + R_ai. Per speed: (N - 1) n_x exponentials and O(n_x N) work,
     independent of the number of wheel pairs; every factor has modulus <= 1 except psi, which
-    is evaluated without cancellation. With ``return_modes`` also returns the eigenvalues of
-    ``fx``. ``decomposition``: as :func:`modal_covariance_unit`.
+    is evaluated without cancellation. ``decomposition``: as :func:`modal_covariance_unit`.
     """
     nx, n = dx.shape
     lam, v, w = _paired_modes(*(eig(fx) if decomposition is None else decomposition))
@@ -208,7 +185,6 @@ def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=F
     # Slot k holds modes 2k and 2k+1 (see _paired_modes): the first in complex arithmetic,
     # weighted 2 (conjugate pair) or 1 (real pair); the second in real arithmetic, weighted
     # 0 or 1. This halves the complex work of a vehicle whose modes are all oscillatory.
-    modes = lam
     if nx % 2:  # odd order (a filter-extended system): one real mode more; pair it with a silent one
         lam = jnp.concatenate([lam, -jnp.ones(1, lam.dtype)])
         src, q, x_o = (jnp.concatenate([a, jnp.zeros(a.shape[:ax] + (1,) + a.shape[ax + 1:], a.dtype)], axis=ax)
@@ -231,7 +207,7 @@ def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, return_modes=F
         return jnp.sum(w_first * var1 + jnp.where(real_pair, var2, 0.0), axis=-1) + var_h
 
     var = jax.vmap(per_speed)(speeds)
-    return (var, modes) if return_modes else var
+    return var
 
 
 def _psi_outputs(e_lam, psi, src, q):

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._covariance import _system_matrices, check_inputs, check_kernel_status, rerun_refused, sizer, variance_with_status
+from ._covariance import _system_matrices, check_inputs, run_checked, sizer, variance_with_status
 from ._errors import InvalidParameterError
 from ._statespace import hull_acceleration_rows, vehicle_state_space
 from ._terrain import Terrain
@@ -82,11 +82,8 @@ def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulati
         >>> bounce, pitch = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), 10.0)
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
-    kernel = lambda v, s: _hull_kernel(v, terrain, speeds, formulation, s)  # noqa: E731
-    result, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle,
-                                   sizer(_system_matrices, terrain, speeds, formulation))
-    check_kernel_status(status, vehicle)
-    return result
+    return run_checked(lambda v, s: _hull_kernel(v, terrain, speeds, formulation, s), solver, vehicle,
+                       sizer(_system_matrices, terrain, speeds, formulation))
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
@@ -112,8 +109,5 @@ def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: s
     n = 3 * vehicle.n_wheels + 4
     if rows.ndim != 2 or rows.shape[1] != n:
         raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
-    kernel = lambda v, s: _output_kernel(v, terrain, speeds, rows, formulation, s)  # noqa: E731
-    out, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle,
-                                sizer(_system_matrices, terrain, speeds, formulation))
-    check_kernel_status(status, vehicle)
-    return out
+    return run_checked(lambda v, s: _output_kernel(v, terrain, speeds, rows, formulation, s), solver, vehicle,
+                       sizer(_system_matrices, terrain, speeds, formulation))
