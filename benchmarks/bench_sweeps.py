@@ -238,7 +238,7 @@ import os, sys, time, json
 t0 = time.perf_counter()
 import numpy as np, jax, jax.numpy as jnp
 import trackride_jax as tr
-from trackride_jax._batch import stack_vehicles, sweep_hull_accelerations
+from trackride_jax.outputs._batch import stack_vehicles, sweep_hull_accelerations
 t_import = time.perf_counter() - t0
 which, solver = sys.argv[1], sys.argv[2]
 speeds = np.arange(1.0, 19.0)
@@ -301,7 +301,7 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     import trackride_jax as tr
-    from trackride_jax._batch import stack_vehicles, sweep_hull_accelerations
+    from trackride_jax.outputs._batch import stack_vehicles, sweep_hull_accelerations
 
     fig = {"cpu": cpu_name(), "cores": os.cpu_count(), "blas_threads": _BLAS_THREADS,
            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "quick": quick}
@@ -352,9 +352,9 @@ def measure_solver(solver, args, quick, reps, big_batches, baseline_sample, terr
     import jax.numpy as jnp
 
     import trackride_jax as tr
-    from trackride_jax._batch import (_resolve_design_loop, _sweep_kernel, sharded_sweep_hull_accelerations,
+    from trackride_jax.outputs._batch import (_resolve_design_loop, _sweep_kernel, sharded_sweep_hull_accelerations,
                                       stack_vehicles, sweep_hull_accelerations)
-    from trackride_jax._lyapunov import get_solver
+    from trackride_jax.solvers._lyapunov import get_solver
 
     fig = {}
     print(f"\n===== trackride_jax solver={solver!r} =====")
@@ -476,12 +476,12 @@ def measure_solver(solver, args, quick, reps, big_batches, baseline_sample, terr
 
 def profile(tr, jax, jnp, reps):
     """Median time of each stage of one design's exact 18-speed sweep, each stage jitted alone."""
-    from trackride_jax._covariance import _covariance_unit
-    from trackride_jax._forcing import forcing_blocks
-    from trackride_jax._lyapunov import Kronecker, Modal, _solve_stack
-    from trackride_jax._modal import eig
-    from trackride_jax._response import _output_variance_and_status
-    from trackride_jax._statespace import hull_acceleration_rows, vehicle_state_space
+    from trackride_jax.solvers._covariance import _covariance_unit
+    from trackride_jax.solvers._forcing import forcing_blocks
+    from trackride_jax.solvers._lyapunov import Kronecker, Modal, _solve_stack
+    from trackride_jax.solvers._modal import eig
+    from trackride_jax.outputs._response import _output_variance_and_status
+    from trackride_jax.model._system import hull_acceleration_rows, vehicle_state_space
 
     v = tr.paper_vehicle()
     speeds = jnp.asarray(SPEEDS)

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import sys
 
-from trackride_jax._cli_tuning import main
+from trackride_jax.cli import main as cli_main
 
 DEFAULTS = ["--out", "tuning_paper_vehicle", "--steps", "500", "--travel-limit", "0.4", "--measure", "hull",
             "--parametrisation", "independent", "--speeds", "1:18:1", "--sigma2", "0.01", "--alpha", "1.5"]
 
 if __name__ == "__main__":
-    sys.exit(main(DEFAULTS + sys.argv[1:]))  # later options override the defaults
+    sys.exit(cli_main(["tune"] + DEFAULTS + sys.argv[1:]))  # later options override the defaults

@@ -1,4 +1,4 @@
-"""Batched design sweeps and their sharded, chunked form (trackride_jax._batch)."""
+"""Batched design sweeps and their sharded, chunked form (trackride_jax.outputs._batch)."""
 
 import os
 import subprocess
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import trackride_jax as tr
-from trackride_jax._batch import (
+from trackride_jax.outputs._batch import (
     batch_size,
     sharded_sweep_hull_accelerations,
     stack_vehicles,
@@ -118,7 +118,7 @@ def test_sharded_single_device_chunks_match(designs, batched):
 _FOUR_DEVICES = """
 import jax, numpy as np
 import trackride_jax as tr
-from trackride_jax._batch import stack_vehicles, sharded_sweep_hull_accelerations
+from trackride_jax.outputs._batch import stack_vehicles, sharded_sweep_hull_accelerations
 assert len(jax.devices()) == 4, jax.devices()
 {designs_src}
 ref_bounce, ref_pitch = np.array({bounce!r}), np.array({pitch!r})

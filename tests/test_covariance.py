@@ -33,7 +33,7 @@ def test_covariance_matches_scipy_on_full_system(name, formulation, solver):
 
 
 def test_fixed_pade_expm_matches_scipy_and_refuses_beyond_its_squarings():
-    from trackride_jax._forcing import expm_fixed
+    from trackride_jax.solvers._forcing import expm_fixed
 
     rng = np.random.default_rng(0)
     expm = jax.jit(lambda a: expm_fixed(a, 12))
@@ -53,12 +53,12 @@ def test_fixed_pade_expm_matches_scipy_and_refuses_beyond_its_squarings():
 @pytest.mark.parametrize("solver", ["kronecker", "bartels-stewart"])
 def test_squarings_are_sized_from_the_inputs_at_crawling_speed(solver):
     """Lag steps of minutes need more squarings than the default: the public call sizes them."""
-    from trackride_jax._forcing import DEFAULT_MAX_SQUARINGS
+    from trackride_jax.solvers._forcing import DEFAULT_MAX_SQUARINGS
 
     v = VEHICLES["n3"]()
     terrain = tr.Terrain(0.02, 1.1)
     speed = 2e-4  # m/s: a lag step of about an hour
-    _, sized = tr._covariance.check_inputs(v, terrain, speed, "exact", solver)
+    _, sized = __import__("trackride_jax.solvers._covariance", fromlist=["x"]).check_inputs(v, terrain, speed, "exact", solver)
     assert sized.max_squarings > DEFAULT_MAX_SQUARINGS
     z = np.asarray(tr.stationary_covariance(v, terrain, speed, solver=solver))
     f, _ = tr.augmented_system(v, terrain, speed)
@@ -132,7 +132,7 @@ def test_accelerator_path_uses_no_cpu_only_decomposition_and_matches_bartels_ste
     """The accelerator path (value and gradient; traced here with the platform test switched to
     "not a CPU") contains neither schur nor eig - its stationarity test is a Lyapunov solve - and
     agrees with Bartels-Stewart to 1e-10; its gradients are checked against FD in test_gradients."""
-    import trackride_jax._covariance as cov
+    import trackride_jax.solvers._covariance as cov
 
     v, terrain = VEHICLES["n7"](), tr.Terrain(0.01, 1.5)
     speeds = jnp.array([2.0, 9.0, 17.0])
@@ -162,8 +162,8 @@ def test_accelerator_path_uses_no_cpu_only_decomposition_and_matches_bartels_ste
 def test_modal_output_variance_with_real_modes_matches_scipy(damping):
     """Heavy damping turns oscillatory modes into real ones (paired in real arithmetic by the
     modal path); any output rows, including terrain columns, against scipy on the full system."""
-    from trackride_jax._modal import modal_output_variance_unit
-    from trackride_jax._statespace import vehicle_state_space
+    from trackride_jax.solvers._modal import modal_output_variance_unit
+    from trackride_jax.model._system import vehicle_state_space
 
     v = VEHICLES["n7"]().replace(c_s=VEHICLES["n7"]().c_s * damping + 2000.0)
     fx, dx = vehicle_state_space(v)

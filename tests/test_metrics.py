@@ -9,7 +9,7 @@ import pytest
 from scipy import signal
 
 import trackride_jax as tr
-from trackride_jax import _filters
+from trackride_jax.model import _filters
 from helpers import VEHICLES
 
 TERRAIN = tr.Terrain(0.01, 1.5)

@@ -11,9 +11,9 @@ import pytest
 from matplotlib.figure import Figure
 
 import trackride_jax as tr
-from trackride_jax import _paper_study as ps
+from trackride_jax.analysis import _paper_study as ps
 from trackride_jax import cli
-from trackride_jax._montecarlo import TimeHistory
+from trackride_jax.verify._montecarlo import TimeHistory
 from trackride_jax.plotting import plot_paper_figure, plot_time_history
 
 QUICK_SPEEDS = np.asarray(ps.QUICK_SETTINGS["speeds"], dtype=float)

@@ -18,10 +18,10 @@ import pytest
 from matplotlib.figure import Figure
 
 import trackride_jax as tr
-from trackride_jax import _sensitivity as S
+from trackride_jax.analysis import _sensitivity as S
 from trackride_jax import io as tio
-from trackride_jax._cli_sensitivity import add_parser, heatmap_file_name
-from trackride_jax.plotting_sensitivity import plot_elasticity_heatmap, plot_elasticity_heatmaps
+from trackride_jax.cli._sensitivity import add_parser, heatmap_file_name
+from trackride_jax.plotting._sensitivity import plot_elasticity_heatmap, plot_elasticity_heatmaps
 from helpers import VEHICLES
 
 SPEEDS = np.array([3.0, 9.0, 15.0])  # one speed in each default band (low, mid, high)

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import InvalidParameterError
-from ._vehicle import VEHICLE_FIELDS, Vehicle
+from .model._vehicle import VEHICLE_FIELDS, Vehicle
 
 _REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
 

@@ -22,9 +22,9 @@ import numpy as np
 from jax.scipy.linalg import expm
 from scipy import stats
 
-from ._covariance import check_inputs
-from ._errors import InvalidParameterError, format_value
-from ._statespace import hull_acceleration_rows, vehicle_state_space
+from ..solvers._covariance import check_inputs
+from .._errors import InvalidParameterError, format_value
+from ..model._system import hull_acceleration_rows, vehicle_state_space
 
 
 class MonteCarloEstimate(NamedTuple):

@@ -18,12 +18,12 @@ import argparse
 import re
 from pathlib import Path
 
-from . import io as tio
-from ._errors import InvalidParameterError
-from ._sensitivity import (JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities, sensitivity_report_markdown,
+from .. import io as tio
+from .._errors import InvalidParameterError
+from ..analysis._sensitivity import (JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities, sensitivity_report_markdown,
                            summary_sentences)
-from ._terrain import Terrain
-from ._vehicle import paper_vehicle
+from ..model._terrain import Terrain
+from ..model._vehicle import paper_vehicle
 
 DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
                        "max_wheel_load_ratio")
@@ -63,7 +63,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
         out_dir: output directory (created if missing; must not be a file).
         vehicle: the design (default: the paper's vehicle); terrain: default sigma2 = 0.01 m^2,
             alpha = 1.5 rad/m; speeds: default 1-18 m/s in steps of 1 m/s.
-        outputs, station, formulation: as :func:`~trackride_jax._sensitivity.sensitivities`.
+        outputs, station, formulation: as :func:`~trackride_jax.analysis._sensitivity.sensitivities`.
         top: rows of each ranking table in the report.
         solver: ``"auto"`` (default; exact for every design, see :class:`~trackride_jax.Auto`),
             ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
@@ -73,7 +73,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
     """
     import numpy as np
 
-    from .plotting_sensitivity import plot_elasticity_heatmaps
+    from ..plotting._sensitivity import plot_elasticity_heatmaps
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -96,7 +96,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
 
 def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
-    from .cli import parse_speeds  # deferred: cli imports this module
+    from ._main import parse_speeds  # deferred: cli imports this module
 
     vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
     terrain = Terrain(args.sigma2, args.alpha)

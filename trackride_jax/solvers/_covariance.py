@@ -22,16 +22,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._diagnose import ill_conditioned_message, not_stationary_message
-from ._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, format_value, is_concrete,
+from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, format_value, is_concrete,
                       require_x64)
 from ._forcing import DEFAULT_MAX_SQUARINGS, FORMULATIONS, assemble_forcing, forcing_blocks, squarings_needed
 from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposition, design_cond, design_map,
                     mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
-from ._statespace import vehicle_state_space
-from ._terrain import Terrain
-from ._vehicle import Vehicle
+from ..model._system import vehicle_state_space
+from ..model._terrain import Terrain
+from ..model._vehicle import Vehicle
 
 
 def check_formulation(formulation) -> str:
@@ -85,7 +85,7 @@ def check_stationary(vehicle: Vehicle) -> None:
 
     A stationary response exists only when all eigenvalues of F_X lie strictly in the left
     half-plane. Each mode is judged on its own: its real part must be negative beyond the
-    rounding error of the computed eigenvalue (``trackride_jax._auto``), so stiff but damped
+    rounding error of the computed eigenvalue (``trackride_jax.solvers._auto``), so stiff but damped
     modes and lightly damped ones are accepted. It fails for a vehicle with no damping at all
     (c_s = 0 everywhere: undamped modes), a free rigid-body mode (e.g. k_w = 0: the vehicle
     floats) or an unstable one; the message names the mode and the parameter that dominates it.

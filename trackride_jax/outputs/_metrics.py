@@ -21,13 +21,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ._covariance import (_system_matrices, check_inputs, modal_only, resolve_auto, run_checked, sizer,
+from ..solvers._covariance import (_system_matrices, check_inputs, modal_only, resolve_auto, run_checked, sizer,
                           variance_with_status)
-from ._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
-from ._errors import InvalidParameterError, format_value, is_concrete
+from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
+from .._errors import InvalidParameterError, format_value, is_concrete
 from ._response import safe_sqrt
-from ._filters import ABSORBED_POWER, COMFORT_BANDS, WE, WK
-from ._statespace import (HULL_PITCH_RATE, deflection_matrix, mass_damping_stiffness, static_wheel_loads,
+from ..model._filters import ABSORBED_POWER, COMFORT_BANDS, WE, WK
+from ..model._system import (HULL_PITCH_RATE, deflection_matrix, mass_damping_stiffness, static_wheel_loads,
                           vehicle_state_space)
 
 FILTERS = {"wk": WK, "we": WE, "absorbed_power": ABSORBED_POWER}
@@ -247,7 +247,7 @@ class ISOWeightedRMS(NamedTuple):
 def iso_weighted_rms(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="auto"):
     """ISO 2631-1 weighted rms: Wk on vertical acceleration at station(s), We on pitch acceleration.
 
-    Exact: the weighting filters (ISO 2631-1:1997 Annex A; see ``trackride_jax._filters``) are
+    Exact: the weighting filters (ISO 2631-1:1997 Annex A; see ``trackride_jax.model._filters``) are
     appended to the vehicle's state. Classify a value with :func:`comfort_reaction`.
     {common}
         station: as :func:`rms_station_acceleration`.
@@ -468,7 +468,7 @@ def modal_analysis(vehicle) -> ModalTable:
     Complex eigenvalue pairs of F_X give one mode each (the one with Im > 0); real eigenvalues
     (overdamped) are listed individually with damping ratio 1.
     """
-    from ._covariance import check_stationary  # noqa: F401  (shapes need a concrete vehicle)
+    from ..solvers._covariance import check_stationary  # noqa: F401  (shapes need a concrete vehicle)
 
     if not is_concrete(vehicle):
         raise InvalidParameterError("modal_analysis needs a concrete vehicle (call it outside jit)")
@@ -532,7 +532,7 @@ def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", st
     Returns:
         shape (len(omega), n_outputs) [unit^2 s/rad] (unit in ``PSD_METRICS[metric][2]``).
     """
-    from ._frequency import output_psd
+    from ..verify._frequency import output_psd
 
     if metric not in PSD_METRICS:
         raise InvalidParameterError(f"unknown metric {metric!r}; valid choices are {list(PSD_METRICS)}")

@@ -2,7 +2,7 @@
 
 Pure computation: nothing here prints or touches a file (``trackride sensitivity`` and
 ``studies/sensitivity_report.py`` write the outputs; figures are in
-:mod:`trackride_jax.plotting_sensitivity`).
+:mod:`trackride_jax.plotting._sensitivity`).
 
 :func:`sensitivities` evaluates the chosen ride outputs y (rms hull accelerations, ISO-weighted
 values, absorbed power, suspension deflection, wheel-load ratio; registry :data:`OUTPUTS`) at
@@ -55,15 +55,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import check_formulation, check_speeds, check_stationary
-from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
-from ._lyapunov import get_solver
-from ._metrics import (absorbed_power, dynamic_wheel_load_rows, iso_weighted_rms, resolve_stations,
+from ..solvers._covariance import check_formulation, check_speeds, check_stationary
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ..solvers._lyapunov import get_solver
+from ..outputs._metrics import (absorbed_power, dynamic_wheel_load_rows, iso_weighted_rms, resolve_stations,
                        station_acceleration_rows, suspension_deflection_rows)
-from ._response import rms_outputs
-from ._statespace import hull_acceleration_rows, static_wheel_loads
-from ._terrain import Terrain
-from ._vehicle import VEHICLE_FIELDS, Vehicle
+from ..outputs._response import rms_outputs
+from ..model._system import hull_acceleration_rows, static_wheel_loads
+from ..model._terrain import Terrain
+from ..model._vehicle import VEHICLE_FIELDS, Vehicle
 
 __all__ = ["OUTPUTS", "DEFAULT_OUTPUTS", "DEFAULT_BANDS", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER",
            "OutputSpec", "RankedParameter", "Sensitivities", "sensitivities", "evaluate_outputs",
@@ -494,7 +494,7 @@ def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OU
 
     Example:
         >>> import trackride_jax as tr
-        >>> from trackride_jax._sensitivity import sensitivities, summary_sentences
+        >>> from trackride_jax.analysis._sensitivity import sensitivities, summary_sentences
         >>> res = sensitivities(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), [2.0, 8.0, 14.0])
         >>> res.elasticity("pitch", "k_s[7]")  # one value per speed
     """

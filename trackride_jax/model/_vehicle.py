@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 
 # name -> (kind, unit, description). kind: "scalar", "wheel" (per wheel, scalars broadcast).
 VEHICLE_FIELDS: dict[str, tuple[str, str, str]] = {

@@ -20,9 +20,9 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import integrate
 
-from ._covariance import check_inputs
-from ._errors import InvalidParameterError, format_value
-from ._statespace import vehicle_state_space
+from ..solvers._covariance import check_inputs
+from .._errors import InvalidParameterError, format_value
+from ..model._system import vehicle_state_space
 
 
 def _check_rows(vehicle, rows):

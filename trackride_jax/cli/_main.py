@@ -17,11 +17,11 @@ import sys
 
 import numpy as np
 
-from . import io as tio
-from ._errors import InvalidParameterError
-from ._response import rms_hull_accelerations
-from ._terrain import Terrain
-from ._vehicle import paper_vehicle
+from .. import io as tio
+from .._errors import InvalidParameterError
+from ..outputs._response import rms_hull_accelerations
+from ..model._terrain import Terrain
+from ..model._vehicle import paper_vehicle
 
 
 def parse_speeds(text: str) -> np.ndarray:
@@ -101,8 +101,8 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
     """
     from pathlib import Path
 
-    from ._paper_study import QUANTITIES, QUICK_SETTINGS, UNITS, paper_study, paper_study_report
-    from .plotting import plot_paper_figure, plot_time_history
+    from ..analysis._paper_study import QUANTITIES, QUICK_SETTINGS, UNITS, paper_study, paper_study_report
+    from ..plotting._figures import plot_paper_figure, plot_time_history
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -148,7 +148,7 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
 
 
 def cmd_reproduce(args) -> int:
-    from ._paper_study import claims_headline
+    from ..analysis._paper_study import claims_headline
 
     result, paths = run_reproduce(args.out, quick=args.quick, seed=args.seed)
     print(f"# paper study{' (quick grid)' if args.quick else ''}: claims check")
@@ -169,8 +169,8 @@ def _station(text):
 def cmd_metrics(args) -> int:
     from pathlib import Path
 
-    from . import _metrics as m
-    from .plotting import plot_metric_vs_speed
+    from ..outputs import _metrics as m
+    from ..plotting._figures import plot_metric_vs_speed
 
     vehicle = _vehicle_from_args(args)
     terrain = Terrain(args.sigma2, args.alpha)
@@ -235,8 +235,8 @@ def cmd_metrics(args) -> int:
 def cmd_psd(args) -> int:
     from pathlib import Path
 
-    from . import _metrics as m
-    from .plotting import plot_psd
+    from ..outputs import _metrics as m
+    from ..plotting._figures import plot_psd
 
     vehicle = _vehicle_from_args(args)
     terrain = Terrain(args.sigma2, args.alpha)
@@ -266,8 +266,8 @@ def cmd_psd(args) -> int:
 def cmd_modes(args) -> int:
     from pathlib import Path
 
-    from . import _metrics as m
-    from .plotting import plot_mode_shapes
+    from ..outputs import _metrics as m
+    from ..plotting._figures import plot_mode_shapes
 
     vehicle = _vehicle_from_args(args)
     table = m.modal_analysis(vehicle)
@@ -329,8 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for modes.csv and modes.png")
     p.set_defaults(func=cmd_modes)
 
-    from ._cli_sensitivity import add_parser as add_sensitivity
-    from ._cli_tuning import add_parser as add_tune
+    from ._sensitivity import add_parser as add_sensitivity
+    from ._tune import add_parser as add_tune
 
     add_sensitivity(sub)
     add_tune(sub)

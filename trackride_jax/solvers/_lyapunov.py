@@ -13,7 +13,7 @@ factors). :func:`solve_continuous_lyapunov` factors once and solves a whole stac
 carries a ``jax.custom_vjp``, so no gradient is ever taken through ``schur`` or ``lu``.
 
 Each solver also carries ``max_squarings``, the static number of scaling-and-squaring steps
-of the matrix exponentials in the delayed-input forcing (``trackride_jax._forcing``) that
+of the matrix exponentials in the delayed-input forcing (``trackride_jax.solvers._forcing``) that
 the stationary covariance is built from. The public functions set it from their concrete
 inputs (``squarings_needed``), so it only matters inside ``jit``; ``None`` (default) means
 16 for a vehicle block (lag steps of minutes on the paper vehicle) and 24 for one extended
@@ -44,7 +44,7 @@ from jax.scipy.linalg import lu_factor, lu_solve, schur, solve_triangular
 import numpy as np
 
 from ._auto import design_map, mode_diagnostics, on_cpu
-from ._errors import InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete, require_x64
+from .._errors import InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete, require_x64
 
 
 def _check_squarings(solver) -> None:
@@ -147,8 +147,8 @@ class Modal:
     for damped vehicles with distinct modes; not for a critically damped mode or identical wheels
     with k_tt = 0). In :func:`trackride_jax.stationary_covariance` with the exact
     formulation it also switches the delayed-input forcing to its closed modal form
-    (``trackride_jax._modal``): the fastest path on the CPU. Where that form cannot be exact
-    (the test of ``trackride_jax._auto``) an eager call raises
+    (``trackride_jax.solvers._modal``): the fastest path on the CPU. Where that form cannot be exact
+    (the test of ``trackride_jax.solvers._auto``) an eager call raises
     :class:`~trackride_jax.ModalIllConditionedError` and a traced one gives NaN; the default
     :class:`Auto` takes block elimination there instead. JAX runs ``eig`` on the CPU only.
     """
@@ -182,7 +182,7 @@ class Auto:
     block elimination with :class:`Kronecker`. The test is computed from the eigen-decomposition
     the modal form needs anyway, inside ``jit`` and ``vmap`` too, with a threshold derived from
     the error bounds of the modal form (values: u kappa_max^2 <= 1e-10; gradients:
-    u max|lambda| / min gap <= 1e-8; derivation in ``trackride_jax._auto``). Under ``vmap``
+    u max|lambda| / min gap <= 1e-8; derivation in ``trackride_jax.solvers._auto``). Under ``vmap``
     only the designs that need the fallback pay for it.
 
     ``method``: ``None`` (default) decides per design inside the compiled code (a ``cond``);
@@ -269,7 +269,7 @@ def stationary_by_lyapunov(a):
 def is_stable(a):
     """True when every eigenvalue of ``a`` is certainly in the open left half-plane (no gradient).
 
-    On the CPU the per-mode test of ``trackride_jax._auto.mode_diagnostics``; elsewhere
+    On the CPU the per-mode test of ``trackride_jax.solvers._auto.mode_diagnostics``; elsewhere
     :func:`stationary_by_lyapunov`.
     """
     if not on_cpu():

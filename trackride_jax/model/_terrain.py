@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 
 
 @jax.tree_util.register_pytree_node_class

@@ -30,15 +30,15 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ._covariance import (_vehicle_status, check_formulation, check_speeds, check_system, raise_for_status,
+from ..solvers._covariance import (_vehicle_status, check_formulation, check_speeds, check_system, raise_for_status,
                           rerun_refused, run_checked, sizer)
-from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
-from ._auto import MODAL_ILL_CONDITIONED
-from ._lyapunov import Auto, Modal, get_solver
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ..solvers._auto import MODAL_ILL_CONDITIONED
+from ..solvers._lyapunov import Auto, Modal, get_solver
 from ._response import HullAccelerations, _output_variance_and_status, rms_from_unit_variance
-from ._statespace import hull_acceleration_rows, vehicle_state_space
-from ._terrain import Terrain
-from ._vehicle import VEHICLE_FIELDS, Vehicle, value_rules
+from ..model._system import hull_acceleration_rows, vehicle_state_space
+from ..model._terrain import Terrain
+from ..model._vehicle import VEHICLE_FIELDS, Vehicle, value_rules
 
 __all__ = ["stack_vehicles", "unstack_vehicles", "batch_size", "check_stacked_vehicles",
            "sweep_hull_accelerations", "sweep_rms_outputs", "sharded_sweep_hull_accelerations",

@@ -34,11 +34,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._errors import InvalidParameterError, format_value
-from ._montecarlo import TimeHistory, monte_carlo_rms, simulate_time_history
-from ._response import HullAccelerations, rms_hull_accelerations
-from ._terrain import Terrain
-from ._vehicle import paper_vehicle
+from .._errors import InvalidParameterError, format_value
+from ..verify._montecarlo import TimeHistory, monte_carlo_rms, simulate_time_history
+from ..outputs._response import HullAccelerations, rms_hull_accelerations
+from ..model._terrain import Terrain
+from ..model._vehicle import paper_vehicle
 
 FORMULATIONS = ("exact", "paper")
 QUANTITIES = ("bounce", "pitch")
@@ -166,7 +166,7 @@ class PaperStudy(NamedTuple):
         exact: ``HullAccelerations(bounce [m/s^2], pitch [rad/s^2])``, each (S, K, V), exact.
         paper: the same under eq. (12) as printed.
         monte_carlo: :class:`MonteCarloComparison`, or None when no Monte-Carlo speeds.
-        history: one simulated :class:`~trackride_jax._montecarlo.TimeHistory` of the hull
+        history: one simulated :class:`~trackride_jax.verify._montecarlo.TimeHistory` of the hull
             accelerations (case of the Monte-Carlo check), or None.
         history_speed: its speed [m/s] (None without a history).
         claims: :class:`ClaimsCheck`.

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io as tio
-from ._errors import InvalidParameterError
+from .. import io as tio
+from .._errors import InvalidParameterError
 
 CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -135,11 +135,11 @@ def _station(text):
 
 
 def problem_from_args(args):
-    """A :class:`~trackride_jax._tuning.TuningProblem` from parsed arguments (validated)."""
-    from ._terrain import Terrain
-    from ._tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
-    from ._vehicle import paper_vehicle
-    from .cli import parse_speeds
+    """A :class:`~trackride_jax.analysis._tuning.TuningProblem` from parsed arguments (validated)."""
+    from ..model._terrain import Terrain
+    from ..analysis._tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
+    from ..model._vehicle import paper_vehicle
+    from ._main import parse_speeds
 
     vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
     sigma2s = _floats("--sigma2", args.sigma2)
@@ -316,7 +316,7 @@ def _metrics_rows(problem, result):
 
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
-    from ._tuning import MEASURE_UNITS
+    from ..analysis._tuning import MEASURE_UNITS
 
     unit = MEASURE_UNITS[problem.measure]
     what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
@@ -349,7 +349,7 @@ def summary_text(problem, result) -> str:
 
 def write_outputs(out: Path, problem, result, previous=None) -> dict:
     """Write every output file of a run (each atomically); returns name -> path."""
-    from .plotting_tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
+    from ..plotting._tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
 
     paths = {name: out / name for name in FILES}
     tio.save_vehicle(paths["tuned_vehicle.toml"], result.vehicle,
@@ -372,7 +372,7 @@ def write_outputs(out: Path, problem, result, previous=None) -> dict:
 
 
 def _merge_history(previous_rows, history):
-    from ._tuning import TuningHistory
+    from ..analysis._tuning import TuningHistory
 
     prev = np.asarray(previous_rows, dtype=float).reshape(len(previous_rows), -1)
     cols = [prev[:, i] for i in range(7)]
@@ -387,7 +387,7 @@ def _merge_history(previous_rows, history):
 
 def cmd_tune(args) -> int:
     """Tune, print baseline vs tuned, write the files; 130 when interrupted (best so far written)."""
-    from ._tuning import OPTIMIZERS, tune
+    from ..analysis._tuning import OPTIMIZERS, tune
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

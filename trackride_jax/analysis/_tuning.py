@@ -60,7 +60,7 @@ distinct terrain ``alpha``, all speeds at once, and every output (comfort, defle
 loads) read from the same covariance. With ``solver="auto"`` (the default, as everywhere in the
 package) that is, per design and inside the compiled cost, the core's closed modal form where it
 is exact and the core's block elimination otherwise
-(``trackride_jax._covariance.variance_with_status``). Block elimination (the fallback, or
+(``trackride_jax.solvers._covariance.variance_with_status``). Block elimination (the fallback, or
 ``"bartels-stewart"`` / ``"kronecker"``) has forcing exponentials (``_forcing.expm_fixed``) that
 get two problem-level settings: a fixed power-of-2 balancing of the baseline's forcing
 matrix (a ~100x smaller norm, so fewer squarings) and a static number of squarings sized
@@ -89,15 +89,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._covariance import check_stationary, output_variance_of_blocks
-from ._forcing import squarings_for
-from ._errors import InvalidParameterError, format_value, is_concrete, require_x64
-from ._lyapunov import get_solver
-from ._metrics import (FILTERS, dynamic_wheel_load_rows, filtered_system, pitch_acceleration_row,
+from ..solvers._covariance import check_stationary, output_variance_of_blocks
+from ..solvers._forcing import squarings_for
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ..solvers._lyapunov import get_solver
+from ..outputs._metrics import (FILTERS, dynamic_wheel_load_rows, filtered_system, pitch_acceleration_row,
                        resolve_stations, station_acceleration_rows, suspension_deflection_rows)
-from ._statespace import hull_acceleration_rows, static_wheel_loads, vehicle_state_space
-from ._terrain import Terrain
-from ._vehicle import Vehicle
+from ..model._system import hull_acceleration_rows, static_wheel_loads, vehicle_state_space
+from ..model._terrain import Terrain
+from ..model._vehicle import Vehicle
 
 __all__ = ["MissionProfile", "TuningProblem", "TuningMetrics", "ConstraintStatus", "ConstraintReport",
            "TuningHistory", "StepInfo", "TuningResult", "tune", "MEASURES", "PARAMETRISATIONS", "OPTIMIZERS",

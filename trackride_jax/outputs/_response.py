@@ -8,11 +8,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._covariance import _system_matrices, check_inputs, run_checked, sizer, variance_with_status
-from ._errors import InvalidParameterError
-from ._statespace import hull_acceleration_rows, vehicle_state_space
-from ._terrain import Terrain
-from ._vehicle import Vehicle
+from ..solvers._covariance import _system_matrices, check_inputs, run_checked, sizer, variance_with_status
+from .._errors import InvalidParameterError
+from ..model._system import hull_acceleration_rows, vehicle_state_space
+from ..model._terrain import Terrain
+from ..model._vehicle import Vehicle
 
 
 class HullAccelerations(NamedTuple):

@@ -1,0 +1,111 @@
+"""Figures of a sensitivity study. Every function returns a :class:`matplotlib.figure.Figure`.
+
+Built with :class:`matplotlib.figure.Figure` directly, not through ``pyplot`` (no GUI backend,
+no global figure registry), as :mod:`trackride_jax.plotting`. Save with
+:func:`trackride_jax.io.save_figure` (atomic PNG). Nothing here computes a sensitivity: the
+numbers come from :func:`trackride_jax.analysis._sensitivity.sensitivities`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.colors import TwoSlopeNorm
+from matplotlib.figure import Figure
+
+from .._errors import InvalidParameterError
+from ..model._vehicle import VEHICLE_FIELDS
+
+SUSPENSION_FIELDS = ("k_s", "c_s")
+_FIELD_TITLES = {
+    "k_s": "suspension stiffness $k_s$",
+    "c_s": "suspension damping $c_s$",
+    "wheel_mass": "wheel mass $m_w$",
+    "k_w": "wheel/track-pad stiffness $k_w$",
+    "wheel_x": "wheel position (distance from the C.G.)",
+    "lags": "lag distance",
+}
+
+
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted centres (uniform half-spacing at the ends)."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _check_fields(result, fields):
+    fields = (fields,) if isinstance(fields, str) else tuple(fields)
+    if not fields:
+        raise InvalidParameterError("fields must name at least one per-wheel Vehicle field, got none")
+    for field in fields:
+        if field not in VEHICLE_FIELDS or VEHICLE_FIELDS[field][0] != "wheel":
+            per_wheel = [f for f, spec in VEHICLE_FIELDS.items() if spec[0] == "wheel"]
+            raise InvalidParameterError(f"fields: {field!r} is not a per-wheel Vehicle field; valid: {per_wheel}")
+        if field not in result.parameter_fields:
+            raise InvalidParameterError(f"fields: {field!r} has no parameters in this result")
+    return fields
+
+
+def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> Figure:
+    """Heat maps wheel x speed of the elasticity of ``output`` w.r.t. per-wheel fields.
+
+    One panel per field (default k_s and c_s), side by side, sharing one diverging colour
+    scale centred on 0 (red: raising the parameter at that wheel increases the output, blue:
+    decreases it). x axis: speed V [m/s] (one cell per computed speed, in increasing order);
+    y axis: wheel number, 1 = leading wheel at the top. Cells carry their values when there are
+    at most 10 speeds and 12 wheels.
+
+    Args:
+        result: a :class:`~trackride_jax.analysis._sensitivity.Sensitivities`.
+        output: an output label of the result (``"pitch"``, ``"deflection[3]"``).
+        fields: per-wheel Vehicle field(s), default ``("k_s", "c_s")``.
+
+    Returns:
+        The figure (not shown, not saved).
+
+    Raises:
+        InvalidParameterError: unknown output or field.
+    """
+    o = result.output_index(output)
+    fields = _check_fields(result, fields)
+    order = np.argsort(result.speeds, kind="stable")
+    speeds = np.asarray(result.speeds)[order]
+    grids = [result.field_elasticities(output, f)[:, order] for f in fields]  # (N, S) each
+    finite = np.concatenate([g[np.isfinite(g)] for g in grids]) if grids else np.array([])
+    scale = float(np.max(np.abs(finite))) if finite.size else 1.0
+    scale = scale if scale > 0 else 1.0
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=-scale, vmax=scale)
+    n = result.n_wheels
+    panel_width = max(4.2, 0.45 * speeds.size)
+    fig = Figure(figsize=(panel_width * len(fields) + 1.2, 0.45 * n + 2.4), layout="constrained")
+    axes = fig.subplots(1, len(fields), squeeze=False)[0]
+    x_edges, y_edges = _edges(speeds), np.arange(n + 1) + 0.5
+    annotate = speeds.size <= 10 and n <= 12  # values in the cells only while they stay legible
+    mesh = None
+    for ax, field, grid in zip(axes, fields, grids):
+        mesh = ax.pcolormesh(x_edges, y_edges, grid, cmap="RdBu_r", norm=norm, shading="flat")
+        ax.set_ylim(n + 0.5, 0.5)  # wheel 1 (leading) at the top
+        ax.set_yticks(np.arange(1, n + 1))
+        ax.set_xlabel("vehicle speed V [m/s]")
+        ax.set_ylabel("wheel (1 = leading)")
+        ax.set_title(_FIELD_TITLES.get(field, field), fontsize=10)
+        if annotate:
+            for i in range(n):
+                for s, v in enumerate(speeds):
+                    value = grid[i, s]
+                    if np.isfinite(value):
+                        ax.text(v, i + 1, f"{value:+.2f}", ha="center", va="center", fontsize=6,
+                                color="white" if abs(value) > 0.6 * scale else "black")
+    fig.colorbar(mesh, ax=list(axes), label="elasticity d ln y / d ln p [-]")
+    fig.suptitle(f"Elasticity of {result.output_descriptions[o]} [{result.output_units[o]}]", fontsize=11)
+    return fig
+
+
+def plot_elasticity_heatmap(result, output: str, field: str = "k_s") -> Figure:
+    """One heat map wheel x speed of the elasticity of ``output`` w.r.t. ``field``.
+
+    As :func:`plot_elasticity_heatmaps` with a single field (e.g. ``"k_s"`` or ``"c_s"``).
+    """
+    return plot_elasticity_heatmaps(result, output, (field,))

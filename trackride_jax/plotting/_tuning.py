@@ -1,0 +1,124 @@
+"""Figures of a suspension tuning run. Every function returns a :class:`matplotlib.figure.Figure`.
+
+Built with :class:`matplotlib.figure.Figure` directly, not through ``pyplot`` (no GUI backend,
+no global figure registry), as :mod:`trackride_jax.plotting`. Save with
+:func:`trackride_jax.io.save_figure` (atomic PNG). The functions plot what they are given and
+compute nothing themselves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+_MEASURE_LABELS = {
+    "hull": "rms hull acceleration sqrt(bounce$^2$ + (r pitch)$^2$) [m/s$^2$]",
+    "iso": "ISO 2631-1 weighted rms acceleration [m/s$^2$]",
+    "absorbed_power": "absorbed power [W]",
+}
+
+
+def plot_cost_history(history) -> Figure:
+    """Convergence of a tuning run.
+
+    Top: cost, comfort part (C / C_baseline) and penalty (dimensionless, log scale) against the
+    optimiser step. Bottom: gradient norm in the unconstrained coordinates (log scale, left)
+    and the worst constraint ratios (3-sigma travel / limit, rms dynamic / allowed wheel load;
+    1 = at the limit; right axis).
+
+    Args:
+        history: a :class:`~trackride_jax.analysis._tuning.TuningHistory` (or anything with the arrays
+            ``step``, ``cost``, ``comfort``, ``penalty``, ``grad_norm``, ``travel``, ``load``).
+    """
+    step = np.asarray(history.step)
+    fig = Figure(figsize=(8.0, 6.5))
+    ax, ax2 = fig.subplots(2, 1, sharex=True)
+    ax.semilogy(step, np.asarray(history.cost), color="k", linewidth=1.6, label="cost")
+    ax.semilogy(step, np.asarray(history.comfort), color="tab:blue", linewidth=1.0, label="comfort / baseline")
+    pen = np.asarray(history.penalty)
+    if np.any(pen > 0):
+        ax.semilogy(step, np.where(pen > 0, pen, np.nan), color="tab:red", linewidth=1.0, label="penalty")
+    ax.set_ylabel("cost (dimensionless)")
+    ax.set_title("suspension tuning: convergence")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax2.semilogy(step, np.maximum(np.asarray(history.grad_norm), 1e-300), color="0.3", label="gradient norm")
+    ax2.set_ylabel("gradient norm (unconstrained coordinates)")
+    ax2.set_xlabel("optimiser step")
+    ax2.grid(True, which="both", alpha=0.3)
+    travel, load = np.asarray(history.travel), np.asarray(history.load)
+    if np.any(travel > 0) or np.any(load > 0):
+        ax3 = ax2.twinx()
+        if np.any(travel > 0):
+            ax3.plot(step, travel, color="tab:green", linewidth=1.0, label="3$\\sigma$ travel / limit")
+        if np.any(load > 0):
+            ax3.plot(step, load, color="tab:purple", linewidth=1.0, label="dynamic load / allowed")
+        ax3.axhline(1.0, color="tab:red", linestyle=":", linewidth=1.0)
+        ax3.set_ylabel("worst constraint ratio (1 = limit)")
+        ax3.legend(fontsize=8, loc="upper right")
+    ax2.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terrain_labels=None) -> Figure:
+    """Ride before and after tuning against speed, one colour per terrain.
+
+    Panels: the tuning measure (rms [m/s^2] or absorbed power [W]), rms hull bounce
+    acceleration [m/s^2] and rms hull pitch acceleration [rad/s^2] at the C.G.; dashed =
+    baseline, solid = tuned.
+
+    Args:
+        baseline_metrics, metrics: :class:`~trackride_jax.analysis._tuning.TuningMetrics` of the two
+            designs (arrays shaped (terrain, speed)).
+        measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (axis label).
+        terrain_labels: one label per terrain (default "terrain 0", ...).
+    """
+    speeds = np.asarray(metrics.speeds)
+    n_t = np.asarray(metrics.comfort).shape[0]
+    labels = terrain_labels or [f"terrain {t}" for t in range(n_t)]
+    fig = Figure(figsize=(12.0, 4.5))
+    axes = fig.subplots(1, 3)
+    panels = (("comfort", _MEASURE_LABELS.get(measure, measure)),
+              ("bounce", "rms hull bounce acceleration [m/s$^2$]"),
+              ("pitch", "rms hull pitch acceleration [rad/s$^2$]"))
+    for ax, (field, ylabel) in zip(axes, panels):
+        for t in range(n_t):
+            colour = _COLOURS[t % len(_COLOURS)]
+            ax.plot(speeds, np.asarray(getattr(baseline_metrics, field))[t], "--", color=colour, marker="o",
+                    markersize=3, markerfacecolor="none", label=f"{labels[t]}, baseline")
+            ax.plot(speeds, np.asarray(getattr(metrics, field))[t], "-", color=colour, marker="o", markersize=3,
+                    label=f"{labels[t]}, tuned")
+        ax.set_xlabel("vehicle speed V [m/s]")
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.set_ylim(bottom=0.0)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("ride before (dashed) and after (solid) tuning")
+    fig.tight_layout()
+    return fig
+
+
+def plot_wheel_parameters(baseline_vehicle, vehicle) -> Figure:
+    """Per-wheel suspension stiffness k_s [kN/m] and damping c_s [kN s/m], baseline vs tuned.
+
+    Bars per wheel (1 = leading wheel), grey = baseline, blue = tuned. A wheel without a
+    damper shows c_s = 0.
+    """
+    k0, k1 = np.asarray(baseline_vehicle.k_s) / 1e3, np.asarray(vehicle.k_s) / 1e3
+    c0, c1 = np.asarray(baseline_vehicle.c_s) / 1e3, np.asarray(vehicle.c_s) / 1e3
+    wheels = np.arange(1, k0.size + 1)
+    fig = Figure(figsize=(9.0, 4.0))
+    axes = fig.subplots(1, 2)
+    for ax, before, after, ylabel in ((axes[0], k0, k1, "suspension stiffness k$_s$ [kN/m]"),
+                                      (axes[1], c0, c1, "suspension damping c$_s$ [kN s/m]")):
+        ax.bar(wheels - 0.2, before, width=0.4, color="0.7", label="baseline")
+        ax.bar(wheels + 0.2, after, width=0.4, color="tab:blue", label="tuned")
+        ax.set_xticks(wheels)
+        ax.set_xlabel("road wheel (1 = leading)")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("suspension parameters per wheel")
+    fig.tight_layout()
+    return fig
