@@ -59,8 +59,8 @@ from .outputs._response import rms_hull_accelerations as rms_hull_accelerations
 from .outputs._response import rms_outputs as rms_outputs
 from .analysis._sensitivity import Sensitivities as Sensitivities
 from .analysis._sensitivity import sensitivities as sensitivities
-from .analysis._sensitivity import sensitivity_report_markdown as sensitivity_report_markdown
-from .analysis._sensitivity import summary_sentences as summary_sentences
+from .report._sensitivity import sensitivity_report_markdown as sensitivity_report_markdown
+from .report._sensitivity import summary_sentences as summary_sentences
 from .model._system import StateSpace as StateSpace
 from .model._system import augmented_system as augmented_system
 from .model._system import hull_acceleration_rows as hull_acceleration_rows

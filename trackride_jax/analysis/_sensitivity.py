@@ -58,77 +58,26 @@ import numpy as np
 from ..solvers._covariance import check_formulation, check_speeds, check_stationary
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._lyapunov import get_solver
-from ..outputs._metrics import (absorbed_power, dynamic_wheel_load_rows, iso_weighted_rms, resolve_stations,
-                       station_acceleration_rows, suspension_deflection_rows)
-from ..outputs._response import rms_outputs
-from ..model._system import hull_acceleration_rows, static_wheel_loads
-from ..model._terrain import Terrain
+from ..outputs._metrics import ride_metrics
+from ..outputs._registry import OUTPUTS, OutputSpec, get_output, resolve_stations  # noqa: F401 (OutputSpec: re-export)
+from ..model._terrain import Terrain, TerrainModel, check_terrain_model
 from ..model._vehicle import VEHICLE_FIELDS, Vehicle
 
-__all__ = ["OUTPUTS", "DEFAULT_OUTPUTS", "DEFAULT_BANDS", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER",
-           "OutputSpec", "RankedParameter", "Sensitivities", "sensitivities", "evaluate_outputs",
-           "output_labels", "rank_parameters", "top_parameters", "summary_sentences", "parameter_phrase",
-           "jacobian_rows", "sensitivity_report_markdown", "parse_bands"]
+__all__ = ["DEFAULT_OUTPUTS", "DEFAULT_BANDS", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER", "RankedParameter",
+           "Sensitivities", "sensitivities", "evaluate_outputs", "output_labels", "rank_parameters",
+           "top_parameters", "jacobian_rows", "parse_bands"]
 
-
-class OutputSpec(NamedTuple):
-    """One entry of the output registry.
-
-    Attributes:
-        description: what the output is, in words (used in tables and sentences).
-        unit: its unit.
-        per_wheel: True when the name expands to one output per wheel (``name[i]``).
-        uses_station: True when the output is evaluated at ``station``.
-    """
-
-    description: str
-    unit: str
-    per_wheel: bool
-    uses_station: bool
-
-
-OUTPUTS: dict[str, OutputSpec] = {
-    "bounce": OutputSpec("rms hull bounce acceleration at the C.G.", "m/s^2", False, False),
-    "pitch": OutputSpec("rms hull pitch acceleration", "rad/s^2", False, False),
-    "station_acceleration": OutputSpec("rms vertical hull acceleration at the station", "m/s^2", False, True),
-    "wk_vertical": OutputSpec("ISO 2631-1 Wk-weighted rms vertical acceleration at the station", "m/s^2",
-                              False, True),
-    "we_pitch": OutputSpec("ISO 2631-1 We-weighted rms pitch acceleration", "rad/s^2", False, False),
-    "absorbed_power": OutputSpec("absorbed power at the station", "W", False, True),
-    "deflection": OutputSpec("rms suspension deflection", "m", True, False),
-    "max_deflection": OutputSpec("largest rms suspension deflection over the wheels", "m", False, False),
-    "wheel_load_ratio": OutputSpec("rms dynamic / static wheel load", "1", True, False),
-    "max_wheel_load_ratio": OutputSpec("largest rms dynamic / static wheel load over the wheels", "1", False, False),
-}
-"""Output registry: name -> :class:`OutputSpec`. ``max_*`` take the largest of the wheels (its
-derivative is that of the wheel attaining the maximum; at an exact tie JAX splits it)."""
 
 DEFAULT_OUTPUTS = ("bounce", "pitch")
 DEFAULT_BANDS = (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
 """Default speed bands: (name, lowest [m/s], highest [m/s]), closed intervals."""
 
-TERRAIN_PARAMETERS = {"sigma2": "m^2", "alpha": "rad/m"}
+TERRAIN_PARAMETERS = dict(Terrain.parameters)
+"""The first-order terrain's parameters (name -> unit); other terrain models list theirs in ``.parameters``."""
 
 JACOBIAN_HEADER = ("output", "output_unit", "speed_m_per_s", "parameter", "parameter_unit", "output_value",
                    "parameter_value", "derivative", "derivative_unit", "elasticity")
 """Columns of :func:`jacobian_rows` (and of ``jacobian.csv``)."""
-
-# Words for sentences: field -> phrase.
-_PHRASES = {
-    "hull_mass": "the hull mass",
-    "hull_pitch_inertia": "the hull pitch inertia",
-    "wheel_mass": "the wheel mass",
-    "wheel_x": "the distance from the C.G.",
-    "k_s": "the suspension stiffness k_s",
-    "c_s": "the suspension damping c_s",
-    "k_w": "the wheel/track-pad stiffness k_w",
-    "k_tt": "the track-tension spring rate k_tt",
-    "lags": "the lag distance",
-    "sigma2": "the terrain variance sigma2",
-    "alpha": "the terrain coefficient alpha",
-}
-_SUSPENSION_FIELDS = ("k_s", "c_s")
-
 
 # -- result containers -------------------------------------------------------------------------
 
@@ -181,8 +130,12 @@ class Sensitivities(NamedTuple):
         station: the station x [m from the C.G., rearwards +] of station outputs.
         bands: the speed bands, tuple of (name, lowest [m/s], highest [m/s]).
         n_wheels: N.
-        terrain: (sigma2 [m^2], alpha [rad/m]) used.
+        terrain: the terrain model's parameter values, in the order of ``terrain_parameters``
+            (for :class:`~trackride_jax.Terrain`: (sigma2 [m^2], alpha [rad/m])).
         formulation: ``"exact"`` or ``"paper"``.
+        terrain_parameters: the fields of the terrain model (``("sigma2", "alpha")`` for the
+            first-order terrain); their parameters are ranked only with ``include_terrain``.
+        terrain_units: their units.
     """
 
     outputs: tuple
@@ -204,6 +157,8 @@ class Sensitivities(NamedTuple):
     n_wheels: int
     terrain: tuple
     formulation: str
+    terrain_parameters: tuple = tuple(TERRAIN_PARAMETERS)
+    terrain_units: tuple = tuple(TERRAIN_PARAMETERS.values())
 
     def output_index(self, output: str) -> int:
         """Index of an output label (``"pitch"``, ``"deflection[2]"``) in ``outputs``."""
@@ -347,57 +302,6 @@ def output_labels(names, n_wheels: int) -> list:
     return labels
 
 
-def _row_slices(names, n_wheels):
-    """Which rows of the one unfiltered output matrix each group occupies (static)."""
-    need, slices, start = set(names), {}, 0
-    for key, size, wanted in (("hull", 2, {"bounce", "pitch"}), ("station", 1, {"station_acceleration"}),
-                              ("deflection", n_wheels, {"deflection", "max_deflection"}),
-                              ("load", n_wheels, {"wheel_load_ratio", "max_wheel_load_ratio"})):
-        if need & wanted:
-            slices[key] = slice(start, start + size)
-            start += size
-    return slices
-
-
-@functools.partial(jax.jit, static_argnames=("names",))
-def _unfiltered_rows(vehicle, station, names):
-    """Rows (k, 3N+4) of every unfiltered output wanted, in the order of :func:`_row_slices`."""
-    slices = _row_slices(names, vehicle.n_wheels)
-    build = {"hull": lambda: hull_acceleration_rows(vehicle),
-             "station": lambda: station_acceleration_rows(vehicle, jnp.reshape(station, (1,))),
-             "deflection": lambda: suspension_deflection_rows(vehicle),
-             "load": lambda: dynamic_wheel_load_rows(vehicle)}
-    return jnp.concatenate([build[key]() for key in slices])
-
-
-@functools.partial(jax.jit, static_argnames=("names",))
-def _assemble(vehicle, rms, iso, power, names):
-    """Stack the outputs ``names`` (rows as :func:`output_labels`) from the kernels' results."""
-    slices = _row_slices(names, vehicle.n_wheels)
-    rms = None if rms is None else rms.T  # (k, S)
-    out = []
-    for name in names:
-        if name == "bounce":
-            out.append(rms[slices["hull"]][0:1])
-        elif name == "pitch":
-            out.append(rms[slices["hull"]][1:2])
-        elif name == "station_acceleration":
-            out.append(rms[slices["station"]])
-        elif name == "wk_vertical":
-            out.append(iso.vertical.T)
-        elif name == "we_pitch":
-            out.append(iso.pitch[None, :])
-        elif name == "absorbed_power":
-            out.append(power.T)
-        elif name in ("deflection", "max_deflection"):
-            d = rms[slices["deflection"]]
-            out.append(d if name == "deflection" else jnp.max(d, axis=0, keepdims=True))
-        else:  # wheel-load ratios
-            r = rms[slices["load"]] / static_wheel_loads(vehicle)[:, None]
-            out.append(r if name == "wheel_load_ratio" else jnp.max(r, axis=0, keepdims=True))
-    return jnp.concatenate(out, axis=0)
-
-
 def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exact", solver="auto"):
     """All outputs ``names`` at all speeds, shape (O, S) (rows as :func:`output_labels`).
 
@@ -413,18 +317,10 @@ def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exac
         names: tuple of registry names (:data:`OUTPUTS`).
         formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
     """
-    names = tuple(names)
-    need = set(names)
-    station = jnp.asarray(station, dtype=jnp.float64)
-    rms = iso = power = None
-    if _row_slices(names, vehicle.n_wheels):
-        rows = _unfiltered_rows(vehicle, station, names)
-        rms = rms_outputs(vehicle, terrain, speeds, rows, formulation, solver)  # (S, k)
-    if need & {"wk_vertical", "we_pitch"}:
-        iso = iso_weighted_rms(vehicle, terrain, speeds, station, formulation, solver)
-    if "absorbed_power" in need:
-        power = absorbed_power(vehicle, terrain, speeds, station, formulation, solver)
-    return _assemble(vehicle, rms, iso, power, names)
+    names = tuple(get_output(n).name for n in names)
+    values = ride_metrics(vehicle, terrain, speeds, names, jnp.asarray(station, dtype=jnp.float64), formulation,
+                          solver)
+    return jnp.concatenate([values[name].T for name in names], axis=0)
 
 
 def _parameter_table(vehicle, terrain):
@@ -441,9 +337,15 @@ def _parameter_table(vehicle, terrain):
             for i, x in enumerate(arr):
                 labels.append(f"{field}[{i + 1}]"), fields.append(field), wheels.append(i + 1), units.append(unit)
                 values.append(float(x))
-    for field, unit in TERRAIN_PARAMETERS.items():
-        labels.append(field), fields.append(field), wheels.append(None), units.append(unit)
-        values.append(float(getattr(terrain, field)))
+    for field, unit in terrain.parameters.items():
+        arr = np.asarray(getattr(terrain, field), dtype=np.float64)
+        if arr.ndim == 0:
+            labels.append(field), fields.append(field), wheels.append(None), units.append(unit)
+            values.append(float(arr))
+        else:
+            for i, x in enumerate(arr.reshape(-1)):
+                labels.append(f"{field}[{i + 1}]"), fields.append(field), wheels.append(None), units.append(unit)
+                values.append(float(x))
     return labels, fields, wheels, units, np.array(values)
 
 
@@ -454,12 +356,12 @@ def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
         if leaf is None:
             continue
         cols.append(np.asarray(leaf).reshape(n_out, n_speeds, -1))
-    for field in TERRAIN_PARAMETERS:
-        cols.append(np.asarray(getattr(jac_terrain, field)).reshape(n_out, n_speeds, 1))
+    for field in jac_terrain.parameters:
+        cols.append(np.asarray(getattr(jac_terrain, field)).reshape(n_out, n_speeds, -1))
     return np.concatenate(cols, axis=2)
 
 
-def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
+def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
                   bands=DEFAULT_BANDS, formulation: str = "exact", solver="auto") -> Sensitivities:
     """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
 
@@ -494,15 +396,13 @@ def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OU
 
     Example:
         >>> import trackride_jax as tr
-        >>> from trackride_jax.analysis._sensitivity import sensitivities, summary_sentences
-        >>> res = sensitivities(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), [2.0, 8.0, 14.0])
+        >>> res = tr.sensitivities(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), [2.0, 8.0, 14.0])
         >>> res.elasticity("pitch", "k_s[7]")  # one value per speed
     """
     require_x64()
     if not isinstance(vehicle, Vehicle):
         raise InvalidParameterError(f"vehicle must be a trackride_jax.Vehicle, got {type(vehicle).__name__}")
-    if not isinstance(terrain, Terrain):
-        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
+    check_terrain_model(terrain)
     if not is_concrete(vehicle, terrain, speeds):
         raise InvalidParameterError("sensitivities needs concrete vehicle, terrain and speeds (call it outside jit)")
     names = _check_outputs(outputs)
@@ -553,7 +453,8 @@ def sensitivities(vehicle: Vehicle, terrain: Terrain, speeds, outputs=DEFAULT_OU
         parameters=tuple(labels), parameter_fields=tuple(fields), parameter_wheels=tuple(wheels),
         parameter_units=tuple(units), parameter_values=p, derivatives=deriv, elasticities=elast,
         station=x_station, bands=band_table, n_wheels=vehicle.n_wheels,
-        terrain=(float(terrain.sigma2), float(terrain.alpha)), formulation=formulation)
+        terrain=tuple(float(x) for x, f in zip(p, fields) if f in terrain.parameters), formulation=formulation,
+        terrain_parameters=tuple(terrain.parameters), terrain_units=tuple(terrain.parameters.values()))
 
 
 # -- ranking -----------------------------------------------------------------------------------
@@ -593,7 +494,7 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
         if bad:
             raise InvalidParameterError(f"fields: unknown field(s) {bad}; this result has {sorted(valid_fields)}")
     cols = [j for j, f in enumerate(result.parameter_fields)
-            if (include_terrain or f not in TERRAIN_PARAMETERS) and (fields is None or f in fields)]
+            if (include_terrain or f not in result.terrain_parameters) and (fields is None or f in fields)]
     e = result.elasticities[o][mask][:, cols]  # (S_band, P')
     d = result.derivatives[o][mask][:, cols]
     with warnings.catch_warnings():  # all-NaN columns (an output that is 0) give NaN quietly
@@ -634,75 +535,6 @@ def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terr
             for o in result.outputs}
 
 
-# -- words -------------------------------------------------------------------------------------
-
-def parameter_phrase(field: str, wheel: int | None) -> str:
-    """Words for a parameter: ``"the suspension stiffness k_s at wheel 7"``, ``"the hull mass"``."""
-    phrase = _PHRASES.get(field, field)
-    return f"{phrase} at wheel {wheel}" if wheel is not None else phrase
-
-
-def _effect_words(rp: RankedParameter) -> str:
-    if rp.min_elasticity > 0:
-        return "raising it increases the output"
-    if rp.max_elasticity < 0:
-        return "raising it decreases the output"
-    return "the direction of its effect changes across the band"
-
-
-def _band_title(band) -> str:
-    name, lo, hi = band
-    span = f"{lo:g}-{hi:g} m/s"
-    return f"In the {span} band" if name == span else f"In the {span} ({name}) band"
-
-
-def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool = False) -> list:
-    """A short plain-language summary generated from the numbers, one sentence per item.
-
-    A first sentence says what was computed; then, for every output and every band with
-    computed speeds, the parameter with the largest mean |elasticity| over the band (ranked
-    as :func:`rank_parameters`), its signed mean elasticity and the direction of its effect
-    (from the sign of the elasticity at every speed of the band); when that parameter is not a
-    suspension setting, the most influential per-wheel ``k_s`` or ``c_s`` as well (which wheel
-    to tune). Bands that contain none of the speeds are named in a closing sentence.
-
-    Returns:
-        list of sentences (str), each ending with a full stop.
-    """
-    used, table = _bands_with_speeds(result, bands)
-    sub = result._replace(bands=table)
-    lo, hi = float(np.min(result.speeds)), float(np.max(result.speeds))
-    sentences = [f"Sensitivities of {len(result.outputs)} output(s) at {len(result.speeds)} speed(s) "
-                 f"({lo:g}-{hi:g} m/s) to {len(result.parameters)} parameters (wheel 1 = leading wheel); an "
-                 f"elasticity is the % change of the output per 1 % increase of the parameter, averaged over "
-                 f"the speed band."]
-    for o, label in enumerate(result.outputs):
-        desc = result.output_descriptions[o]
-        for band in used:
-            best = rank_parameters(sub, label, band[0], 1, include_terrain)
-            if not best or not np.isfinite(best[0].mean_abs_elasticity):
-                sentences.append(f"{_band_title(band)}, {desc} has no finite elasticity.")
-                continue
-            b = best[0]
-            if b.mean_abs_elasticity == 0.0:
-                sentences.append(f"{_band_title(band)}, {desc} does not depend on any ranked parameter.")
-                continue
-            text = (f"{_band_title(band)}, {desc} is most sensitive to {parameter_phrase(b.field, b.wheel)} "
-                    f"(elasticity {b.mean_elasticity:+.2f}: {_effect_words(b)})")
-            if b.field not in _SUSPENSION_FIELDS:
-                susp = rank_parameters(sub, label, band[0], 1, False, _SUSPENSION_FIELDS)
-                if susp and np.isfinite(susp[0].mean_abs_elasticity) and susp[0].mean_abs_elasticity > 0:
-                    s = susp[0]
-                    text += (f"; of the suspension settings, {parameter_phrase(s.field, s.wheel)} matters most "
-                             f"(elasticity {s.mean_elasticity:+.2f}: {_effect_words(s)})")
-            sentences.append(text + ".")
-    empty = [b for b in table if b not in used]
-    if empty:
-        sentences.append("No speeds were computed in " + ", ".join(
-            f"the {lo_:g}-{hi_:g} m/s ({name}) band" for name, lo_, hi_ in empty) + ".")
-    return sentences
-
-
 # -- tables ------------------------------------------------------------------------------------
 
 def jacobian_rows(result: Sensitivities) -> list:
@@ -722,69 +554,9 @@ def jacobian_rows(result: Sensitivities) -> list:
     return rows
 
 
-def _cell(rp: RankedParameter | None) -> str:
-    if rp is None:
-        return ""
-    return f"{rp.parameter} ({rp.mean_elasticity:+.3f})"
+def __getattr__(name):  # the report's text functions moved to trackride_jax.report (0.1 names kept)
+    if name in ("summary_sentences", "parameter_phrase", "sensitivity_report_markdown"):
+        from ..report import _sensitivity as report
 
-
-def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
-                                include_terrain: bool = False) -> str:
-    """The sensitivity report as Markdown text.
-
-    Sections: setup, summary (:func:`summary_sentences`), output values per band, and per
-    output a table of the ``top`` parameters in each band (mean elasticity over the band in
-    brackets), then the terrain elasticities. The full Jacobian belongs in a CSV
-    (:func:`jacobian_rows`).
-    """
-    if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
-        raise InvalidParameterError(f"top must be an integer >= 1, got {top!r}")
-    used, table = _bands_with_speeds(result, bands)
-    sub = result._replace(bands=table)
-    sigma2, alpha = result.terrain
-    out = []
-    w = out.append
-    w("# Ride sensitivity report\n")
-    w("## Setup\n")
-    w(f"- Vehicle: N = {result.n_wheels} road wheels (wheel 1 = leading wheel); "
-      f"{sum(f not in TERRAIN_PARAMETERS for f in result.parameter_fields)} design parameters.")
-    w(f"- Terrain: sigma2 = {sigma2:g} m^2, alpha = {alpha:g} rad/m; formulation: {result.formulation}.")
-    w(f"- Speeds: {', '.join(f'{v:g}' for v in result.speeds)} m/s.")
-    w(f"- Station of the station outputs: x = {result.station:g} m from the C.G. (rearwards +).")
-    w("- Bands (closed intervals): " + "; ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in table) + ".")
-    w("- Elasticity = d ln y / d ln p = (dy/dp) p / y: the % change of the output per % change of the "
-      "parameter (0 for a parameter at 0). Derivatives are exact (reverse-mode through the stationary "
-      "covariance). Parameters are ranked by the mean |elasticity| over each band.\n")
-    w("## Summary\n")
-    for s in summary_sentences(result, bands=table, include_terrain=include_terrain):
-        w(f"- {s}")
-    w("")
-    w("## Output values (mean over each band)\n")
-    w("| output | unit | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
-    w("|---|---|" + "---|" * len(used))
-    for o, label in enumerate(result.outputs):
-        cells = [f"{np.mean(result.values[o][sub.band_speeds(b[0])]):.4g}" for b in used]
-        w(f"| {label} | {result.output_units[o]} | " + " | ".join(cells) + " |")
-    w("")
-    for o, label in enumerate(result.outputs):
-        w(f"## {label}: {result.output_descriptions[o]} [{result.output_units[o]}]\n")
-        if not used:
-            w("No band contains a computed speed.\n")
-            continue
-        ranks = {b[0]: rank_parameters(sub, label, b[0], top, include_terrain) for b in used}
-        w(f"Top {top} parameters by mean |elasticity| (signed mean elasticity in brackets).\n")
-        w("| rank | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
-        w("|---|" + "---|" * len(used))
-        for r in range(top):
-            cells = [_cell(ranks[b[0]][r] if r < len(ranks[b[0]]) else None) for b in used]
-            w(f"| {r + 1} | " + " | ".join(cells) + " |")
-        if not include_terrain:
-            terr = [rank_parameters(sub, label, b[0], 2, True, tuple(TERRAIN_PARAMETERS)) for b in used]
-            cells = [", ".join(f"{rp.parameter} {rp.mean_elasticity:+.3f}" for rp in t) for t in terr]
-            w("| terrain | " + " | ".join(cells) + " |")
-        w("")
-    w("## Files\n")
-    w("- `jacobian.csv`: every output x speed x parameter with value, derivative and elasticity "
-      f"(columns: {', '.join(JACOBIAN_HEADER)}).")
-    w("- `heatmap_<output>.png`: elasticity of each output w.r.t. k_s and c_s, wheel x speed.")
-    return "\n".join(out) + "\n"
+        return getattr(report, name)
+    raise AttributeError(name)

@@ -20,8 +20,8 @@ from pathlib import Path
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ..analysis._sensitivity import (JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities, sensitivity_report_markdown,
-                           summary_sentences)
+from ..analysis._sensitivity import JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities
+from ..report._sensitivity import sensitivity_report_markdown, summary_sentences
 from ..model._terrain import Terrain
 from ..model._vehicle import paper_vehicle
 

@@ -90,21 +90,101 @@ def augmented_system(vehicle: Vehicle, terrain, speed):
     Returns:
         (F, D): F of shape (n, n), n = 3N + 4, and D of shape (n, N) whose column i is D_i.
     """
+    from ._terrain import first_order_or_refuse
+
+    _, alpha = first_order_or_refuse(terrain, "augmented_system (eq. 11's F with one terrain state per wheel)")
     fx, dx = vehicle_state_space(vehicle)
     n = vehicle.n_wheels
-    beta = terrain.alpha * speed
+    beta = alpha * speed
     f = jnp.block([[fx, dx], [jnp.zeros((n, fx.shape[0])), -beta * jnp.eye(n)]])
     d = jnp.concatenate([jnp.zeros((fx.shape[0], n)), jnp.eye(n)], axis=0)
     return f, d
 
 
-# Indices of named states in X (eq. 7) -------------------------------------------------------
-HULL_BOUNCE, HULL_BOUNCE_RATE, HULL_PITCH, HULL_PITCH_RATE = 0, 1, 2, 3
+# Where each quantity sits in q, X (eq. 7) and X_a = [X; h]: the only place that knows -------
+HULL_BOUNCE_DOF, HULL_PITCH_DOF = 0, 1  # q = [y_h, theta_h, y_1 .. y_N]
+
+
+def wheel_dof(i):
+    """Index of y_i (road wheel i, 0-based) in q."""
+    return 2 + i
+
+
+def position_index(dof):
+    """Index of coordinate q_dof in X (positions and velocities interleaved, eq. 7)."""
+    return 2 * dof
+
+
+def velocity_index(dof):
+    """Index of dq_dof/dt in X."""
+    return 2 * dof + 1
+
+
+HULL_BOUNCE, HULL_BOUNCE_RATE = position_index(HULL_BOUNCE_DOF), velocity_index(HULL_BOUNCE_DOF)
+HULL_PITCH, HULL_PITCH_RATE = position_index(HULL_PITCH_DOF), velocity_index(HULL_PITCH_DOF)
 
 
 def wheel_position_index(i):
     """Index of y_i (road wheel i, 0-based) in X."""
-    return 4 + 2 * i
+    return position_index(wheel_dof(i))
+
+
+def augmented_size(n_wheels: int) -> int:
+    """n = 3N + 4: the length of X_a = [X; h] (2N + 4 vehicle states, one terrain input per wheel)."""
+    return 2 * (n_wheels + 2) + n_wheels
+
+
+class LinearSystem(NamedTuple):
+    """What every covariance method needs from a vehicle model: x' = F_X x + D_X h.
+
+    h_i(t) = h(V t - lags_i) is the terrain under input point i (road wheel i), the leading
+    one's profile delayed by lags_i / V. Outputs are rows on the augmented state [x; h].
+    A vehicle model (today the 2+N :class:`~trackride_jax.Vehicle`) returns one from
+    ``linear_system()``; the index helpers of this module say where its quantities sit.
+
+    Attributes:
+        F_X: (n_x, n_x) system matrix [1/s, 1/s^2 entries]. D_X: (n_x, N) input matrix.
+        lags: (N,) distance of each input point behind the leading one [m], non-decreasing.
+    """
+
+    F_X: jax.Array
+    D_X: jax.Array
+    lags: jax.Array
+
+    @property
+    def n_states(self) -> int:
+        """n_x (static)."""
+        return self.F_X.shape[-1]
+
+    @property
+    def n_inputs(self) -> int:
+        """N, the number of terrain inputs (static)."""
+        return self.D_X.shape[-1]
+
+    def augmented_rows(self) -> jax.Array:
+        """[F_X, D_X], shape (n_x, n_x + N): row r gives dX_r/dt in terms of X_a."""
+        return jnp.concatenate([self.F_X, self.D_X], axis=-1)
+
+    def acceleration_rows(self, weights) -> jax.Array:
+        """Rows (k, n_x + N) of the accelerations ``weights @ q''`` for weights of shape (k, n_q)."""
+        n_q = self.n_states // 2
+        return jnp.asarray(weights) @ self.augmented_rows()[velocity_index(jnp.arange(n_q))]
+
+    def position_rows(self, weights) -> jax.Array:
+        """Rows (k, n_x + N) of the displacements ``weights @ q`` for weights of shape (k, n_q)."""
+        weights = jnp.asarray(weights)
+        rows = jnp.zeros((weights.shape[0], self.n_states + self.n_inputs), dtype=weights.dtype)
+        return rows.at[:, position_index(0):position_index(self.n_states // 2):2].set(weights)
+
+    def input_columns(self) -> slice:
+        """The columns of h in X_a."""
+        return slice(self.n_states, self.n_states + self.n_inputs)
+
+
+def linear_system(vehicle: Vehicle) -> LinearSystem:
+    """The vehicle's :class:`LinearSystem` (F_X, D_X of eq. 9 and the lag distances)."""
+    fx, dx = vehicle_state_space(vehicle)
+    return LinearSystem(fx, dx, vehicle.lag_distances)
 
 
 def state_labels(n_wheels: int) -> list[str]:
@@ -137,3 +217,39 @@ def static_wheel_loads(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
     weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
     q_static = jnp.linalg.solve(stiffness, -weight)
     return -vehicle.k_w * q_static[2:]
+
+
+def filtered_system(fx, dx, blocks):
+    """Vehicle block extended by rational filters; returns (F_ext, D_ext, output rows on [X; w; h]).
+
+    ``blocks`` is a list of (rows on X_a (k, n_x + N), filter or None); a filter gets one copy
+    per row, fed by that row (its input is c X_a, its output C w + D c X_a); rows without a
+    filter are passed through.
+    """
+    nx = fx.shape[0]
+    a_parts, b_parts = [], []
+    for rows, filt in blocks:
+        if filt is None:
+            continue
+        k = rows.shape[0]
+        a_parts.append(jnp.kron(jnp.eye(k), jnp.asarray(filt.A)))
+        b_parts.append(jnp.kron(jnp.eye(k), jnp.asarray(filt.B)[:, None]) @ rows)
+    nw = sum(a.shape[0] for a in a_parts)
+    if nw:
+        a_w = jax.scipy.linalg.block_diag(*a_parts)
+        b_w = jnp.concatenate(b_parts, axis=0)
+        fx_ext = jnp.block([[fx, jnp.zeros((nx, nw))], [b_w[:, :nx], a_w]])
+        dx_ext = jnp.concatenate([dx, b_w[:, nx:]], axis=0)
+    else:
+        fx_ext, dx_ext = fx, dx
+    out, offset = [], 0
+    for rows, filt in blocks:
+        k = rows.shape[0]
+        if filt is None:
+            out.append(jnp.concatenate([rows[:, :nx], jnp.zeros((k, nw)), rows[:, nx:]], axis=1))
+            continue
+        n_f = filt.A.shape[0]
+        c_w = jnp.zeros((k, nw)).at[:, offset:offset + k * n_f].set(jnp.kron(jnp.eye(k), jnp.asarray(filt.C)[None, :]))
+        out.append(jnp.concatenate([filt.D * rows[:, :nx], c_w, filt.D * rows[:, nx:]], axis=1))
+        offset += k * n_f
+    return fx_ext, dx_ext, jnp.concatenate(out, axis=0)

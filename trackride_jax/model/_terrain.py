@@ -1,15 +1,30 @@
-"""The terrain: a homogeneous random profile from a first-order shaping filter (paper eqs. 5-6).
+"""Terrain models: what a covariance method needs from a random profile, and the first-order one.
 
-The profile h(s) along the track has the exponential autocorrelation
-``sigma2 * exp(-alpha |ds|)``. Driven at speed V [m/s] it becomes the time process of eq. (6),
-``dh/dt = -alpha V h + W``, whose two-sided power spectral density is eq. (5)::
+A terrain model describes a homogeneous, zero-mean Gaussian elevation profile h(s) [m] along
+the track (s [m], distance). Every method of the package needs exactly one thing from it: the
+profile's autocorrelation as a sum of exponentials in distance,
 
-    S_h(omega) = sigma2 / pi * alpha V / (omega^2 + (alpha V)^2)      [m^2 s / rad]
+    R(ds) = E[h(s) h(s + ds)] = sum_k c_k exp(-a_k |ds|),     c_k >= 0 [m^2], a_k > 0 [rad/m],
 
-with white-noise intensity ``Q = 2 sigma2 alpha V`` [m^2/s], so that var(h) = sigma2.
+i.e. the profile is the sum of K independent first-order (Ornstein-Uhlenbeck) profiles, one per
+component. That form is what keeps every result exact with the wheels' delays: the stationary
+response is linear in R, so each covariance method solves the K unit components
+(:meth:`TerrainModel.exponential_components`) and adds them with the weights c_k; the
+Monte-Carlo simulator sums K independent profiles; the frequency-domain check integrates the
+PSD :meth:`TerrainModel.psd`. Driven at speed V [m/s], component k is the time process
+dh_k/dt = -a_k V h_k + W_k with two-sided PSD c_k / pi * a_k V / (omega^2 + (a_k V)^2)
+[m^2 s/rad] (paper eqs. 5-6 for K = 1).
+
+* :class:`Terrain` (paper eqs. 5-6) is the first model: one component, c_1 = sigma2,
+  a_1 = alpha. ``formulation="paper"`` (eq. 12 as printed) is defined for it alone; a method
+  that cannot handle a terrain model refuses it by name.
+* A new terrain model is one class (one file): subclass :class:`TerrainModel`, register it as
+  a JAX PyTree, and return its components. See docs/architecture.md for a worked example.
 """
 
 from __future__ import annotations
+
+import abc
 
 import jax
 import jax.numpy as jnp
@@ -18,9 +33,105 @@ import numpy as np
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 
 
+class TerrainModel(abc.ABC):
+    """Base of every terrain model: a random profile given by its exponential components.
+
+    Subclasses are JAX PyTrees (so that a terrain can be built, replaced and differentiated
+    inside ``jit``, ``vmap`` and ``grad``) and implement :meth:`exponential_components`.
+    The number of components K must be static (a shape, not a value).
+    """
+
+    #: name -> unit of the model's parameters (the PyTree fields a sensitivity report lists).
+    parameters: dict = {}
+
+    @abc.abstractmethod
+    def exponential_components(self) -> tuple[jax.Array, jax.Array]:
+        """(c, a): component variances c_k [m^2] and wave-numbers a_k [rad/m], each of shape (K,).
+
+        The profile's autocorrelation is sum_k c_k exp(-a_k |ds|) (module docstring).
+        """
+
+    @property
+    def variance(self) -> jax.Array:
+        """var(h) = R(0) = sum_k c_k [m^2]: the profile's mean square over all wavelengths."""
+        return jnp.sum(self.exponential_components()[0])
+
+    def first_order(self):
+        """(sigma2 [m^2], alpha [rad/m]) when the model has one component, else None.
+
+        The methods defined for the first-order filter only (eq. 12 as printed, the augmented
+        F of eq. 11) use it and refuse other models by name.
+        """
+        c, a = self.exponential_components()
+        if jnp.shape(a) != (1,):
+            return None
+        return c[0], a[0]
+
+    def autocorrelation(self, ds) -> jax.Array:
+        """R(ds) = sum_k c_k exp(-a_k |ds|) [m^2] at distance lags ds [m] (any shape)."""
+        c, a = self.exponential_components()
+        ds = jnp.abs(jnp.asarray(ds, dtype=jnp.float64))
+        return jnp.sum(c * jnp.exp(-a * ds[..., None]), axis=-1)
+
+    def psd(self, omega, speed) -> jax.Array:
+        """Two-sided temporal PSD S_h(omega) [m^2 s/rad] at circular frequency omega [rad/s], speed V [m/s].
+
+        sum_k c_k / pi * beta_k / (omega^2 + beta_k^2), beta_k = a_k V (eq. 5 for one component).
+        """
+        c, a = self.exponential_components()
+        beta = a * speed
+        omega = jnp.asarray(omega, dtype=jnp.float64)[..., None]
+        return jnp.sum(c / jnp.pi * beta / (omega**2 + beta**2), axis=-1)
+
+    def spatial_psd(self, wavenumber) -> jax.Array:
+        """Two-sided spatial PSD Phi(Omega) [m^3/rad] at wave-number Omega [rad/m]: sum_k c_k / pi * a_k / (Omega^2 + a_k^2)."""
+        return self.psd(wavenumber, 1.0)
+
+
+def check_terrain_model(terrain, name: str = "terrain") -> None:
+    """Raise :class:`InvalidParameterError` unless ``terrain`` is a terrain model with valid components.
+
+    Types and shapes are always checked; values when concrete: every c_k >= 0 and finite
+    [m^2], every a_k > 0 and finite [rad/m], K >= 1.
+    """
+    if not isinstance(terrain, TerrainModel):
+        raise InvalidParameterError(
+            f"{name} must be a trackride_jax terrain model (Terrain or a TerrainModel subclass), "
+            f"got {type(terrain).__name__}")
+    c, a = terrain.exponential_components()
+    if jnp.ndim(c) != 1 or jnp.shape(c) != jnp.shape(a) or jnp.shape(a)[0] < 1:
+        raise InvalidParameterError(
+            f"{name}: {type(terrain).__name__}.exponential_components() must return two 1-D arrays of the same "
+            f"length K >= 1 (variances [m^2], wave-numbers [rad/m]), got shapes {jnp.shape(c)} and {jnp.shape(a)}")
+    if is_concrete(c, a):
+        c, a = np.asarray(c), np.asarray(a)
+        if not np.all(np.isfinite(c) & (c >= 0)):
+            raise InvalidParameterError(f"{name}: component variances must be non-negative and finite [m^2], "
+                                        f"got {format_value(c)}")
+        if not np.all(np.isfinite(a) & (a > 0)):
+            raise InvalidParameterError(f"{name}: component wave-numbers must be positive and finite [rad/m], "
+                                        f"got {format_value(a)}")
+
+
+def first_order_or_refuse(terrain, what: str):
+    """(sigma2, alpha) of a one-component terrain; otherwise an error naming ``what`` and the model."""
+    pair = terrain.first_order()
+    if pair is None:
+        k = jnp.shape(terrain.exponential_components()[1])[0]
+        raise InvalidParameterError(
+            f"{what} is defined for the first-order terrain (one exponential component) only; "
+            f"{type(terrain).__name__} has {k} components")
+    return pair
+
+
 @jax.tree_util.register_pytree_node_class
-class Terrain:
-    """Random terrain profile: variance ``sigma2`` [m^2] and wave-number ``alpha`` [rad/m].
+class Terrain(TerrainModel):
+    """First-order random terrain (paper eqs. 5-6): variance ``sigma2`` [m^2], wave-number ``alpha`` [rad/m].
+
+    The profile has the autocorrelation ``sigma2 exp(-alpha |ds|)``; driven at speed V [m/s]
+    it is the time process ``dh/dt = -alpha V h + W`` of eq. (6), with two-sided PSD eq. (5)
+    ``S_h(omega) = sigma2 / pi * alpha V / (omega^2 + (alpha V)^2)`` [m^2 s/rad] and white-noise
+    intensity ``Q = 2 sigma2 alpha V`` [m^2/s], so that var(h) = sigma2.
 
     Args:
         sigma2: variance of the terrain elevation [m^2], >= 0 (paper Table 1: 0.01-0.03).
@@ -33,6 +144,7 @@ class Terrain:
     """
 
     __slots__ = ("sigma2", "alpha")
+    parameters = {"sigma2": "m^2", "alpha": "rad/m"}
 
     def __init__(self, sigma2, alpha):
         require_x64()
@@ -63,6 +175,19 @@ class Terrain:
         if unknown:
             raise InvalidParameterError(f"unknown Terrain field(s) {sorted(unknown)}; valid: ['sigma2', 'alpha']")
         return Terrain(changes.get("sigma2", self.sigma2), changes.get("alpha", self.alpha))
+
+    def exponential_components(self):
+        """One component: (sigma2,) [m^2] and (alpha,) [rad/m]."""
+        return jnp.reshape(self.sigma2, (1,)), jnp.reshape(self.alpha, (1,))
+
+    def first_order(self):
+        """(sigma2 [m^2], alpha [rad/m])."""
+        return self.sigma2, self.alpha
+
+    @property
+    def variance(self) -> jax.Array:
+        """var(h) = sigma2 [m^2]."""
+        return self.sigma2
 
     def corner_frequency(self, speed) -> jax.Array:
         """alpha V [rad/s]: the pole of the shaping filter at speed V [m/s]."""

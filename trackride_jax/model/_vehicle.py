@@ -135,6 +135,13 @@ class Vehicle:
             return self.wheel_x - self.wheel_x[..., :1]
         return self.lags
 
+    def linear_system(self):
+        """The model as a :class:`~trackride_jax.model.LinearSystem` (F_X, D_X, lags): what the
+        covariance methods solve. Independent of speed and terrain."""
+        from ._system import linear_system
+
+        return linear_system(self)
+
     def replace(self, **changes) -> "Vehicle":
         """A copy with the given fields changed (same keywords as the constructor)."""
         unknown = set(changes) - set(_FIELD_NAMES)

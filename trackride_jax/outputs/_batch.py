@@ -30,14 +30,14 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ..solvers._covariance import (_vehicle_status, check_formulation, check_speeds, check_system, raise_for_status,
+from ..solvers._covariance import (_vehicle_status, check_formulation, check_terrain, check_speeds, check_system, raise_for_status,
                           rerun_refused, run_checked, sizer)
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._auto import MODAL_ILL_CONDITIONED
 from ..solvers._lyapunov import Auto, Modal, get_solver
-from ._response import HullAccelerations, _output_variance_and_status, rms_from_unit_variance
+from ._response import HullAccelerations, _output_rms_and_status
 from ..model._system import hull_acceleration_rows, vehicle_state_space
-from ..model._terrain import Terrain
+from ..model._terrain import TerrainModel
 from ..model._vehicle import VEHICLE_FIELDS, Vehicle, value_rules
 
 __all__ = ["stack_vehicles", "unstack_vehicles", "batch_size", "check_stacked_vehicles",
@@ -190,8 +190,7 @@ def _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver):
     check_formulation(formulation)
     solver = get_solver(solver)
     check_stacked_vehicles(vehicles, stationary=False)
-    if not isinstance(terrain, Terrain):
-        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
+    check_terrain(terrain, formulation)
     speeds = check_speeds(speeds)
     if is_concrete(vehicles):  # the kernels return a status per design: stationarity is checked after them
         solver = check_system(solver, _stacked_system, vehicles, terrain, speeds, formulation)
@@ -250,8 +249,7 @@ def _hull_rms_stack(vehicles, terrain, flat_speeds, formulation, solver, design_
 
     def one(vehicle):
         rows = hull_acceleration_rows(vehicle)
-        var, status = _output_variance_and_status(vehicle, terrain.alpha, flat_speeds, rows, formulation, solver)
-        return rms_from_unit_variance(terrain.sigma2, var), status
+        return _output_rms_and_status(vehicle, terrain, flat_speeds, rows, formulation, solver)
 
     return _over_designs(one, vehicles, design_loop)
 
@@ -271,7 +269,7 @@ def _hull_sweep_kernel(vehicles, terrain, speeds, formulation, solver, design_lo
     return HullAccelerations(rms[..., 0], rms[..., 1]), status
 
 
-def sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+def sweep_hull_accelerations(vehicles: Vehicle, terrain: TerrainModel, speeds, formulation: str = "exact",
                              solver="auto", design_loop: str = "auto") -> HullAccelerations:
     """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration for every design x speed, in one call.
 
@@ -315,14 +313,13 @@ def _outputs_kernel(vehicles, terrain, speeds, rows_fn, formulation, solver, des
 
     def one(vehicle):
         rows = jnp.atleast_2d(jnp.asarray(rows_fn(vehicle), dtype=jnp.float64))
-        var, status = _output_variance_and_status(vehicle, terrain.alpha, flat, rows, formulation, solver)
-        return rms_from_unit_variance(terrain.sigma2, var), status
+        return _output_rms_and_status(vehicle, terrain, flat, rows, formulation, solver)
 
     out, status = _over_designs(one, vehicles, design_loop)
     return out.reshape(out.shape[:1] + speeds.shape + out.shape[-1:]), status
 
 
-def sweep_rms_outputs(vehicles: Vehicle, terrain: Terrain, speeds, rows_fn: Callable[[Vehicle], jax.Array],
+def sweep_rms_outputs(vehicles: Vehicle, terrain: TerrainModel, speeds, rows_fn: Callable[[Vehicle], jax.Array],
                       formulation: str = "exact", solver="auto", design_loop: str = "auto") -> jax.Array:
     """rms of design-dependent linear outputs y = rows_fn(vehicle) @ X_a, for every design x speed.
 
@@ -406,7 +403,7 @@ def _run_devices_in_turn(host_chunk, terrain, flat_speeds, sharding: NamedShardi
     return rms, status
 
 
-def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: TerrainModel, speeds, formulation: str = "exact",
                                      solver="auto", chunk_size: int = DEFAULT_CHUNK_SIZE,
                                      devices=None, concurrent_devices: bool | None = None,
                                      design_loop: str = "auto") -> HullAccelerations:

@@ -1,10 +1,11 @@
 """Ride metrics engineers judge a suspension by, exact within the stationary framework.
 
-Every metric is the rms of a linear output of the augmented state X_a = [X; h] (a row c with
-var = c Z c^T), optionally passed through a rational weighting filter whose states are
-appended to the vehicle block (``_filters``), so weighted values stay exact — no time
-simulation. All functions are jittable, vmappable and differentiable in every Vehicle and
-Terrain field; values are checked eagerly when concrete.
+Every metric is an output of the registry (``outputs._registry``): the rms of a linear output
+of the augmented state X_a = [X; h] (a row c with var = c Z c^T), optionally passed through a
+rational weighting filter whose states are appended to the vehicle block (``model._filters``),
+so weighted values stay exact - no time simulation. All functions are jittable, vmappable and
+differentiable in every Vehicle and terrain-model field; values are checked eagerly when
+concrete.
 
 Sign conventions: displacements positive up; x [m] along the hull from the C.G., positive
 rearwards (as ``wheel_x``); the vertical motion of the hull at station x is y_h + x theta_h.
@@ -21,138 +22,21 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from ..solvers._covariance import (_system_matrices, check_inputs, modal_only, resolve_auto, run_checked, sizer,
-                          variance_with_status)
-from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from .._errors import InvalidParameterError, format_value, is_concrete
+from ..model._filters import COMFORT_BANDS
+from ..model._system import filtered_system, mass_damping_stiffness, static_wheel_loads, vehicle_state_space
+from ..solvers._covariance import (_system_matrices, check_inputs, check_system, component_variances, modal_only,
+                                   resolve_auto, run_checked, sizer, weight_components)
+from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
+from ._registry import (FILTERS, OUTPUTS, STATION_NAMES, dynamic_wheel_load_rows, get_output,  # noqa: F401
+                        pitch_acceleration_row, resolve_stations, station_acceleration_rows,
+                        suspension_deflection_rows, wheel_acceleration_rows)
 from ._response import safe_sqrt
-from ..model._filters import ABSORBED_POWER, COMFORT_BANDS, WE, WK
-from ..model._system import (HULL_PITCH_RATE, deflection_matrix, mass_damping_stiffness, static_wheel_loads,
-                          vehicle_state_space)
 
-FILTERS = {"wk": WK, "we": WE, "absorbed_power": ABSORBED_POWER}
-STATION_NAMES = ("cg", "leading_wheel", "trailing_wheel")
 DEFAULT_ABSORBED_POWER_LIMIT = 6.0  # W, the 6-watt ride-limiting criterion
 
 
-# -- stations ----------------------------------------------------------------------------------
-
-def resolve_stations(vehicle, station) -> jax.Array:
-    """Longitudinal station(s) [m from the C.G., rearwards +] as a 1-D float64 array.
-
-    ``station`` is a number [m], a name (``"cg"``, ``"leading_wheel"``, ``"trailing_wheel"``)
-    or a sequence of those. A driver's seat is given by its x [m].
-    """
-    items = [station] if isinstance(station, (str, int, float)) or np.ndim(station) == 0 else list(station)
-    if len(items) == 0:
-        raise InvalidParameterError("station must name at least one station, got an empty sequence")
-    out = []
-    for item in items:
-        if isinstance(item, str):
-            if item == "cg":
-                out.append(jnp.zeros(()))
-            elif item == "leading_wheel":
-                out.append(vehicle.wheel_x[0])
-            elif item == "trailing_wheel":
-                out.append(vehicle.wheel_x[-1])
-            else:
-                raise InvalidParameterError(
-                    f"unknown station name {item!r}; valid names are {list(STATION_NAMES)} or a position in m")
-        else:
-            out.append(jnp.asarray(item, dtype=jnp.float64))
-    x = jnp.stack(out)
-    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
-        raise InvalidParameterError(f"station positions must be finite [m], got {format_value(x)}")
-    return x
-
-
-# -- output rows on X_a = [X; h] ---------------------------------------------------------------
-
-def _augmented_rows(vehicle):
-    fx, dx = vehicle_state_space(vehicle)
-    return jnp.concatenate([fx, dx], axis=1)  # row r: d(X_r)/dt in terms of X_a
-
-
-def station_acceleration_rows(vehicle, x) -> jax.Array:
-    """Rows (k, 3N+4): vertical hull acceleration y_h'' + x theta_h'' at stations x [m/s^2]."""
-    rows = _augmented_rows(vehicle)
-    return rows[1][None, :] + jnp.asarray(x)[:, None] * rows[HULL_PITCH_RATE][None, :]
-
-
-def pitch_acceleration_row(vehicle) -> jax.Array:
-    """Row (1, 3N+4): hull pitch acceleration theta_h'' [rad/s^2]."""
-    return _augmented_rows(vehicle)[HULL_PITCH_RATE][None, :]
-
-
-def suspension_deflection_rows(vehicle) -> jax.Array:
-    """Rows (N, 3N+4): suspension deflection d_i = y_h + a_i theta_h - y_i [m] (compression +)."""
-    n = vehicle.n_wheels
-    t = deflection_matrix(vehicle)  # acts on q = [y_h, theta_h, y_1..y_N]
-    rows = jnp.zeros((n, 3 * n + 4))
-    return rows.at[:, 0:2 * n + 4:2].set(t)  # positions sit at the even indices of X
-
-
-def dynamic_wheel_load_rows(vehicle) -> jax.Array:
-    """Rows (N, 3N+4): dynamic force through k_w, k_wi (h_i - y_i) [N] (more load +)."""
-    n = vehicle.n_wheels
-    rows = jnp.zeros((n, 3 * n + 4))
-    idx = jnp.arange(n)
-    rows = rows.at[idx, 4 + 2 * idx].set(-vehicle.k_w)
-    return rows.at[idx, 2 * n + 4 + idx].set(vehicle.k_w)
-
-
-def wheel_acceleration_rows(vehicle) -> jax.Array:
-    """Rows (N, 3N+4): road-wheel vertical acceleration y_i'' [m/s^2]."""
-    n = vehicle.n_wheels
-    return _augmented_rows(vehicle)[5 + 2 * jnp.arange(n)]
-
-
 # -- variance kernels --------------------------------------------------------------------------
-
-def filtered_system(fx, dx, blocks):
-    """Vehicle block extended by rational filters; returns (F_ext, D_ext, output rows on [X; w; h]).
-
-    ``blocks`` is a list of (rows on X_a (k, n_x + N), filter or None); a filter gets one copy
-    per row, fed by that row (its input is c X_a, its output C w + D c X_a); rows without a
-    filter are passed through.
-    """
-    nx = fx.shape[0]
-    a_parts, b_parts = [], []
-    for rows, filt in blocks:
-        if filt is None:
-            continue
-        k = rows.shape[0]
-        a_parts.append(jnp.kron(jnp.eye(k), jnp.asarray(filt.A)))
-        b_parts.append(jnp.kron(jnp.eye(k), jnp.asarray(filt.B)[:, None]) @ rows)
-    nw = sum(a.shape[0] for a in a_parts)
-    if nw:
-        a_w = jax.scipy.linalg.block_diag(*a_parts)
-        b_w = jnp.concatenate(b_parts, axis=0)
-        fx_ext = jnp.block([[fx, jnp.zeros((nx, nw))], [b_w[:, :nx], a_w]])
-        dx_ext = jnp.concatenate([dx, b_w[:, nx:]], axis=0)
-    else:
-        fx_ext, dx_ext = fx, dx
-    out, offset = [], 0
-    for rows, filt in blocks:
-        k = rows.shape[0]
-        if filt is None:
-            out.append(jnp.concatenate([rows[:, :nx], jnp.zeros((k, nw)), rows[:, nx:]], axis=1))
-            continue
-        n_f = filt.A.shape[0]
-        c_w = jnp.zeros((k, nw)).at[:, offset:offset + k * n_f].set(jnp.kron(jnp.eye(k), jnp.asarray(filt.C)[None, :]))
-        out.append(jnp.concatenate([filt.D * rows[:, :nx], c_w, filt.D * rows[:, nx:]], axis=1))
-        offset += k * n_f
-    return fx_ext, dx_ext, jnp.concatenate(out, axis=0)
-
-
-def output_variance_unit(vehicle, alpha, speeds, rows, filter_name, formulation, solver):
-    """(var, status): var of rows @ X_a (filtered by FILTERS[filter_name] if given) for unit sigma2,
-    (S, k), NaN unless the status (``_auto``) is OK."""
-    ext_fx, ext_dx, out_rows = _extended_system(vehicle, rows, filter_name)
-    return variance_with_status(ext_fx, ext_dx, vehicle.lag_distances, alpha, speeds, out_rows,
-                                formulation, solver, default_squarings=(
-                                    DEFAULT_MAX_SQUARINGS if filter_name is None else FILTERED_MAX_SQUARINGS))
-
 
 def _extended_system(vehicle, rows, filter_name):
     """(F, D, output rows) of the vehicle block, extended by FILTERS[filter_name] if given."""
@@ -162,50 +46,124 @@ def _extended_system(vehicle, rows, filter_name):
     return filtered_system(fx, dx, [(rows, FILTERS[filter_name])])
 
 
-def _metric_rows(vehicle, stations, kind):
-    return {
-        "station_acceleration": lambda: station_acceleration_rows(vehicle, stations),
-        "pitch_acceleration": lambda: pitch_acceleration_row(vehicle),
-        "suspension_deflection": lambda: suspension_deflection_rows(vehicle),
-        "dynamic_wheel_load": lambda: dynamic_wheel_load_rows(vehicle),
-        "wheel_acceleration": lambda: wheel_acceleration_rows(vehicle),
-    }[kind]()
+def _squarings_default(filter_name):
+    return DEFAULT_MAX_SQUARINGS if filter_name is None else FILTERED_MAX_SQUARINGS
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "filter_name", "formulation", "solver"))
-def _metric_kernel(vehicle, terrain, speeds, stations, kind, filter_name, formulation, solver):
-    rows = _metric_rows(vehicle, stations, kind)
-    var, status = output_variance_unit(vehicle, terrain.alpha, speeds.reshape(-1), rows, filter_name,
-                                       formulation, solver)
-    var = terrain.sigma2 * jnp.where(var > 0, var, jnp.where(jnp.isnan(var), var, 0.0))
+def _group_rows(vehicle, stations, specs):
+    return jnp.concatenate([spec.rows(vehicle, stations) for spec in specs], axis=0)
+
+
+@functools.partial(jax.jit, static_argnames=("specs", "filter_name", "formulation", "solver"))
+def _metric_kernel(vehicle, terrain, speeds, stations, specs, filter_name, formulation, solver):
+    """Variances (speeds.shape + (k,)) of the rows of ``specs`` (all with filter ``filter_name``), and the status."""
+    rows = _group_rows(vehicle, stations, specs)
+    ext_fx, ext_dx, out_rows = _extended_system(vehicle, rows, filter_name)
+    c, a = terrain.exponential_components()
+    unit, status = component_variances(ext_fx, ext_dx, vehicle.lag_distances, a, speeds.reshape(-1), out_rows,
+                                       formulation, solver, default_squarings=_squarings_default(filter_name))
+    unit = jnp.where(unit > 0, unit, jnp.where(jnp.isnan(unit), unit, 0.0))
+    var = weight_components(c, unit)
     return var.reshape(speeds.shape + (rows.shape[0],)), status
 
 
-def _variance(vehicle, terrain, speeds, kind, filter_name=None, station=0.0, formulation="exact",
-              solver="auto"):
-    filtered = filter_name is not None
-    # a filter-extended system has larger norms: its squarings are sized on it, not on F_X
-    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver, size=not filtered)
-    stations = resolve_stations(vehicle, station) if kind == "station_acceleration" else jnp.zeros(1)
-    concrete = is_concrete(vehicle, terrain, speeds, stations)
-    if filtered:  # squarings sized on the extended system, whose norms are larger than F_X's
+@functools.partial(jax.jit, static_argnames=("specs", "filter_name"))
+def _extended_system_jit(vehicle, stations, specs, filter_name):
+    return _extended_system(vehicle, _group_rows(vehicle, stations, specs), filter_name)
+
+
+def _group_variance(vehicle, terrain, speeds, stations, specs, filter_name, formulation, solver, concrete):
+    """One kernel for ``specs`` (checked inputs): squarings sized on the system the kernel solves."""
+    if filter_name is None:
+        size = sizer(_system_matrices, terrain, speeds, formulation)
+    else:  # a filter-extended system has larger norms: its squarings are sized on it, not on F_X
         def extended(v):
-            fx, dx, _ = _extended_system_jit(v, stations, kind, filter_name)
+            fx, dx, _ = _extended_system_jit(v, stations, specs, filter_name)
             return fx, dx
         size = sizer(extended, terrain, speeds, formulation, minimum=FILTERED_MAX_SQUARINGS)
         if concrete:
             solver = resolve_auto(solver, formulation)
             if not modal_only(formulation, solver):
                 solver = size(solver, vehicle)
-    else:
-        size = sizer(_system_matrices, terrain, speeds, formulation)
-    return run_checked(lambda v, s: _metric_kernel(v, terrain, speeds, stations, kind, filter_name, formulation, s),
+    return run_checked(lambda v, s: _metric_kernel(v, terrain, speeds, stations, specs, filter_name, formulation, s),
                        solver, vehicle, size)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "filter_name"))
-def _extended_system_jit(vehicle, stations, kind, filter_name):
-    return _extended_system(vehicle, _metric_rows(vehicle, stations, kind), filter_name)
+def _stations_for(vehicle, specs, station):
+    return resolve_stations(vehicle, station) if any(s.per == "station" for s in specs) else jnp.zeros(1)
+
+
+def _variances(vehicle, terrain, speeds, specs, station=0.0, formulation="exact", solver="auto"):
+    """{name: variance (speeds.shape + (k,))} of the registry outputs ``specs``, checked once.
+
+    The unfiltered outputs share one kernel (one covariance solve); each filtered output has
+    its own (its filter states extend the system). Units: the signal's unit squared.
+    """
+    filtered = [s for s in specs if s.filter is not None]
+    unfiltered = tuple(s for s in specs if s.filter is None)
+    speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver, size=False)
+    stations = _stations_for(vehicle, specs, station)
+    concrete = is_concrete(vehicle, terrain, speeds, stations)
+    out = {}
+    if unfiltered:  # sized on F_X here; each filter-extended kernel on its own system
+        solver_u = check_system(solver, _system_matrices, vehicle, terrain, speeds, formulation)
+        var = _group_variance(vehicle, terrain, speeds, stations, unfiltered, None, formulation, solver_u, concrete)
+        start = 0
+        for spec in unfiltered:
+            k = spec.n_rows(vehicle.n_wheels, stations.shape[0])
+            out[spec.name] = var[..., start:start + k]
+            start += k
+    for spec in filtered:
+        out[spec.name] = _group_variance(vehicle, terrain, speeds, stations, (spec,), spec.filter, formulation,
+                                         solver, concrete)
+    return out
+
+
+def _variance(vehicle, terrain, speeds, name, station=0.0, formulation="exact", solver="auto"):
+    spec = get_output(name)
+    return _variances(vehicle, terrain, speeds, (spec,), station, formulation, solver)[spec.name]
+
+
+def report(spec, vehicle, var):
+    """The value a registry output reports from its signal variance(s) ``var`` (..., k): rms or
+    mean square, divided by ``spec.scale`` per row, reduced by ``spec.reduce``."""
+    value = var if spec.mean_square else safe_sqrt(var)
+    if spec.scale is not None:
+        scale = spec.scale(vehicle)
+        value = value / (scale**2 if spec.mean_square else scale)
+    if spec.reduce == "max":
+        value = jnp.max(value, axis=-1, keepdims=True)
+    return value
+
+
+def ride_metric(vehicle, terrain, speeds, output, station=0.0, formulation="exact", solver="auto") -> jax.Array:
+    """Any registry output (``trackride_jax.OUTPUTS``) at each speed, exact and differentiable.
+
+    Args:
+        vehicle: the design; terrain: the terrain model (e.g. ``Terrain(sigma2 [m^2], alpha [rad/m])``).
+        speeds: speed(s) V [m/s], > 0, any shape.
+        output: a registry name (``"bounce"``, ``"wk_vertical"``, ``"deflection"``, ...; see
+            :data:`~trackride_jax.OUTPUTS`) or an :class:`~trackride_jax.OutputSpec`.
+        station: for station outputs: x [m from the C.G., rearwards +], a name (``"cg"``,
+            ``"leading_wheel"``, ``"trailing_wheel"``) or a sequence of them.
+        formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
+
+    Returns:
+        shape ``speeds.shape + (k,)`` in the output's unit (``OUTPUTS[output].unit``): k = 1,
+        N (per wheel) or the number of stations; 1 for a ``reduce="max"`` output.
+    """
+    spec = get_output(output)
+    return report(spec, vehicle, _variance(vehicle, terrain, speeds, spec, station, formulation, solver))
+
+
+def ride_metrics(vehicle, terrain, speeds, outputs, station=0.0, formulation="exact", solver="auto") -> dict:
+    """Several registry outputs at once: ``{name: values}`` as :func:`ride_metric` gives them.
+
+    Inputs are checked once; the unfiltered outputs share one covariance solve.
+    """
+    specs = tuple(get_output(o) for o in ((outputs,) if isinstance(outputs, str) else outputs))
+    var = _variances(vehicle, terrain, speeds, specs, station, formulation, solver)
+    return {spec.name: report(spec, vehicle, var[spec.name]) for spec in specs}
 
 
 # -- public metrics ----------------------------------------------------------------------------
@@ -228,7 +186,7 @@ def rms_station_acceleration(vehicle, terrain, speeds, station=0.0, formulation=
     Returns:
         shape ``speeds.shape + (n_stations,)`` [m/s^2].
     """
-    return safe_sqrt(_variance(vehicle, terrain, speeds, "station_acceleration", None, station, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "station_acceleration", station, formulation, solver))
 
 
 class ISOWeightedRMS(NamedTuple):
@@ -255,9 +213,9 @@ def iso_weighted_rms(vehicle, terrain, speeds, station=0.0, formulation="exact",
     Returns:
         :class:`ISOWeightedRMS`.
     """
-    vert = _variance(vehicle, terrain, speeds, "station_acceleration", "wk", station, formulation, solver)
-    pitch = _variance(vehicle, terrain, speeds, "pitch_acceleration", "we", 0.0, formulation, solver)
-    return ISOWeightedRMS(safe_sqrt(vert), safe_sqrt(pitch[..., 0]))
+    var = _variances(vehicle, terrain, speeds, (get_output("wk_vertical"), get_output("we_pitch")), station,
+                     formulation, solver)
+    return ISOWeightedRMS(safe_sqrt(var["wk_vertical"]), safe_sqrt(var["we_pitch"][..., 0]))
 
 
 def absorbed_power(vehicle, terrain, speeds, station=0.0, formulation="exact", solver="auto"):
@@ -272,14 +230,14 @@ def absorbed_power(vehicle, terrain, speeds, station=0.0, formulation="exact", s
     Returns:
         shape ``speeds.shape + (n_stations,)`` [W].
     """
-    return _variance(vehicle, terrain, speeds, "station_acceleration", "absorbed_power", station, formulation, solver)
+    return _variance(vehicle, terrain, speeds, "absorbed_power", station, formulation, solver)
 
 
 def rms_suspension_deflection(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """rms suspension deflection y_h + a_i theta_h - y_i per wheel [m], shape ``speeds.shape + (N,)``.
     {common}
     """
-    return safe_sqrt(_variance(vehicle, terrain, speeds, "suspension_deflection", None, 0.0, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "deflection", 0.0, formulation, solver))
 
 
 def _check_positive(name, value, unit):
@@ -325,7 +283,7 @@ def wheel_load(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     Returns:
         :class:`WheelLoad`.
     """
-    rms = safe_sqrt(_variance(vehicle, terrain, speeds, "dynamic_wheel_load", None, 0.0, formulation, solver))
+    rms = safe_sqrt(_variance(vehicle, terrain, speeds, "wheel_load", 0.0, formulation, solver))
     static = static_wheel_loads(vehicle)
     return WheelLoad(rms, static, rms / static)
 
@@ -334,7 +292,7 @@ def rms_wheel_acceleration(vehicle, terrain, speeds, formulation="exact", solver
     """rms vertical acceleration of each road wheel [m/s^2], shape ``speeds.shape + (N,)``.
     {common}
     """
-    return safe_sqrt(_variance(vehicle, terrain, speeds, "wheel_acceleration", None, 0.0, formulation, solver))
+    return safe_sqrt(_variance(vehicle, terrain, speeds, "wheel_acceleration", 0.0, formulation, solver))
 
 
 for _f in (rms_station_acceleration, iso_weighted_rms, absorbed_power, rms_suspension_deflection,
@@ -496,16 +454,12 @@ def modal_analysis(vehicle) -> ModalTable:
 
 # -- PSDs of named metrics ---------------------------------------------------------------------
 
-PSD_METRICS = {  # name -> (rows kind, filter, unit of the output)
-    "station_acceleration": ("station_acceleration", None, "m/s^2"),
-    "wk_vertical": ("station_acceleration", "wk", "m/s^2"),
-    "absorbed_power": ("station_acceleration", "absorbed_power", "W^0.5"),
-    "pitch_acceleration": ("pitch_acceleration", None, "rad/s^2"),
-    "we_pitch": ("pitch_acceleration", "we", "rad/s^2"),
-    "suspension_deflection": ("suspension_deflection", None, "m"),
-    "dynamic_wheel_load": ("dynamic_wheel_load", None, "N"),
-    "wheel_acceleration": ("wheel_acceleration", None, "m/s^2"),
-}
+_PSD_NAMES = ("station_acceleration", "wk_vertical", "absorbed_power", "pitch_acceleration", "we_pitch",
+              "suspension_deflection", "dynamic_wheel_load", "wheel_acceleration")
+PSD_METRICS = {name: (get_output(name).signal, get_output(name).filter, get_output(name).signal_unit)
+               for name in _PSD_NAMES}
+"""The PSD names of version 0.1: name -> (signal, filter, unit of the signal). :func:`metric_psd`
+takes these and every other registry output without ``reduce``."""
 
 
 def _filter_response(filt, omega):
@@ -515,36 +469,41 @@ def _filter_response(filt, omega):
 
 
 def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", station=0.0):
-    """Two-sided PSD of a named metric's output(s) on a frequency grid, exact with the delays.
+    """Two-sided PSD of a registry output's signal(s) on a frequency grid, exact with the delays.
 
-    Its integral over -inf..inf (twice over 0..inf) is the metric's variance (for
-    ``"absorbed_power"`` the output is the filter output whose mean square is the power, so
-    the PSD is in W s/rad).
+    Its integral over -inf..inf (twice over 0..inf) is the output's variance (for
+    ``"absorbed_power"`` the signal is the filter output whose mean square is the power, so
+    the PSD is in W s/rad; for a scaled output such as ``"wheel_load_ratio"`` it is the PSD of
+    the ratio).
 
     Args:
         vehicle, terrain: as elsewhere; speed: V [m/s], scalar.
         omega: circular frequency grid [rad/s], 1-D, non-empty, >= 0.
-        metric: one of ``PSD_METRICS`` (``"station_acceleration"``, ``"wk_vertical"``,
-            ``"absorbed_power"``, ``"pitch_acceleration"``, ``"we_pitch"``,
-            ``"suspension_deflection"``, ``"dynamic_wheel_load"``, ``"wheel_acceleration"``).
+        metric: a registry output (:data:`~trackride_jax.OUTPUTS`, e.g. ``"station_acceleration"``,
+            ``"wk_vertical"``, ``"absorbed_power"``, ``"we_pitch"``, ``"deflection"``) or one of
+            the names of ``PSD_METRICS`` (``"pitch_acceleration"``, ``"suspension_deflection"``,
+            ``"dynamic_wheel_load"``); not a ``reduce="max"`` output (a maximum has no PSD).
         station: for the station metrics, as :func:`rms_station_acceleration`.
 
     Returns:
-        shape (len(omega), n_outputs) [unit^2 s/rad] (unit in ``PSD_METRICS[metric][2]``).
+        shape (len(omega), n_outputs) [signal unit^2 s/rad] (``OUTPUTS[metric].signal_unit``).
     """
     from ..verify._frequency import output_psd
 
-    if metric not in PSD_METRICS:
-        raise InvalidParameterError(f"unknown metric {metric!r}; valid choices are {list(PSD_METRICS)}")
-    kind, filter_name, _ = PSD_METRICS[metric]
-    rows = {
-        "station_acceleration": lambda: station_acceleration_rows(vehicle, resolve_stations(vehicle, station)),
-        "pitch_acceleration": lambda: pitch_acceleration_row(vehicle),
-        "suspension_deflection": lambda: suspension_deflection_rows(vehicle),
-        "dynamic_wheel_load": lambda: dynamic_wheel_load_rows(vehicle),
-        "wheel_acceleration": lambda: wheel_acceleration_rows(vehicle),
-    }[kind]()
+    try:
+        spec = get_output(metric)
+    except InvalidParameterError:
+        raise InvalidParameterError(f"unknown metric {metric!r}; valid choices are "
+                                    f"{list(PSD_METRICS) + [n for n in OUTPUTS if n not in PSD_METRICS]}") from None
+    if spec.reduce is not None:
+        raise InvalidParameterError(f"metric {metric!r} is the {spec.reduce} over the wheels and has no PSD; "
+                                    f"ask for its signal {spec.signal!r}")
+    stations = resolve_stations(vehicle, station) if spec.per == "station" else jnp.zeros(1)
+    rows = spec.rows(vehicle, stations)
     psd = output_psd(vehicle, terrain, speed, omega, rows)
-    if filter_name is not None:
-        psd = psd * jnp.abs(_filter_response(FILTERS[filter_name], jnp.asarray(omega, dtype=jnp.float64)))[:, None] ** 2
+    if spec.filter is not None:
+        response = _filter_response(FILTERS[spec.filter], jnp.asarray(omega, dtype=jnp.float64))
+        psd = psd * jnp.abs(response)[:, None] ** 2
+    if spec.scale is not None:
+        psd = psd / spec.scale(vehicle)[None, :] ** 2
     return psd

@@ -8,10 +8,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..solvers._covariance import _system_matrices, check_inputs, run_checked, sizer, variance_with_status
+from ..solvers._covariance import _system_matrices, check_inputs, component_variances, run_checked, sizer
 from .._errors import InvalidParameterError
-from ..model._system import hull_acceleration_rows, vehicle_state_space
-from ..model._terrain import Terrain
+from ..model._system import augmented_size, hull_acceleration_rows, vehicle_state_space
+from ..model._terrain import TerrainModel
 from ..model._vehicle import Vehicle
 
 
@@ -38,21 +38,38 @@ def rms_from_unit_variance(sigma2, var):
     return safe_sqrt(sigma2) * safe_sqrt(var)
 
 
-def _output_variance_and_status(vehicle, alpha, speeds, rows, formulation, solver):
-    """(var for unit sigma2 (S, n_outputs), status) of rows @ X_a; NaN unless the status is OK."""
+def rms_from_components(variances, unit):
+    """rms of an output from its unit-component variances ``unit`` (K, ...) and the terrain's c_k (K,).
+
+    One component: sqrt(c) sqrt(var), as :func:`rms_from_unit_variance`; several: sqrt(sum_k c_k var_k).
+    """
+    if variances.shape[0] == 1:
+        return rms_from_unit_variance(variances[0], unit[0])
+    return safe_sqrt(jnp.tensordot(variances, unit, axes=1))
+
+
+def _output_variance_and_status(vehicle, terrain, speeds, rows, formulation, solver):
+    """(unit variances per terrain component (K, S, n_outputs), status) of rows @ X_a; NaN unless OK."""
     fx, dx = vehicle_state_space(vehicle)
-    return variance_with_status(fx, dx, vehicle.lag_distances, alpha, speeds, rows, formulation, solver)
+    return component_variances(fx, dx, vehicle.lag_distances, terrain.exponential_components()[1], speeds, rows,
+                               formulation, solver)
+
+
+def _output_rms_and_status(vehicle, terrain, speeds, rows, formulation, solver):
+    """(rms (S, n_outputs), status) of rows @ X_a for the whole terrain model; NaN unless OK."""
+    unit, status = _output_variance_and_status(vehicle, terrain, speeds, rows, formulation, solver)
+    return rms_from_components(terrain.exponential_components()[0], unit), status
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _hull_kernel(vehicle, terrain, speeds, formulation, solver):
     rows = hull_acceleration_rows(vehicle)
-    var, status = _output_variance_and_status(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
-    rms = rms_from_unit_variance(terrain.sigma2, var).reshape(speeds.shape + (2,))
+    rms, status = _output_rms_and_status(vehicle, terrain, speeds.reshape(-1), rows, formulation, solver)
+    rms = rms.reshape(speeds.shape + (2,))
     return HullAccelerations(rms[..., 0], rms[..., 1]), status
 
 
-def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+def rms_hull_accelerations(vehicle: Vehicle, terrain: TerrainModel, speeds, formulation: str = "exact",
                            solver="auto") -> HullAccelerations:
     """rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration at the C.G. (paper eqs. 13-14).
 
@@ -88,11 +105,11 @@ def rms_hull_accelerations(vehicle: Vehicle, terrain: Terrain, speeds, formulati
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _output_kernel(vehicle, terrain, speeds, rows, formulation, solver):
-    var, status = _output_variance_and_status(vehicle, terrain.alpha, speeds.reshape(-1), rows, formulation, solver)
-    return rms_from_unit_variance(terrain.sigma2, var).reshape(speeds.shape + (rows.shape[0],)), status
+    rms, status = _output_rms_and_status(vehicle, terrain, speeds.reshape(-1), rows, formulation, solver)
+    return rms.reshape(speeds.shape + (rows.shape[0],)), status
 
 
-def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: str = "exact",
+def rms_outputs(vehicle: Vehicle, terrain: TerrainModel, speeds, rows, formulation: str = "exact",
                 solver="auto") -> jax.Array:
     """rms of the linear outputs y = rows @ X_a at each speed.
 
@@ -106,7 +123,7 @@ def rms_outputs(vehicle: Vehicle, terrain: Terrain, speeds, rows, formulation: s
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
     rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
-    n = 3 * vehicle.n_wheels + 4
+    n = augmented_size(vehicle.n_wheels)
     if rows.ndim != 2 or rows.shape[1] != n:
         raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
     return run_checked(lambda v, s: _output_kernel(v, terrain, speeds, rows, formulation, s), solver, vehicle,

@@ -30,7 +30,7 @@ from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposit
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
-from ..model._terrain import Terrain
+from ..model._terrain import TerrainModel, check_terrain_model, first_order_or_refuse
 from ..model._vehicle import Vehicle
 
 
@@ -129,6 +129,45 @@ def run_checked(kernel, solver, vehicle, size):
     return result
 
 
+def check_terrain(terrain, formulation="exact") -> None:
+    """The terrain model and the formulation: a model every method handles, and eq. (12) only for
+    the first-order terrain (it is that terrain's formula); raises InvalidParameterError."""
+    check_terrain_model(terrain)
+    check_formulation(formulation)
+    if formulation == "paper":
+        first_order_or_refuse(terrain, "formulation='paper' (eq. 12 as printed)")
+
+
+def terrain_wavenumbers(terrain) -> jax.Array:
+    """The wave-numbers a_k [rad/m] of the terrain's components, shape (K,)."""
+    return terrain.exponential_components()[1]
+
+
+def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, solver, balance=None,
+                        default_squarings=DEFAULT_MAX_SQUARINGS):
+    """(unit results per terrain component (K, ...), status): :func:`variance_with_status` at each
+    wave-number a_k of ``wavenumbers`` (shape (K,)); weight them with c_k (:func:`weight_components`).
+
+    The response is linear in the terrain's autocorrelation sum_k c_k e^{-a_k |ds|}, so the
+    result for the whole terrain is sum_k c_k (result for a unit component at a_k), exactly.
+    The status depends on the design only (one for all components).
+    """
+    if wavenumbers.shape[0] == 1:  # the first-order terrain: exactly the one-component arithmetic
+        out, status = variance_with_status(fx, dx, lags, wavenumbers[0], speeds, rows, formulation, solver,
+                                           balance, default_squarings)
+        return out[None], status
+    out, status = jax.vmap(lambda a: variance_with_status(fx, dx, lags, a, speeds, rows, formulation, solver,
+                                                          balance, default_squarings))(wavenumbers)
+    return out, status[0]
+
+
+def weight_components(variances, unit):
+    """sum_k c_k unit_k: the terrain's result from its unit components (``unit`` of shape (K, ...))."""
+    if variances.shape[0] == 1:
+        return variances[0] * unit[0]
+    return jnp.tensordot(variances, unit, axes=1)
+
+
 def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", stationary=False, size=True):
     """Eager checks shared by the public functions; returns (speeds, solver object).
 
@@ -141,9 +180,7 @@ def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", s
     require_x64()
     if not isinstance(vehicle, Vehicle):
         raise InvalidParameterError(f"vehicle must be a trackride_jax.Vehicle, got {type(vehicle).__name__}")
-    if not isinstance(terrain, Terrain):
-        raise InvalidParameterError(f"terrain must be a trackride_jax.Terrain, got {type(terrain).__name__}")
-    check_formulation(formulation)
+    check_terrain(terrain, formulation)
     solver = get_solver(solver)
     speeds = check_speeds(speeds)
     if is_concrete(vehicle):
@@ -166,7 +203,7 @@ def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, size=
         return solver
     if size and is_concrete(terrain, speeds):  # only a wholly eager call may rerun refused designs
         solver = resolve_auto(solver, formulation)
-    if not (size and not modal_only(formulation, solver) and is_concrete(terrain.alpha, speeds)):
+    if not (size and not modal_only(formulation, solver) and is_concrete(terrain_wavenumbers(terrain), speeds)):
         return solver
     return sizer(system_fn, terrain, speeds, formulation)(solver, vehicle)
 
@@ -192,7 +229,7 @@ def sizer(system_fn, terrain, speeds, formulation, minimum=DEFAULT_MAX_SQUARINGS
     def size(solver, vehicle):
         fx, dx = system_fn(vehicle)
         return sized_solver(solver, np.asarray(fx), np.asarray(dx), np.asarray(vehicle.lag_distances), speeds,
-                            terrain.alpha, formulation, minimum)
+                            np.asarray(terrain_wavenumbers(terrain)), formulation, minimum)
     return size
 
 
@@ -243,7 +280,8 @@ def sized_solver(solver, fx, dx, lags, speeds, alpha, formulation, minimum=DEFAU
 
 
 def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
-    """Z for unit sigma2 at each speed of the 1-D array ``speeds``: shape (S, n, n), and the status."""
+    """Z for a unit first-order terrain at wave-number alpha, each speed of the 1-D array ``speeds``:
+    shape (S, n, n), and the status."""
     fx, dx = vehicle_state_space(vehicle)
     return variance_with_status(fx, dx, vehicle.lag_distances, alpha, speeds, None, formulation, solver)
 
@@ -351,12 +389,14 @@ def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, so
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
 def _covariance_kernel(vehicle, terrain, speeds, formulation, solver):
     flat = speeds.reshape(-1)
-    z, status = _covariance_unit(vehicle, terrain.alpha, flat, formulation, solver)
-    z = terrain.sigma2 * z
+    fx, dx = vehicle_state_space(vehicle)
+    c, a = terrain.exponential_components()
+    unit, status = component_variances(fx, dx, vehicle.lag_distances, a, flat, None, formulation, solver)
+    z = weight_components(c, unit)
     return z.reshape(speeds.shape + z.shape[-2:]), status
 
 
-def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulation: str = "exact",
+def stationary_covariance(vehicle: Vehicle, terrain: TerrainModel, speeds, formulation: str = "exact",
                           solver="auto") -> jax.Array:
     """Stationary covariance Z = E[X_a X_a^T] of the augmented state at each speed.
 
@@ -391,7 +431,7 @@ def stationary_covariance(vehicle: Vehicle, terrain: Terrain, speeds, formulatio
                        sizer(_system_matrices, terrain, speeds, formulation))
 
 
-def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str = "exact") -> jax.Array:
+def forcing_matrix(vehicle: Vehicle, terrain: TerrainModel, speed, formulation: str = "exact") -> jax.Array:
     """The full forcing G of F Z + Z F^T + G = 0 at one speed V [m/s], shape (3N+4, 3N+4).
 
     With F from :func:`augmented_system`, ``scipy.linalg.solve_continuous_lyapunov(F, -G)``
@@ -399,9 +439,10 @@ def forcing_matrix(vehicle: Vehicle, terrain: Terrain, speed, formulation: str =
     """
     # the forcing always needs its matrix exponentials: size them as block elimination does
     speed, solver = check_inputs(vehicle, terrain, speed, formulation, Kronecker(), stationary=True)
+    sigma2, alpha = first_order_or_refuse(terrain, "forcing_matrix (the forcing of eq. 11's augmented system)")
     if speed.ndim != 0:
         raise InvalidParameterError(f"speed must be a scalar [m/s], got shape {speed.shape}")
     fx, dx = vehicle_state_space(vehicle)
-    beta = terrain.alpha * speed
+    beta = alpha * speed
     g_xh, g_hh = forcing_blocks(formulation, fx, dx, beta, vehicle.lag_distances / speed, forcing_squarings(solver))
-    return terrain.sigma2 * assemble_forcing(g_xh, g_hh)
+    return sigma2 * assemble_forcing(g_xh, g_hh)

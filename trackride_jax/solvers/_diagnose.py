@@ -12,7 +12,7 @@ import numpy as np
 
 from ._auto import MAX_EIGENVECTOR_CONDITION, MIN_RELATIVE_GAP, decompose
 from .._errors import format_value
-from ..model._system import vehicle_state_space
+from ..model._system import HULL_BOUNCE, HULL_PITCH, vehicle_state_space, wheel_position_index
 
 # typical magnitudes (the paper's vehicle, Table 1) to weigh a parameter that is zero
 _REFERENCE = {"k_s": 115675.0, "c_s": 22520.0, "k_w": 918000.0, "k_tt": 65672.0, "hull_mass": 25000.0,
@@ -32,7 +32,7 @@ def _dof_name(vehicle, v) -> str:
     """The coordinate that dominates a mode shape (positions only; pitch weighed by the lever arm)."""
     n = vehicle.n_wheels
     lever = max(float(np.max(np.abs(np.asarray(vehicle.wheel_x)))), 1e-3)
-    mags = [abs(v[0]), abs(v[2]) * lever] + [abs(v[4 + 2 * i]) for i in range(n)]
+    mags = [abs(v[HULL_BOUNCE]), abs(v[HULL_PITCH]) * lever] + [abs(v[wheel_position_index(i)]) for i in range(n)]
     k = int(np.argmax(mags))
     return ["hull bounce", "hull pitch"][k] if k < 2 else f"wheel {k - 1} (1 = leading) hop"
 

@@ -22,12 +22,12 @@ from scipy import integrate
 
 from ..solvers._covariance import check_inputs
 from .._errors import InvalidParameterError, format_value
-from ..model._system import vehicle_state_space
+from ..model._system import augmented_size, vehicle_state_space
 
 
 def _check_rows(vehicle, rows):
     rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
-    n = 3 * vehicle.n_wheels + 4
+    n = augmented_size(vehicle.n_wheels)
     if rows.ndim != 2 or rows.shape[1] != n:
         raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
     return rows
@@ -107,11 +107,14 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     fx, dx = (np.asarray(m) for m in vehicle_state_space(vehicle))
     nx = fx.shape[0]
     tau = np.asarray(vehicle.lag_distances) / float(speed)
-    beta = float(terrain.alpha) * float(speed)
-    q = 2.0 * float(terrain.sigma2) * beta
+    # the terrain's PSD from its exponential components, in numpy (model docstring: S_h of each
+    # component is c_k / pi beta_k / (omega^2 + beta_k^2), beta_k = a_k V)
+    c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
+    beta = a_k * float(speed)
+    q = 2.0 * c_k * beta
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
-    w_top = 50.0 * max(float(np.max(np.abs(lam))), beta)
+    w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
     eye = np.eye(nx)
 
     def integrand(w, c):
@@ -120,11 +123,11 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         y = c[:nx] @ x + c[nx:] @ e
         if weighting is not None:
             y = y * weighting(w)
-        return (abs(y) ** 2) * q / (2 * np.pi) / (w**2 + beta**2)
+        return (abs(y) ** 2) * float(np.sum(q / (2 * np.pi) / (w**2 + beta**2)))
 
     out = []
     for c in rows:
-        breaks = np.unique(np.concatenate([[0.0], w_modes, [beta], np.linspace(0, w_top, 400), [w_top]]))
+        breaks = np.unique(np.concatenate([[0.0], w_modes, beta, np.linspace(0, w_top, 400), [w_top]]))
         total = 0.0
         for lo, hi in zip(breaks[:-1], breaks[1:]):
             val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)

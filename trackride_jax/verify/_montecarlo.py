@@ -1,8 +1,9 @@
 """Monte-Carlo time-domain simulation: the second independent check of the stationary response.
 
-One terrain realisation per run is drawn in *space*: the profile with correlation
-sigma2 e^{-alpha |ds|} is an Ornstein-Uhlenbeck process in distance, sampled exactly on a grid
-of step ds = V dt (h_{k+1} = rho h_k + sqrt(1 - rho^2) sigma xi, rho = e^{-alpha ds}). Every
+One terrain realisation per run is drawn in *space*: each exponential component c_k e^{-a_k |ds|}
+of the terrain model's correlation is an Ornstein-Uhlenbeck process in distance, sampled exactly
+on a grid of step ds = V dt (h_{k+1} = rho h_k + sqrt(1 - rho^2) sigma xi, rho = e^{-a_k ds},
+sigma^2 = c_k), and the profile is the sum of the K independent components. Every
 wheel reads the same profile at its own offset behind the leading wheel; offsets are rounded
 to the grid (``lags_used`` reports them, and an exact comparison should use those lags). The
 vehicle block is integrated with its exact first-order-hold (FOH) discretisation
@@ -24,7 +25,7 @@ from scipy import stats
 
 from ..solvers._covariance import check_inputs
 from .._errors import InvalidParameterError, format_value
-from ..model._system import hull_acceleration_rows, vehicle_state_space
+from ..model._system import augmented_size, hull_acceleration_rows, vehicle_state_space
 
 
 class MonteCarloEstimate(NamedTuple):
@@ -69,12 +70,20 @@ def _terrain_profile(key, n_points, sigma, rho):
     return jnp.concatenate([first[None], rest])
 
 
+def _profile(key, n_points, sigma, rho):
+    """The terrain: the sum of one independent OU profile per exponential component (sigma, rho of shape (K,))."""
+    if sigma.shape[0] == 1:
+        return _terrain_profile(key, n_points, sigma[0], rho[0])
+    keys = jax.random.split(key, sigma.shape[0])
+    return jnp.sum(jax.vmap(lambda k, s, r: _terrain_profile(k, n_points, s, r))(keys, sigma, rho), axis=0)
+
+
 @functools.partial(jax.jit, static_argnames=("n_steps", "n_burn", "max_offset", "store"))
 def _simulate(keys, phi, g0, g1, rows, offsets, sigma, rho, n_steps, n_burn, max_offset, store):
     nx = phi.shape[0]
 
     def one_run(key):
-        profile = _terrain_profile(key, n_steps + max_offset + 1, sigma, rho)
+        profile = _profile(key, n_steps + max_offset + 1, sigma, rho)
         idx = jnp.arange(n_steps + 1)[:, None] + (max_offset - offsets)[None, :]
         u = profile[idx]  # (n_steps + 1, N): wheel inputs at each time step
 
@@ -113,16 +122,17 @@ def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
     if rows is None:
         rows = hull_acceleration_rows(vehicle)
     rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
-    if rows.shape[1] != 3 * vehicle.n_wheels + 4:
-        raise InvalidParameterError(f"rows must have shape (n_outputs, {3 * vehicle.n_wheels + 4}), got {rows.shape}")
+    if rows.shape[1] != augmented_size(vehicle.n_wheels):
+        raise InvalidParameterError(f"rows must have shape (n_outputs, {augmented_size(vehicle.n_wheels)}), got {rows.shape}")
     offsets = np.rint(np.asarray(vehicle.lag_distances) / ds).astype(int)
     n_steps = int(round(duration / dt))
     n_burn = int(round(burn_in / dt))
     if n_steps <= n_burn + 10:
         raise InvalidParameterError(f"duration ({duration} s) must exceed burn_in ({burn_in} s) by many steps of dt={dt} s")
     phi, g0, g1 = foh_discretisation(fx, dx, dt)
-    sigma = float(np.sqrt(terrain.sigma2))
-    rho = float(np.exp(-float(terrain.alpha) * ds))
+    c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
+    sigma = jnp.asarray(np.sqrt(c_k))  # one independent profile per exponential component
+    rho = jnp.asarray(np.exp(-a_k * ds))
     return dict(phi=phi, g0=g0, g1=g1, rows=rows, offsets=jnp.asarray(offsets), sigma=sigma, rho=rho,
                 n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max())), offsets * ds
 

@@ -1,0 +1,1 @@
+"""Report text (Markdown, sentences) built from result objects: no jax, no files."""
