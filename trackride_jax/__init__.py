@@ -78,6 +78,18 @@ from .model._vehicle import VEHICLE_FIELDS as VEHICLE_FIELDS
 from .model._vehicle import Vehicle as Vehicle
 from .model._vehicle import paper_vehicle as paper_vehicle
 
+from .model._system import LinearSystem as LinearSystem
+from .model._system import linear_system as linear_system
+from .model._terrain import TerrainModel as TerrainModel
+from .outputs._metrics import ride_metric as ride_metric
+from .outputs._metrics import ride_metrics as ride_metrics
+from .outputs._registry import OUTPUTS as OUTPUTS
+from .outputs._registry import OutputSpec as OutputSpec
+from .outputs._registry import get_output as get_output
+from .outputs._registry import register_output as register_output
+from .outputs._registry import unregister_output as unregister_output
+from .outputs._registry import pitch_acceleration_row as pitch_acceleration_row
+from .outputs._registry import resolve_stations as resolve_stations
 from . import _compat as _compat
 
 _compat.install(__name__)

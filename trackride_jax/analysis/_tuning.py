@@ -89,15 +89,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ..model._system import filtered_system, hull_acceleration_rows, static_wheel_loads, vehicle_state_space
+from ..model._terrain import Terrain, TerrainModel, check_terrain_model
+from ..model._vehicle import Vehicle
+from ..outputs._registry import (FILTERS, OUTPUTS, dynamic_wheel_load_rows, get_output, pitch_acceleration_row,
+                                 resolve_stations, station_acceleration_rows, suspension_deflection_rows)
 from ..solvers._covariance import check_stationary, output_variance_of_blocks
 from ..solvers._forcing import squarings_for
-from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._lyapunov import get_solver
-from ..outputs._metrics import (FILTERS, dynamic_wheel_load_rows, filtered_system, pitch_acceleration_row,
-                       resolve_stations, station_acceleration_rows, suspension_deflection_rows)
-from ..model._system import hull_acceleration_rows, static_wheel_loads, vehicle_state_space
-from ..model._terrain import Terrain
-from ..model._vehicle import Vehicle
 
 __all__ = ["MissionProfile", "TuningProblem", "TuningMetrics", "ConstraintStatus", "ConstraintReport",
            "TuningHistory", "StepInfo", "TuningResult", "tune", "MEASURES", "PARAMETRISATIONS", "OPTIMIZERS",
@@ -110,6 +110,21 @@ DEFAULT_K_BOUNDS = (5.0e4, 5.0e5)  # N/m: brackets the paper's 85-146 kN/m torsi
 DEFAULT_C_BOUNDS = (2.0e3, 1.0e5)  # N s/m: brackets the paper's 22.5 kN s/m dampers
 DEFAULT_SPEEDS = tuple(float(v) for v in range(1, 19))  # m/s, the paper's range
 MEASURE_UNITS = {"hull": "m/s^2", "iso": "m/s^2", "absorbed_power": "W"}
+
+
+def measure_unit(measure: str) -> str:
+    """Unit of a comfort measure's reported value: one of :data:`MEASURES` or a registry output."""
+    return MEASURE_UNITS[measure] if measure in MEASURE_UNITS else get_output(measure).unit
+
+
+def _measure_spec(measure):
+    """None for the combined measures (:data:`MEASURES`), else the registry output named ``measure``."""
+    if measure in MEASURES:
+        return None
+    if isinstance(measure, str) and measure in OUTPUTS:
+        return OUTPUTS[measure]
+    raise InvalidParameterError(f"unknown measure {measure!r}; valid choices are {list(MEASURES)} or a registry "
+                                f"output {list(OUTPUTS)}")
 ADAM_B2 = 0.9  # short memory of the squared gradient: the huge penalty gradients of an infeasible start fade fast
 STOP_REASONS = ("max_steps", "gtol", "ftol", "callback", "interrupted", "non_finite")
 
@@ -223,6 +238,8 @@ class _Static(NamedTuple):
     n_stations: int
     has_we: bool
     solver: Any  # carries max_squarings, sized for every design within the bounds
+    spec: Any = None  # the registry output of a registry measure (None for hull / iso / absorbed_power)
+    one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
 
 
 def _output_blocks(static, vehicle, stations):
@@ -235,6 +252,9 @@ def _output_blocks(static, vehicle, stations):
             blocks.append((pitch_acceleration_row(vehicle), FILTERS["we"]))
     elif static.measure == "absorbed_power":
         blocks.append((station_acceleration_rows(vehicle, stations), FILTERS["absorbed_power"]))
+    elif static.spec is not None:  # any registry output
+        spec = static.spec
+        blocks.append((spec.rows(vehicle, stations), None if spec.filter is None else FILTERS[spec.filter]))
     return blocks
 
 
@@ -247,8 +267,11 @@ def _variances(static, data, vehicle):
         return output_variance_of_blocks(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
                                          "exact", static.solver, balance=data["balance"])
 
-    unit = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O)
-    var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
+    unit = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
+    if static.one_component:
+        var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
+    else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
+        var = jnp.tensordot(data["component_weights"], unit, axes=1)
     return jnp.maximum(var, 0.0)
 
 
@@ -275,8 +298,13 @@ def _evaluate_vehicle(static, data, vehicle):
         ms = jnp.mean(extra[..., :k], axis=-1)
         if static.has_we:
             ms = ms + data["iso_pitch_factor"] ** 2 * extra[..., k]
-    else:
+    elif static.measure == "absorbed_power":
         ms = jnp.mean(extra, axis=-1)
+    else:  # a registry output: the mean (or max) over its rows of the reported value squared
+        spec = static.spec
+        scale = 1.0 if spec.scale is None else spec.scale(vehicle) ** (1 if spec.mean_square else 2)
+        rows_ms = extra / scale
+        ms = jnp.max(rows_ms, axis=-1) if spec.reduce == "max" else jnp.mean(rows_ms, axis=-1)
     mission = jnp.sum(data["terrain_weights"][:, None] * data["speed_weights"][None, :] * ms)
     comfort = mission / data["baseline_comfort"]
     static_load = static_wheel_loads(vehicle)
@@ -456,7 +484,10 @@ class TuningProblem:
         mission: a :class:`MissionProfile` (default: 1-18 m/s, uniform), or a sequence of
             speeds [m/s] (uniform shares).
         terrain_weights: share of time on each terrain (>= 0, positive sum; default uniform).
-        measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (see the module docstring).
+        measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (see the module docstring), or the name of
+            any registry output (``trackride_jax.OUTPUTS``): then M is the mean over its rows (the
+            largest for a ``reduce="max"`` output) of the reported value squared (of the value itself
+            for a mean-square output such as ``"absorbed_power"``).
         pitch_length: r [m] of the ``"hull"`` measure, > 0; default sqrt(I_h / m_h).
         station: station(s) of the ``"iso"`` / ``"absorbed_power"`` measures: x [m from the
             C.G., rearwards +] or a name (as :func:`trackride_jax.rms_station_acceleration`).
@@ -507,15 +538,17 @@ class TuningProblem:
         # terrains and mission
         if terrains is None:
             terrains = (Terrain(0.01, 1.5),)
-        elif isinstance(terrains, Terrain):
+        elif isinstance(terrains, TerrainModel):
             terrains = (terrains,)
         terrains = tuple(terrains)
-        if not terrains or not all(isinstance(t, Terrain) for t in terrains):
+        if not terrains or not all(isinstance(t, TerrainModel) for t in terrains):
             raise InvalidParameterError(
-                f"terrains must be a Terrain or a non-empty sequence of Terrain, got {terrains!r}")
-        for t in terrains:
-            if not float(t.sigma2) > 0:
-                raise InvalidParameterError(f"sigma2 of every terrain must be positive [m^2], got {float(t.sigma2)!r}")
+                f"terrains must be a terrain model (e.g. Terrain) or a non-empty sequence of them, got {terrains!r}")
+        for i, t in enumerate(terrains):
+            check_terrain_model(t, f"terrains[{i}]")
+            if not float(t.variance) > 0:
+                what = "sigma2" if isinstance(t, Terrain) else "the variance"
+                raise InvalidParameterError(f"{what} of every terrain must be positive [m^2], got {float(t.variance)!r}")
         if mission is None:
             mission = MissionProfile()
         elif not isinstance(mission, MissionProfile):
@@ -525,7 +558,8 @@ class TuningProblem:
         self.mission = mission
         self.terrain_weights = _weights("terrain_weights", terrain_weights, len(terrains))
         # measure
-        self.measure = _choice("measure", measure, MEASURES)
+        self.measure_spec = _measure_spec(measure)
+        self.measure = measure
         if pitch_length is None:
             pitch_length = math.sqrt(float(vehicle.hull_pitch_inertia) / float(vehicle.hull_mass))
         self.pitch_length = float(_positive("pitch_length", pitch_length, "m", allow_none=False))
@@ -569,12 +603,21 @@ class TuningProblem:
         self.lower, self.upper = lo, hi
         self.solver = get_solver(solver)
         # data (dynamic jit arguments)
-        alphas, alpha_index = np.unique(np.array([float(t.alpha) for t in terrains]), return_inverse=True)
+        # terrains as exponential components: one unit solve per distinct wave-number, weighted per terrain
+        components = [tuple(np.asarray(x, dtype=float) for x in t.exponential_components()) for t in terrains]
+        one_component = all(a.shape == (1,) for _, a in components)
+        alphas, index = np.unique(np.concatenate([a for _, a in components]), return_inverse=True)
+        weights = np.zeros((len(terrains), alphas.size))
+        start = 0
+        for t, (c, a) in enumerate(components):
+            np.add.at(weights[t], index[start:start + a.size], c)
+            start += a.size
         f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
         data = dict(
             speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=f64(alphas),
-            alpha_index=np.asarray(alpha_index.reshape(-1), dtype=np.int64),
-            sigma2s=f64([float(t.sigma2) for t in terrains]), terrain_weights=f64(self.terrain_weights),
+            alpha_index=np.asarray(index.reshape(-1) if one_component else np.zeros(len(terrains)), dtype=np.int64),
+            sigma2s=f64([float(c[0]) for c, _ in components] if one_component else np.ones(len(terrains))),
+            component_weights=f64(weights), terrain_weights=f64(self.terrain_weights),
             stations=f64(stations), pitch_length=f64(self.pitch_length), iso_pitch_factor=f64(iso_pitch_factor or 0.0),
             travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
             load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
@@ -585,7 +628,7 @@ class TuningProblem:
         data["baseline"] = vehicle
         self._data = data
         self._static = _Static(self.measure, n, len(stations), iso_pitch_factor is not None and self.measure == "iso",
-                               self.solver)
+                               self.solver, self.measure_spec, one_component)
         # starting point: the baseline projected on the parametrisation (checked in bounds)
         self.initial_values = self._project(vehicle)
         base_design = self.vehicle_from_values(self.initial_values)
@@ -765,7 +808,7 @@ class TuningProblem:
             raise InvalidParameterError("vehicle must be a Vehicle with the baseline's number of wheels")
         out = jax.device_get(_evaluate(self._static, self._data, vehicle))
         ms = np.asarray(out["ms"])
-        rms = self.measure != "absorbed_power"
+        rms = self.measure != "absorbed_power" and not (self.measure_spec is not None and self.measure_spec.mean_square)
         mission = float(out["mission"])
         return TuningMetrics(np.asarray(self.mission.speeds), np.sqrt(ms) if rms else ms,
                              math.sqrt(mission) if rms else mission, float(out["comfort"]), float(out["penalty"]),
@@ -806,7 +849,9 @@ class TuningProblem:
                     k_bounds=list(self.k_bounds), c_bounds=list(self.c_bounds),
                     speeds=[float(v) for v in self.mission.speeds],
                     speed_weights=[float(w) for w in self.mission.shares],
-                    terrains=[[float(t.sigma2), float(t.alpha)] for t in self.terrains],
+                    terrains=[[float(t.sigma2), float(t.alpha)] if isinstance(t, Terrain) else
+                              [type(t).__name__] + [[float(x) for x in np.asarray(part)] for part in
+                                                    t.exponential_components()] for t in self.terrains],
                     terrain_weights=[float(w) for w in self.terrain_weights],
                     travel_limit=None if self.travel_limit is None else [float(x) for x in self.travel_limit],
                     load_fraction=self.load_fraction, pitch_length=self.pitch_length,

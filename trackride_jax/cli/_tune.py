@@ -316,9 +316,9 @@ def _metrics_rows(problem, result):
 
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
-    from ..analysis._tuning import MEASURE_UNITS
+    from ..analysis._tuning import measure_unit
 
-    unit = MEASURE_UNITS[problem.measure]
+    unit = measure_unit(problem.measure)
     what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
             "absorbed_power": "absorbed power"}[problem.measure]
     b, m = result.baseline_metrics, result.metrics
