@@ -96,7 +96,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
 
 def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
-    from ._main import parse_speeds  # deferred: cli imports this module
+    from ._common import parse_speeds
 
     vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
     terrain = Terrain(args.sigma2, args.alpha)

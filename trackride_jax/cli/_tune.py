@@ -139,7 +139,7 @@ def problem_from_args(args):
     from ..model._terrain import Terrain
     from ..analysis._tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
     from ..model._vehicle import paper_vehicle
-    from ._main import parse_speeds
+    from ._common import parse_speeds
 
     vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
     sigma2s = _floats("--sigma2", args.sigma2)

@@ -31,6 +31,7 @@ from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._registry import (FILTERS, OUTPUTS, STATION_NAMES, dynamic_wheel_load_rows, get_output,  # noqa: F401
                         pitch_acceleration_row, resolve_stations, station_acceleration_rows,
                         suspension_deflection_rows, wheel_acceleration_rows)
+from .._validate import check_positive
 from ._response import safe_sqrt
 
 DEFAULT_ABSORBED_POWER_LIMIT = 6.0  # W, the 6-watt ride-limiting criterion
@@ -240,13 +241,6 @@ def rms_suspension_deflection(vehicle, terrain, speeds, formulation="exact", sol
     return safe_sqrt(_variance(vehicle, terrain, speeds, "deflection", 0.0, formulation, solver))
 
 
-def _check_positive(name, value, unit):
-    value = jnp.asarray(value, dtype=jnp.float64)
-    if is_concrete(value) and not np.all(np.isfinite(np.asarray(value)) & (np.asarray(value) > 0)):
-        raise InvalidParameterError(f"{name} must be positive and finite [{unit}], got {format_value(value)}")
-    return value
-
-
 def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formulation="exact", solver="auto"):
     """Probability that |suspension deflection| exceeds ``travel_limit`` at a given instant, per wheel.
 
@@ -257,8 +251,12 @@ def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formul
     Returns:
         shape ``speeds.shape + (N,)``, dimensionless.
     """
-    limit = _check_positive("travel_limit", travel_limit, "m")
-    sigma = rms_suspension_deflection(vehicle, terrain, speeds, formulation, solver)
+    limit = check_positive("travel_limit", travel_limit, "m")
+    return exceedance_probability(rms_suspension_deflection(vehicle, terrain, speeds, formulation, solver), limit)
+
+
+def exceedance_probability(sigma, limit):
+    """P(|x| > limit) = erfc(limit / (sqrt(2) sigma)) for a zero-mean Gaussian x of rms sigma (same units)."""
     return erfc(limit / (jnp.sqrt(2.0) * sigma))
 
 
@@ -359,7 +357,7 @@ def ride_limiting_speed(vehicle, terrain, threshold=DEFAULT_ABSORBED_POWER_LIMIT
     """
     from scipy.optimize import brentq
 
-    threshold = float(_check_positive("threshold", threshold, "W"))
+    threshold = float(check_positive("threshold", threshold, "W"))
     lo, hi = (float(s) for s in speed_range)
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
         raise InvalidParameterError(f"speed_range must be (lowest, highest) with 0 < lowest < highest [m/s], "

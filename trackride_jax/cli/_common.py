@@ -1,0 +1,60 @@
+"""Helpers shared by the ``trackride`` commands: speeds, stations, the vehicle and terrain options."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from .._errors import InvalidParameterError
+from ..model._vehicle import paper_vehicle
+
+
+def parse_speeds(text: str) -> np.ndarray:
+    """Speeds [m/s] from ``"start:stop:step"`` (stop included) or ``"v1,v2,..."``."""
+    try:
+        if ":" in text:
+            start, stop, step = (float(p) for p in text.split(":"))
+            if not step > 0:
+                raise ValueError
+            return np.arange(start, stop + 0.5 * step, step)
+        return np.array([float(p) for p in text.split(",")])
+    except ValueError:
+        raise InvalidParameterError(
+            f"--speeds must be 'start:stop:step' (step > 0) or a comma list of speeds in m/s, got {text!r}") from None
+
+
+def vehicle_from_args(args):
+    """The vehicle of ``--vehicle`` (default: the paper's), with ``--k-s`` / ``--c-s`` applied to every wheel."""
+    if args.vehicle:
+        vehicle = tio.load_vehicle(args.vehicle)
+    else:
+        vehicle = paper_vehicle()
+    changes = {}
+    if args.k_s is not None:
+        changes["k_s"] = args.k_s
+    if args.c_s is not None:
+        changes["c_s"] = args.c_s
+    return vehicle.replace(**changes) if changes else vehicle
+
+
+SOLVER_CHOICES = ("auto", "modal", "bartels-stewart", "kronecker")
+
+
+def add_common(p, solver=True):
+    """The options every analysis command shares: vehicle, k_s/c_s overrides, terrain, formulation, solver."""
+    p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
+    p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
+    p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
+    p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
+    p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
+    p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
+    if solver:
+        p.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,
+                       help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
+
+
+def parse_station(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text  # a station name; checked by the library

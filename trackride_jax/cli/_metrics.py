@@ -1,0 +1,97 @@
+"""``trackride metrics``: the ride metrics over speed at a station (table, metrics.csv, plots)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from ..model._terrain import Terrain
+from ._common import add_common, parse_speeds, parse_station, vehicle_from_args
+
+
+COLUMNS = ("bounce", "pitch", "station_acceleration", "wk_vertical", "we_pitch", "absorbed_power", "deflection",
+           "wheel_load_ratio", "wheel_acceleration")
+"""The registry outputs of metrics.csv, in column order (travel exceedance and the comfort label,
+which are not linear outputs, follow the deflection and the absorbed power)."""
+
+
+def cmd_metrics(args) -> int:
+    """Run ``trackride metrics``: every output of :data:`COLUMNS` in one call, the ride-limiting speed."""
+    from pathlib import Path
+
+    from ..outputs import _metrics as m
+    from ..outputs._registry import get_output
+    from ..plotting._figures import plot_metric_vs_speed
+
+    vehicle = vehicle_from_args(args)
+    terrain = Terrain(args.sigma2, args.alpha)
+    speeds = parse_speeds(args.speeds)
+    station = parse_station(args.station)
+    kw = dict(formulation=args.formulation, solver=args.solver)
+    limit_m = float(m.check_positive("travel_limit", args.travel_limit, "m"))
+    values = {k: np.asarray(x) for k, x in m.ride_metrics(vehicle, terrain, speeds, COLUMNS, station, **kw).items()}
+    limit = m.ride_limiting_speed(vehicle, terrain, args.power_limit, station,
+                                  speed_range=(float(speeds.min()), float(speeds.max())), **kw)
+    n = vehicle.n_wheels
+    exceed = np.asarray(m.exceedance_probability(values["deflection"], limit_m))
+    wk = values["wk_vertical"][:, 0]
+    comfort = [m.comfort_reaction(x) for x in wk]
+    header, columns = ["speed_m_per_s"], [speeds[:, None]]
+    for name in COLUMNS:
+        header += get_output(name).columns(n)
+        columns.append(values[name])
+        if name == "absorbed_power":
+            header.append("comfort_reaction")
+            columns.append(np.array(comfort, dtype=object)[:, None])
+        if name == "deflection":
+            header += [f"p_travel_exceeded_{i + 1}" for i in range(n)]
+            columns.append(exceed)
+    table = np.concatenate([np.asarray(c, dtype=object) for c in columns], axis=1)
+    rows = [[x if isinstance(x, str) else float(x) for x in row] for row in table]
+    print(f"# ride metrics at station {args.station} (x [m] from the C.G., rearwards +), "
+          f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m, {args.formulation} formulation")
+    print(f"{'V [m/s]':>8} {'bounce':>8} {'pitch':>8} {'station':>8} {'Wk':>8} {'We':>8} {'AP [W]':>8} "
+          f"{'max defl [m]':>12} {'max P(exc)':>10} {'max load ratio':>14}  comfort (ISO 2631-1 C)")
+    v_ = values
+    for j, v in enumerate(speeds):
+        print(f"{v:8.2f} {v_['bounce'][j, 0]:8.3f} {v_['pitch'][j, 0]:8.3f} {v_['station_acceleration'][j, 0]:8.3f} "
+              f"{wk[j]:8.3f} {v_['we_pitch'][j, 0]:8.3f} {v_['absorbed_power'][j, 0]:8.3f} "
+              f"{v_['deflection'][j].max():12.4f} {exceed[j].max():10.3g} {v_['wheel_load_ratio'][j].max():14.3f}"
+              f"  {comfort[j]}")
+    print(f"# ride-limiting speed ({args.power_limit:g} W): {limit.message}")
+    if args.out:
+        out = Path(args.out)
+        tio.write_csv(out / "metrics.csv", header, rows)
+        wheels = [f"wheel {i + 1}" for i in range(n)]
+
+        def plot(name, title, labels=None):
+            return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title)
+
+        figures = {
+            "weighted_acceleration.png": plot_metric_vs_speed(
+                speeds, np.concatenate([values["station_acceleration"], values["wk_vertical"]], axis=1),
+                "acceleration at station [m/s$^2$]", ["unweighted rms", "ISO 2631-1 Wk-weighted rms"],
+                "Vertical acceleration at the station"),
+            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit.message}"),
+            "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels),
+            "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels),
+        }
+        for name, fig in figures.items():
+            tio.save_figure(fig, out / name)
+        print(f"# written to {out}/: metrics.csv, " + ", ".join(figures))
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride metrics`` on an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser("metrics", help="ride metrics over speed: weighted acceleration, absorbed power, "
+                                       "deflection, wheel load")
+    add_common(p)
+    p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
+    p.add_argument("--station", default="cg",
+                   help="x [m from the C.G., rearwards +] or cg|leading_wheel|trailing_wheel (default cg)")
+    p.add_argument("--travel-limit", type=float, default=0.25, help="suspension travel limit [m] (default 0.25)")
+    p.add_argument("--power-limit", type=float, default=6.0, help="absorbed-power ride limit [W] (default 6)")
+    p.add_argument("--out", help="directory for metrics.csv and PNG plots")
+    p.set_defaults(func=cmd_metrics)
+    return p

@@ -1,0 +1,41 @@
+"""``trackride modes``: natural frequencies, damping ratios and mode shapes (table, CSV, PNG)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from ._common import vehicle_from_args
+
+
+def cmd_modes(args) -> int:
+    from pathlib import Path
+
+    from ..outputs import _metrics as m
+    from ..plotting._figures import plot_mode_shapes
+
+    vehicle = vehicle_from_args(args)
+    table = m.modal_analysis(vehicle)
+    header = ["mode", "kind", "natural_frequency_Hz", "damped_frequency_Hz", "damping_ratio"]
+    rows = [[r["mode"], r["kind"], r["natural_frequency_hz"], r["damped_frequency_hz"], r["damping_ratio"]]
+            for r in table.rows()]
+    print(f"{'mode':>4}  {'kind':<12} {'f_n [Hz]':>9} {'f_d [Hz]':>9} {'zeta':>6}")
+    for r in rows:
+        print(f"{r[0]:4d}  {r[1]:<12} {r[2]:9.3f} {r[3]:9.3f} {r[4]:6.3f}")
+    if args.out:
+        out = Path(args.out)
+        tio.write_csv(out / "modes.csv", header, rows)
+        tio.save_figure(plot_mode_shapes(table, np.asarray(vehicle.wheel_x)), out / "modes.png")
+        print(f"# written to {out}/modes.csv and modes.png")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride modes`` on an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser("modes", help="natural frequencies, damping ratios and mode shapes")
+    p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
+    p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
+    p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
+    p.add_argument("--out", help="directory for modes.csv and modes.png")
+    p.set_defaults(func=cmd_modes)
+    return p

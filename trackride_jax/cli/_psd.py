@@ -1,0 +1,57 @@
+"""``trackride psd``: the PSD of a registry output at one speed (CSV + PNG)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from .._errors import InvalidParameterError
+from ..model._terrain import Terrain
+from ._common import add_common, parse_station, vehicle_from_args
+
+
+def cmd_psd(args) -> int:
+    from pathlib import Path
+
+    from ..outputs import _metrics as m
+    from ..plotting._figures import plot_psd
+
+    vehicle = vehicle_from_args(args)
+    terrain = Terrain(args.sigma2, args.alpha)
+    if not args.fmax > 0:
+        raise InvalidParameterError(f"--fmax must be positive [Hz], got {args.fmax!r}")
+    if int(args.points) < 2:
+        raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
+    omega = np.linspace(0.0, 2 * np.pi * args.fmax, int(args.points))
+    psd = np.asarray(m.metric_psd(vehicle, terrain, args.speed, omega, args.metric, parse_station(args.station)))
+    unit = m.PSD_METRICS[args.metric][2]
+    k = psd.shape[1]
+    labels = [f"{args.metric}" if k == 1 else f"{args.metric} {i + 1}" for i in range(k)]
+    header = ["frequency_Hz"] + [f"{lab.replace(' ', '_')}_one_sided_per_Hz" for lab in labels]
+    one_sided = 4 * np.pi * psd
+    rows = [[float(omega[i] / (2 * np.pi))] + [float(x) for x in one_sided[i]] for i in range(len(omega))]
+    var = np.trapezoid(one_sided, omega / (2 * np.pi), axis=0)
+    print(f"# one-sided PSD of {args.metric} [{unit}^2/Hz] at V={args.speed} m/s; "
+          f"integral to {args.fmax:g} Hz: " + ", ".join(f"{x:.4g}" for x in var))
+    out = Path(args.out)
+    tio.write_csv(out / f"psd_{args.metric}.csv", header, rows)
+    tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [({unit})$^2$/Hz]", labels if k > 1 else None,
+                             f"{args.metric} at V = {args.speed:g} m/s"), out / f"psd_{args.metric}.png")
+    print(f"# written to {out}/psd_{args.metric}.csv and .png")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride psd`` on an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser("psd", help="power spectral density of a metric at one speed (CSV + PNG)")
+    add_common(p, solver=False)  # a PSD needs no Lyapunov solve
+    p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
+    p.add_argument("--metric", default="station_acceleration",
+                   help="station_acceleration|wk_vertical|absorbed_power|pitch_acceleration|we_pitch|"
+                        "suspension_deflection|dynamic_wheel_load|wheel_acceleration")
+    p.add_argument("--station", default="cg", help="station for the station metrics (default cg)")
+    p.add_argument("--fmax", type=float, default=30.0, help="highest frequency [Hz] (default 30)")
+    p.add_argument("--points", type=int, default=3001, help="frequency points (default 3001)")
+    p.add_argument("--out", default="psd", help="output directory (default psd)")
+    p.set_defaults(func=cmd_psd)
+    return p

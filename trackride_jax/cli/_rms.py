@@ -1,0 +1,39 @@
+"""``trackride rms``: rms hull bounce and pitch accelerations over speed (table, CSV)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from ..model._terrain import Terrain
+from ..outputs._response import rms_hull_accelerations
+from ._common import add_common, parse_speeds, vehicle_from_args
+
+
+def cmd_rms(args) -> int:
+    vehicle = vehicle_from_args(args)
+    terrain = Terrain(args.sigma2, args.alpha)
+    speeds = parse_speeds(args.speeds)
+    res = rms_hull_accelerations(vehicle, terrain, speeds, formulation=args.formulation, solver=args.solver)
+    bounce, pitch = np.asarray(res.bounce), np.asarray(res.pitch)
+    header = ["speed_m_per_s", "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"]
+    rows = list(zip(speeds, bounce, pitch))
+    if args.out:
+        tio.write_csv(args.out, header, rows)
+    print(f"# rms hull accelerations, {args.formulation} formulation, sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m")
+    print(f"{'speed [m/s]':>12} {'bounce [m/s^2]':>15} {'pitch [rad/s^2]':>16}")
+    for v, b, p in rows:
+        print(f"{v:12.3f} {b:15.6f} {p:16.6f}")
+    if args.out:
+        print(f"# written to {args.out}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride rms`` on an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser("rms", help="rms hull bounce and pitch accelerations over a speed range")
+    add_common(p)
+    p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
+    p.add_argument("--out", help="write the table as CSV to this file")
+    p.set_defaults(func=cmd_rms)
+    return p
