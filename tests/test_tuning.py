@@ -1,4 +1,4 @@
-"""Suspension tuning (trackride_jax.analysis._tuning, _cli_tuning, plotting_tuning).
+"""Suspension tuning (trackride_jax.analysis.tuning, _cli_tuning, plotting_tuning).
 
 Small cases (three wheels, three speeds) so that the file runs in well under a minute and a
 half on two cores; every number is checked against the plain core API, scipy or finite
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 import trackride_jax as tr
 from trackride_jax.cli import _tune as ct
-from trackride_jax.analysis import _tuning as tu
+from trackride_jax.analysis import tuning as tu
 from trackride_jax import io as tio
 from helpers import vehicle_n3
 

@@ -69,10 +69,10 @@ from .model._system import state_labels as state_labels
 from .model._system import static_wheel_loads as static_wheel_loads
 from .model._system import vehicle_state_space as vehicle_state_space
 from .model._terrain import Terrain as Terrain
-from .analysis._tuning import MissionProfile as MissionProfile
-from .analysis._tuning import TuningProblem as TuningProblem
-from .analysis._tuning import TuningResult as TuningResult
-from .analysis._tuning import tune as tune
+from .analysis.tuning import MissionProfile as MissionProfile
+from .analysis.tuning import TuningProblem as TuningProblem
+from .analysis.tuning import TuningResult as TuningResult
+from .analysis.tuning import tune as tune
 from .model._terrain import paper_terrain as paper_terrain
 from .model._vehicle import VEHICLE_FIELDS as VEHICLE_FIELDS
 from .model._vehicle import Vehicle as Vehicle

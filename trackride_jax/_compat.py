@@ -16,7 +16,7 @@ OLD_MODULES = {
     "_forcing": "solvers._forcing", "_modal": "solvers._modal", "_covariance": "solvers._covariance",
     "_diagnose": "solvers._diagnose", "_response": "outputs._response", "_metrics": "outputs._metrics",
     "_batch": "outputs._batch", "_frequency": "verify._frequency", "_montecarlo": "verify._montecarlo",
-    "_sensitivity": "analysis._sensitivity", "_tuning": "analysis._tuning", "_paper_study": "analysis._paper_study",
+    "_sensitivity": "analysis._sensitivity", "_tuning": "analysis.tuning", "_paper_study": "analysis._paper_study",
     "_cli_tuning": "cli._tune", "_cli_sensitivity": "cli._sensitivity",
 }
 """old module name (under ``trackride_jax``) -> its new dotted path"""

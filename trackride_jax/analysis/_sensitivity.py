@@ -55,7 +55,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..solvers._covariance import check_formulation, check_speeds, check_stationary
+from .._validate import check_formulation, check_speeds
+from ..solvers._covariance import check_stationary
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._lyapunov import get_solver
 from ..outputs._metrics import ride_metrics

@@ -22,7 +22,8 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
     """
     from pathlib import Path
 
-    from ..analysis._paper_study import QUANTITIES, QUICK_SETTINGS, UNITS, paper_study, paper_study_report
+    from ..analysis._paper_study import QUANTITIES, QUICK_SETTINGS, UNITS, paper_study
+    from ..report._paper_study import paper_study_report
     from ..plotting._figures import plot_paper_figure, plot_time_history
 
     out = Path(out_dir)
@@ -69,7 +70,7 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
 
 
 def cmd_reproduce(args) -> int:
-    from ..analysis._paper_study import claims_headline
+    from ..report._paper_study import claims_headline
 
     result, paths = run_reproduce(args.out, quick=args.quick, seed=args.seed)
     print(f"# paper study{' (quick grid)' if args.quick else ''}: claims check")

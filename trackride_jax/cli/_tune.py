@@ -135,9 +135,9 @@ def _station(text):
 
 
 def problem_from_args(args):
-    """A :class:`~trackride_jax.analysis._tuning.TuningProblem` from parsed arguments (validated)."""
+    """A :class:`~trackride_jax.analysis.tuning.TuningProblem` from parsed arguments (validated)."""
     from ..model._terrain import Terrain
-    from ..analysis._tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
+    from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
     from ..model._vehicle import paper_vehicle
     from ._common import parse_speeds
 
@@ -316,7 +316,7 @@ def _metrics_rows(problem, result):
 
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
-    from ..analysis._tuning import measure_unit
+    from ..analysis.tuning import measure_unit
 
     unit = measure_unit(problem.measure)
     what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
@@ -372,7 +372,7 @@ def write_outputs(out: Path, problem, result, previous=None) -> dict:
 
 
 def _merge_history(previous_rows, history):
-    from ..analysis._tuning import TuningHistory
+    from ..analysis.tuning import TuningHistory
 
     prev = np.asarray(previous_rows, dtype=float).reshape(len(previous_rows), -1)
     cols = [prev[:, i] for i in range(7)]
@@ -387,7 +387,7 @@ def _merge_history(previous_rows, history):
 
 def cmd_tune(args) -> int:
     """Tune, print baseline vs tuned, write the files; 130 when interrupted (best so far written)."""
-    from ..analysis._tuning import OPTIMIZERS, tune
+    from ..analysis.tuning import OPTIMIZERS, tune
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

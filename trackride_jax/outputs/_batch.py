@@ -30,7 +30,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ..solvers._covariance import (_vehicle_status, check_formulation, check_terrain, check_speeds, check_system, raise_for_status,
+from .._validate import check_formulation, check_speeds
+from ..solvers._covariance import (_vehicle_status, check_system, check_terrain, raise_for_status,
                           rerun_refused, run_checked, sizer)
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._auto import MODAL_ILL_CONDITIONED

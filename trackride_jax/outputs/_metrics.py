@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
 
-from .._errors import InvalidParameterError, format_value, is_concrete
+from .._errors import InvalidParameterError, is_concrete
 from ..model._filters import COMFORT_BANDS
 from ..model._system import filtered_system, mass_damping_stiffness, static_wheel_loads, vehicle_state_space
 from ..solvers._covariance import (_system_matrices, check_inputs, check_system, component_variances, modal_only,

@@ -21,10 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._validate import check_formulation, check_speeds  # noqa: F401  (re-exported: 0.1 import path)
 from ._diagnose import ill_conditioned_message, not_stationary_message
-from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, format_value, is_concrete,
+from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete,
                       require_x64)
-from ._forcing import DEFAULT_MAX_SQUARINGS, FORMULATIONS, assemble_forcing, forcing_blocks, squarings_needed
+from ._forcing import DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, squarings_needed
 from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposition, design_cond, design_map,
                     mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
@@ -32,38 +33,6 @@ from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
 from ..model._terrain import TerrainModel, check_terrain_model, first_order_or_refuse
 from ..model._vehicle import Vehicle
-
-
-def check_formulation(formulation) -> str:
-    """Return ``formulation`` if it is one of ``FORMULATIONS``, else raise InvalidParameterError."""
-    if formulation not in FORMULATIONS:
-        raise InvalidParameterError(
-            f"unknown formulation {formulation!r}; valid choices are {list(FORMULATIONS)}")
-    return formulation
-
-
-def check_speeds(speeds) -> jax.Array:
-    """Speeds [m/s] as a float64 array; raise InvalidParameterError if any is <= 0 or not finite."""
-    if not isinstance(speeds, jax.Array) and is_concrete(speeds):
-        # host values: check them in numpy and move them once (jnp.asarray with a dtype
-        # argument costs more than the whole check of a small sweep)
-        try:
-            arr = np.asarray(speeds, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InvalidParameterError(f"speeds must be numbers [m/s], got {speeds!r}") from None
-        _check_speed_values(arr)
-        return jnp.asarray(arr)
-    speeds = jnp.asarray(speeds, dtype=jnp.float64)
-    if is_concrete(speeds):
-        _check_speed_values(np.asarray(speeds))
-    return speeds
-
-
-def _check_speed_values(arr) -> None:
-    if arr.size == 0:
-        raise InvalidParameterError("speeds must contain at least one speed [m/s], got an empty array")
-    if not np.all(np.isfinite(arr) & (arr > 0)):
-        raise InvalidParameterError(f"speeds must be positive and finite [m/s], got {format_value(arr)}")
 
 
 _system_matrices = jax.jit(lambda vehicle: tuple(vehicle_state_space(vehicle)))  # one dispatch, not dozens

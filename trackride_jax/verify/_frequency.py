@@ -21,26 +21,10 @@ import numpy as np
 from scipy import integrate
 
 from ..solvers._covariance import check_inputs
-from .._errors import InvalidParameterError, format_value
-from ..model._system import augmented_size, vehicle_state_space
-
-
-def _check_rows(vehicle, rows):
-    rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
-    n = augmented_size(vehicle.n_wheels)
-    if rows.ndim != 2 or rows.shape[1] != n:
-        raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
-    return rows
-
-
-def _check_omega(omega):
-    omega = jnp.asarray(omega, dtype=jnp.float64)
-    if omega.ndim != 1 or omega.shape[0] == 0:
-        raise InvalidParameterError(f"omega must be a non-empty 1-D frequency grid [rad/s], got shape {omega.shape}")
-    arr = np.asarray(omega) if not isinstance(omega, jax.core.Tracer) else None
-    if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):
-        raise InvalidParameterError(f"omega must be finite and >= 0 [rad/s], got {format_value(arr)}")
-    return omega
+from .._errors import InvalidParameterError
+from .._validate import check_omega as _check_omega
+from .._validate import check_rows as _check_rows
+from ..model._system import vehicle_state_space
 
 
 def frequency_response(vehicle, speed, omega, rows):

@@ -1,0 +1,96 @@
+"""Suspension tuning: per-wheel k_s and c_s that minimise a ride-comfort cost, with optax.
+
+The problem (all quantities exact within the stationary framework, no simulation):
+
+    minimise over p = (k, c):
+        cost(p) = C(p) / C(p_0) + mu * sum_j max(0, g_j(p) + m)^2
+
+* **Comfort** ``C(p) = sum_t sum_s w_t w_s M_ts(p)``: the weighted mean, over the speeds s of a
+  :class:`MissionProfile` (``w_s``: share of driving time at that speed) and over one or
+  several terrains t (``w_t``: share of time on that terrain), of a mean-square comfort
+  measure ``M_ts``. Both weight sets are normalised to sum 1, so C is the mean square of the
+  comfort signal over the whole mission. ``p_0`` is the baseline vehicle: the comfort part
+  of the cost is 1 at the baseline. The measures (``measure=``):
+
+  - ``"hull"``: ``M = E[y_h''^2] + r^2 E[theta_h''^2]`` [m^2/s^4], the paper's unweighted hull
+    bounce and pitch accelerations at the C.G. combined with a length r [m] (``pitch_length``;
+    default the hull's radius of gyration ``sqrt(I_h / m_h)``: then M is the mean over the hull
+    mass of the mean-square vertical acceleration E[(y_h'' + x theta_h'')^2], because the
+    hull's first mass moment about the C.G. is zero and its second is I_h).
+  - ``"iso"``: ``M = mean over stations of a_wk^2 (+ k_e^2 a_we^2)`` [m^2/s^4]: ISO 2631-1
+    Wk-weighted vertical acceleration at the station(s) (``station``), plus, when
+    ``iso_pitch_factor`` k_e [m/rad] is given, the We-weighted pitch acceleration with that
+    multiplying factor (the standard's root-sum-of-squares combination of axes; ISO 2631-1
+    clause 8.2 lists k = 0.40 m/rad for pitch on a seat surface).
+  - ``"absorbed_power"``: ``M = mean over stations of the absorbed power`` [W] (Pradko-Lee,
+    vertical; see :func:`trackride_jax.absorbed_power`). Already a mean square.
+
+* **Constraints** ``g_j <= 0``, at every speed of the mission and every terrain (the weights
+  do not matter for constraints), each normalised to be dimensionless:
+
+  - suspension travel, per wheel: ``3 sigma_d,i / L_i - 1`` (``travel_limit`` L [m]; the
+    3-sigma deflection stays inside the travel);
+  - road holding, per wheel: ``sigma_F,i / (f F_static,i) - 1`` (``load_fraction`` f; the rms
+    dynamic wheel load through k_w stays below a fraction of the static load of the design,
+    :func:`trackride_jax.static_wheel_loads`).
+
+  They are handled by a smooth exterior quadratic penalty, summed over every (terrain, speed,
+  wheel) item: weight ``mu`` (``penalty_weight``, default 1e3) and a safety margin ``m``
+  (``constraint_margin``, default 0.01) that moves the target 1 % inside the limit, so that
+  the penalised optimum (which sits about ``1/mu`` outside its target) meets the true limit.
+  The penalty is zero on the feasible side and continuously differentiable; an infeasible
+  baseline is allowed (the penalty then dominates the first steps).
+  After tuning, :class:`ConstraintReport` states each constraint as met/violated with its
+  margin, from the exact metrics of the tuned design.
+
+* **Bounds** ``k_lo < k < k_hi``, ``c_lo < c < c_hi`` (positive, manufacturable): removed by a
+  box map from an unconstrained position u, per parameter
+  ``log p = log p_lo + (log p_hi - log p_lo) * sigmoid(u)``, so every iterate is inside the
+  bounds, positive, and the optimiser steps in relative (logarithmic) terms. The gradient
+  norm that the stopping rule reads is taken in u (it vanishes at an active bound).
+
+Parametrisations (``parametrisation=``): ``"independent"`` (one k and one c per wheel),
+``"shared"`` (one k and one c for all wheels), ``"grouped"`` (one k and one c per group of
+wheel indices in ``groups``, e.g. ``[[0, 1], [2, 3, 4], [5, 6]]``). Wheels in
+``undamped_wheels`` keep ``c = 0`` (no damper, no parameter); by default these are the
+wheels whose baseline ``c_s`` is 0.
+
+Speed. The cost evaluates all speeds and terrains in one vectorised call: one covariance per
+distinct terrain ``alpha``, all speeds at once, and every output (comfort, deflections, wheel
+loads) read from the same covariance. With ``solver="auto"`` (the default, as everywhere in the
+package) that is, per design and inside the compiled cost, the core's closed modal form where it
+is exact and the core's block elimination otherwise
+(``trackride_jax.solvers._covariance.variance_with_status``). Block elimination (the fallback, or
+``"bartels-stewart"`` / ``"kronecker"``) has forcing exponentials (``_forcing.expm_fixed``) that
+get two problem-level settings: a fixed power-of-2 balancing of the baseline's forcing
+matrix (a ~100x smaller norm, so fewer squarings) and a static number of squarings sized
+for every design within the bounds (``_balance_and_squarings``). The values agree with the
+public metric functions to ~1e-12 and the gradient with finite differences to 1e-6 (both
+tested, on both paths).
+
+A parametrisation that cannot represent the baseline exactly (e.g. ``"shared"`` for wheels
+with different k_s) starts from the geometric mean over each group, so its first cost is
+close to, not exactly, 1.
+
+Everything here is pure (no files, no printing); :func:`tune` runs the optimiser.
+"""
+
+from ._cost import _Static as _Static  # noqa: F401  (the jit static structure; benchmarks time the kernels)
+from ._optimiser import StepInfo as StepInfo
+from ._optimiser import TuningHistory as TuningHistory
+from ._optimiser import TuningResult as TuningResult
+from ._optimiser import tune as tune
+from ._problem import ConstraintReport as ConstraintReport
+from ._problem import ConstraintStatus as ConstraintStatus
+from ._problem import TuningMetrics as TuningMetrics
+from ._problem import TuningProblem as TuningProblem
+from ._spec import DEFAULT_C_BOUNDS as DEFAULT_C_BOUNDS
+from ._spec import DEFAULT_K_BOUNDS as DEFAULT_K_BOUNDS
+from ._spec import DEFAULT_SPEEDS as DEFAULT_SPEEDS
+from ._spec import MEASURE_UNITS as MEASURE_UNITS
+from ._spec import MEASURES as MEASURES
+from ._spec import OPTIMIZERS as OPTIMIZERS
+from ._spec import PARAMETRISATIONS as PARAMETRISATIONS
+from ._spec import STOP_REASONS as STOP_REASONS
+from ._spec import MissionProfile as MissionProfile
+from ._spec import measure_unit as measure_unit

@@ -1,0 +1,161 @@
+"""The compiled cost of a tuning problem: every output of a design from one filter-extended
+system, the comfort measure, the constraint penalty (jittable, exactly differentiable)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, NamedTuple
+import jax
+import jax.numpy as jnp
+import numpy as np
+from ...model._system import filtered_system, hull_acceleration_rows, static_wheel_loads, vehicle_state_space
+from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
+from ...solvers._covariance import output_variance_of_blocks
+from ._parametrisation import _position_to_values, _values_to_vehicle
+
+
+_EXTRA_SQUARINGS = 1  # head-room over the squarings the bound designs need (norms may grow 2x)
+
+
+# -- the problem --------------------------------------------------------------------------------
+
+class _Static(NamedTuple):
+    """Hashable structure of a problem (jit static argument)."""
+
+    measure: str
+    n_wheels: int
+    n_stations: int
+    has_we: bool
+    solver: Any  # carries max_squarings, sized for every design within the bounds
+    spec: Any = None  # the registry output of a registry measure (None for hull / iso / absorbed_power)
+    one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
+
+
+def _output_blocks(static, vehicle, stations):
+    """(rows, filter) blocks: hull (2), deflection (N), wheel load (N), then the measure's filtered rows."""
+    blocks = [(hull_acceleration_rows(vehicle), None), (suspension_deflection_rows(vehicle), None),
+              (dynamic_wheel_load_rows(vehicle), None)]
+    if static.measure == "iso":
+        blocks.append((station_acceleration_rows(vehicle, stations), FILTERS["wk"]))
+        if static.has_we:
+            blocks.append((pitch_acceleration_row(vehicle), FILTERS["we"]))
+    elif static.measure == "absorbed_power":
+        blocks.append((station_acceleration_rows(vehicle, stations), FILTERS["absorbed_power"]))
+    elif static.spec is not None:  # any registry output
+        spec = static.spec
+        blocks.append((spec.rows(vehicle, stations), None if spec.filter is None else FILTERS[spec.filter]))
+    return blocks
+
+
+def _variances(static, data, vehicle):
+    """Variances of every output, shape (T, S, n_out) (terrain, speed, output) in SI units^2."""
+    fx, dx = vehicle_state_space(vehicle)
+    fx_ext, dx_ext, rows = filtered_system(fx, dx, _output_blocks(static, vehicle, data["stations"]))
+
+    def per_alpha(alpha):  # modal: the closed form; other solvers: the balanced, sized block elimination
+        return output_variance_of_blocks(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
+                                         "exact", static.solver, balance=data["balance"])
+
+    unit = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
+    if static.one_component:
+        var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
+    else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
+        var = jnp.tensordot(data["component_weights"], unit, axes=1)
+    return jnp.maximum(var, 0.0)
+
+
+class _Parts(NamedTuple):
+    cost: jax.Array
+    comfort: jax.Array  # normalised (1 at the baseline)
+    penalty: jax.Array
+    travel: jax.Array  # worst 3 sigma_d / L over wheels, speeds, terrains (0 if unconstrained)
+    load: jax.Array  # worst sigma_F / (f F_static) (0 if unconstrained)
+
+
+def _evaluate_vehicle(static, data, vehicle):
+    """All metrics of a design (jittable): a dict of arrays."""
+    n = static.n_wheels
+    var = _variances(static, data, vehicle)
+    bounce_v, pitch_v = var[..., 0], var[..., 1]
+    defl = jnp.sqrt(var[..., 2:2 + n])
+    load = jnp.sqrt(var[..., 2 + n:2 + 2 * n])
+    extra = var[..., 2 + 2 * n:]
+    if static.measure == "hull":
+        ms = bounce_v + data["pitch_length"] ** 2 * pitch_v
+    elif static.measure == "iso":
+        k = static.n_stations
+        ms = jnp.mean(extra[..., :k], axis=-1)
+        if static.has_we:
+            ms = ms + data["iso_pitch_factor"] ** 2 * extra[..., k]
+    elif static.measure == "absorbed_power":
+        ms = jnp.mean(extra, axis=-1)
+    else:  # a registry output: the mean (or max) over its rows of the reported value squared
+        spec = static.spec
+        scale = 1.0 if spec.scale is None else spec.scale(vehicle) ** (1 if spec.mean_square else 2)
+        rows_ms = extra / scale
+        ms = jnp.max(rows_ms, axis=-1) if spec.reduce == "max" else jnp.mean(rows_ms, axis=-1)
+    mission = jnp.sum(data["terrain_weights"][:, None] * data["speed_weights"][None, :] * ms)
+    comfort = mission / data["baseline_comfort"]
+    static_load = static_wheel_loads(vehicle)
+    ratio = load / static_load
+    # an absent constraint has an infinite limit: ratio 0, never penalised (no recompile either way)
+    travel_g = 3.0 * defl / data["travel_limit"]
+    load_g = ratio / data["load_fraction"]
+    penalty = (jnp.sum(jnp.maximum(travel_g - 1.0 + data["margin"], 0.0) ** 2)
+               + jnp.sum(jnp.maximum(load_g - 1.0 + data["margin"], 0.0) ** 2))
+    penalty = data["penalty_weight"] * penalty
+    return dict(ms=ms, mission=mission, comfort=comfort, penalty=penalty, cost=comfort + penalty,
+                bounce=jnp.sqrt(bounce_v), pitch=jnp.sqrt(pitch_v), deflection=defl, load_ratio=ratio,
+                static_load=static_load, travel_g=jnp.max(travel_g), load_g=jnp.max(load_g))
+
+
+def _objective_values(static, data, values):
+    out = _evaluate_vehicle(static, data, _values_to_vehicle(static, data, values))
+    return out["cost"], _Parts(out["cost"], out["comfort"], out["penalty"], out["travel_g"], out["load_g"])
+
+
+def _objective(static, data, u):
+    return _objective_values(static, data, _position_to_values(data, u))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _cost_at_position(static, data, u):
+    return _objective(static, data, u)[0]
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _cost_at_values(static, data, values):
+    return _objective_values(static, data, values)[0]
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _objective_log_and_grad(static, data, log_values):
+    f = lambda x: _objective_values(static, data, jnp.exp(x))[0]
+    return jax.value_and_grad(f)(log_values)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _forcing_matrix_jit(static, vehicle, stations, beta):
+    """[[F_ext, D_ext 1], [0, -beta]]: the forcing exponentials' matrix with all terrain inputs at 1."""
+    fx, dx = vehicle_state_space(vehicle)
+    fx_ext, dx_ext, _ = filtered_system(fx, dx, _output_blocks(static, vehicle, stations))
+    nx = fx_ext.shape[0]
+    m = jnp.zeros((nx + 1, nx + 1))
+    return m.at[:nx, :nx].set(fx_ext).at[:nx, nx].set(dx_ext.sum(axis=1)).at[nx, nx].set(-beta)
+
+
+_PARAMETER_KEYS = ("k_map", "c_map", "log_lo", "log_span")  # not needed to evaluate a design
+
+
+def _evaluate(static, data, vehicle):
+    """Metrics of a design; the parametrisation's arrays are left out of the jit key."""
+    return _evaluate_jit(static, {k: v for k, v in data.items() if k not in _PARAMETER_KEYS}, vehicle)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _evaluate_jit(static, data, vehicle):
+    return _evaluate_vehicle(static, data, vehicle)
+
+
+def _rows_norm(m):
+    return float(np.max(np.sum(np.abs(np.asarray(m)), axis=0)))

@@ -1,0 +1,267 @@
+"""The optimiser: optax Adam (cosine schedule) or L-BFGS, one jitted step per iteration,
+stopping rules, Ctrl-C, history."""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from ..._errors import InvalidParameterError, format_value
+from ..._validate import check_choice as _choice
+from ..._validate import check_positive_setting as _positive
+from ...model._vehicle import Vehicle
+from ._cost import _objective
+from ._parametrisation import _position_to_values
+from ._problem import ConstraintReport, TuningMetrics, TuningProblem
+from ._spec import ADAM_B2, OPTIMIZERS
+
+
+# -- optimiser ----------------------------------------------------------------------------------
+
+class TuningHistory(NamedTuple):
+    """Convergence history, one entry per evaluated iterate (numpy arrays).
+
+    Attributes:
+        step: optimiser steps taken before the evaluation (continues across a resume).
+        cost: the cost (comfort + penalty, dimensionless; 1 + penalty at the baseline).
+        comfort: C / C_baseline; penalty: the constraint penalty.
+        travel: worst 3 sigma_d / travel limit (dimensionless; 0 when unconstrained).
+        load: worst rms dynamic / (fraction * static) wheel load (0 when unconstrained).
+        grad_norm: 2-norm of the cost gradient in the unconstrained position u.
+        values: parameter values [N/m, N s/m], shape (entries, n_params).
+    """
+
+    step: np.ndarray
+    cost: np.ndarray
+    comfort: np.ndarray
+    penalty: np.ndarray
+    travel: np.ndarray
+    load: np.ndarray
+    grad_norm: np.ndarray
+    values: np.ndarray
+
+
+class StepInfo(NamedTuple):
+    """What a callback receives after each evaluation.
+
+    Attributes:
+        step: steps taken; max_steps: the planned total; cost, comfort, penalty, grad_norm: at
+        the current iterate; best_cost, best_step, best_position: the best iterate so far
+        (unconstrained position, numpy); elapsed_s: wall time of this call [s].
+    """
+
+    step: int
+    max_steps: int
+    cost: float
+    comfort: float
+    penalty: float
+    grad_norm: float
+    best_cost: float
+    best_step: int
+    best_position: np.ndarray
+    elapsed_s: float
+
+
+class TuningResult(NamedTuple):
+    """Outcome of :func:`tune`.
+
+    Attributes:
+        vehicle: the tuned design (the best iterate); baseline_vehicle: the problem's baseline.
+        parameter_names, values: tuned parameter values [N/m for k_s, N s/m for c_s].
+        position: its unconstrained position (pass as ``start`` to resume).
+        cost, baseline_cost: the cost of the tuned design and of the baseline (dimensionless).
+        metrics, baseline_metrics: :class:`TuningMetrics` of both designs.
+        constraints: :class:`ConstraintReport` of the tuned design.
+        history: :class:`TuningHistory`.
+        best_step: step of the best iterate; steps: steps taken in total (with ``step_offset``).
+        stopped_by: ``"max_steps"``, ``"gtol"``, ``"ftol"``, ``"callback"``,
+            ``"interrupted"`` (KeyboardInterrupt) or ``"non_finite"``.
+        converged: True when a tolerance (gtol, ftol) stopped the run.
+        optimizer: name of the optimiser.
+    """
+
+    vehicle: Vehicle
+    baseline_vehicle: Vehicle
+    parameter_names: tuple
+    values: np.ndarray
+    position: np.ndarray
+    cost: float
+    baseline_cost: float
+    metrics: TuningMetrics
+    baseline_metrics: TuningMetrics
+    constraints: ConstraintReport
+    history: TuningHistory
+    best_step: int
+    steps: int
+    stopped_by: str
+    converged: bool
+    optimizer: str
+
+
+def _cosine(count, hyper):
+    """Cosine decay of the learning rate from lr to lr * final_fraction over the planned steps."""
+    t = jnp.clip((count + hyper["offset"]) / jnp.maximum(hyper["total"], 1.0), 0.0, 1.0)
+    f = hyper["final_fraction"]
+    return hyper["lr"] * (f + (1.0 - f) * 0.5 * (1.0 + jnp.cos(jnp.pi * t)))
+
+
+def _make_optimizer(kind, hyper, memory_size):
+    if kind == "adam":
+        return optax.chain(optax.scale_by_adam(b1=0.9, b2=ADAM_B2),
+                           optax.scale_by_schedule(lambda c: -_cosine(c, hyper)))
+    if kind == "lbfgs":
+        return optax.lbfgs(memory_size=memory_size)
+    return kind  # a user's optax.GradientTransformation
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _step(static, kind, memory_size, data, hyper, u, opt_state):
+    """One optimiser step: value, gradient and diagnostics at u, then the update."""
+    fun = lambda x: _objective(static, data, x)
+    (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
+    opt = _make_optimizer(kind, hyper, memory_size)
+    if kind == "lbfgs":
+        updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad,
+                                        value_fn=lambda x: fun(x)[0])
+    else:
+        updates, opt_state = opt.update(grad, opt_state, u)
+    values = _position_to_values(data, u)
+    return optax.apply_updates(u, updates), _strong(opt_state), parts, jnp.linalg.norm(grad), values
+
+
+def _strong(tree):
+    """The same PyTree with strongly typed array leaves (so that the jitted step never recompiles)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x).astype(jnp.asarray(x).dtype), tree)
+
+
+def tune(problem: TuningProblem, optimizer="adam", *, max_steps: int = 300, learning_rate: float = 0.1,
+         final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 0.0, ftol_patience: int = 10,
+         lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
+    """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
+
+    Args:
+        problem: a :class:`TuningProblem`.
+        optimizer: ``"adam"`` (default; b1 = 0.9, b2 = ``ADAM_B2`` = 0.9, learning rate
+            ``learning_rate`` in the unconstrained coordinates, cosine-decayed to
+            ``final_lr_fraction`` of it at ``max_steps``),
+            ``"lbfgs"`` (``optax.lbfgs`` with its zoom line search; ``learning_rate`` unused)
+            or an ``optax.GradientTransformation`` (called as ``update(grad, state, params)``).
+        max_steps: total steps (counted from 0, including ``step_offset``), >= 0.
+        learning_rate: Adam step size (> 0) in u: 0.05 changes a mid-range parameter by about
+            5 % per step.
+        final_lr_fraction: learning rate at the last step / learning_rate, in (0, 1].
+        gtol: stop when the gradient norm in u is <= gtol (>= 0).
+        ftol: stop when |cost_k - cost_{k-1}| <= ftol * |cost_{k-1}| for ``ftol_patience``
+            consecutive steps (>= 0; 0 disables it).
+        start: starting point: None (the baseline), a Vehicle, or an unconstrained position
+            (e.g. ``result.position`` or a checkpoint) of length ``problem.n_params``.
+        step_offset: steps already taken (resume: the step counter and the learning-rate
+            schedule continue from it; optimiser moments restart).
+        callback: called with a :class:`StepInfo` after each evaluation; returning True stops
+            the run (``stopped_by="callback"``). A ``KeyboardInterrupt`` raised in it (or
+            by Ctrl-C during the run) stops the run and returns the best result so far
+            (``stopped_by="interrupted"``).
+
+    Returns:
+        :class:`TuningResult`; the tuned design is the best iterate by cost.
+
+    Raises:
+        InvalidParameterError: unknown optimizer or invalid settings.
+    """
+    if not isinstance(problem, TuningProblem):
+        raise InvalidParameterError(f"problem must be a TuningProblem, got {type(problem).__name__}")
+    if isinstance(optimizer, str):
+        kind = _choice("optimizer", optimizer, OPTIMIZERS)
+    elif isinstance(optimizer, optax.GradientTransformation):
+        kind = optimizer
+    else:
+        raise InvalidParameterError(f"unknown optimizer {optimizer!r}; valid choices are {list(OPTIMIZERS)} "
+                                    "or an optax.GradientTransformation")
+    for name, value in (("max_steps", max_steps), ("step_offset", step_offset), ("ftol_patience", ftol_patience),
+                        ("lbfgs_memory", lbfgs_memory)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (1 if name in (
+                "ftol_patience", "lbfgs_memory") else 0):
+            raise InvalidParameterError(f"{name} must be a non-negative integer (positive for ftol_patience, "
+                                        f"lbfgs_memory), got {value!r}")
+    _positive("learning_rate", learning_rate, "dimensionless", allow_none=False)
+    if not (0 < float(final_lr_fraction) <= 1):
+        raise InvalidParameterError(f"final_lr_fraction must be in (0, 1], got {final_lr_fraction!r}")
+    for name, value in (("gtol", gtol), ("ftol", ftol)):
+        if not (math.isfinite(float(value)) and float(value) >= 0):
+            raise InvalidParameterError(f"{name} must be non-negative and finite, got {value!r}")
+    if callback is not None and not callable(callback):
+        raise InvalidParameterError(f"callback must be callable, got {callback!r}")
+    if start is None:
+        u = problem.initial_position()
+    elif isinstance(start, Vehicle):
+        u = problem.position_from_vehicle(start)
+    else:
+        u = np.asarray(start, dtype=float).reshape(-1)
+        if u.shape != (problem.n_params,) or not np.all(np.isfinite(u)):
+            raise InvalidParameterError(f"start must be a Vehicle or a finite position of {problem.n_params} "
+                                        f"entries, got {format_value(u)}")
+    name = kind if isinstance(kind, str) else "custom"
+    hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=learning_rate, final_fraction=final_lr_fraction,
+                                                        total=max_steps, offset=step_offset).items()}
+    static, data = problem.static, problem.data
+    u = jnp.asarray(u, dtype=jnp.float64)
+    opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
+    records = []
+    best = (math.inf, int(step_offset), np.asarray(u))
+    stopped_by, small = "max_steps", 0
+    t0 = time.perf_counter()
+    step = int(step_offset)
+    try:
+        while True:
+            u_now = u
+            u, opt_state, parts, gnorm, values = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
+            parts, gnorm, values = jax.device_get((parts, gnorm, values))
+            cost, gnorm = float(parts.cost), float(gnorm)
+            records.append((step, cost, float(parts.comfort), float(parts.penalty), float(parts.travel),
+                            float(parts.load), gnorm, np.asarray(values)))  # one append: safe against Ctrl-C
+            if not (math.isfinite(cost) and math.isfinite(gnorm)):
+                stopped_by = "non_finite"
+                break
+            if cost < best[0]:
+                best = (cost, step, np.asarray(u_now))
+            if len(records) > 1 and ftol > 0:
+                prev = records[-2][1]
+                small = small + 1 if abs(cost - prev) <= ftol * abs(prev) else 0
+            stop = None
+            if gnorm <= gtol:
+                stop = "gtol"
+            elif ftol > 0 and small >= ftol_patience:
+                stop = "ftol"
+            elif step >= max_steps:
+                stop = "max_steps"
+            if callback is not None:
+                info = StepInfo(step, int(max_steps), cost, float(parts.comfort), float(parts.penalty), gnorm,
+                                best[0], best[1], best[2], time.perf_counter() - t0)
+                if callback(info) is True and stop is None:
+                    stop = "callback"
+            if stop is not None:
+                stopped_by = stop
+                break
+            step += 1
+    except KeyboardInterrupt:
+        stopped_by = "interrupted"
+    columns = list(zip(*records)) if records else [()] * len(TuningHistory._fields)
+    history = TuningHistory(np.asarray(columns[0], dtype=int),
+                            *(np.asarray(c, dtype=float) for c in columns[1:7]),
+                            np.asarray(columns[7], dtype=float).reshape(-1, problem.n_params))
+    position = np.asarray(best[2])
+    values = np.asarray(problem.values_from_position(position))
+    vehicle = jax.device_get(problem.vehicle_from_values(values))
+    vehicle = problem.vehicle.replace(k_s=np.asarray(vehicle.k_s), c_s=np.asarray(vehicle.c_s))
+    metrics = problem.evaluate(vehicle)
+    steps_done = step
+    return TuningResult(vehicle, problem.vehicle, problem.parameter_names, values, position, metrics.cost,
+                        problem.baseline_metrics.cost, metrics, problem.baseline_metrics,
+                        problem.constraint_report(metrics, values), history, int(best[1]), int(steps_done),
+                        stopped_by, stopped_by in ("gtol", "ftol"), name)

@@ -1,0 +1,502 @@
+"""The tuning problem: validated settings, the parametrisation's arrays, the baseline, and the
+exact metrics and constraint report of any design."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+import jax
+import jax.numpy as jnp
+import numpy as np
+from ..._errors import InvalidParameterError, format_value, is_concrete, require_x64
+from ..._validate import check_bounds as _bounds
+from ..._validate import check_choice as _choice
+from ..._validate import check_positive_setting as _positive
+from ..._validate import check_weights as _weights
+from ...model._terrain import Terrain, TerrainModel, check_terrain_model
+from ...model._vehicle import Vehicle
+from ...outputs._registry import resolve_stations
+from ...solvers._covariance import check_stationary
+from ...solvers._forcing import squarings_for
+from ...solvers._lyapunov import get_solver
+from ._cost import (_EXTRA_SQUARINGS, _Static, _cost_at_position, _cost_at_values, _evaluate, _forcing_matrix_jit,
+                    _objective_log_and_grad, _rows_norm)
+from ._parametrisation import _position_to_values, _values_to_vehicle
+from ._spec import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, PARAMETRISATIONS, MissionProfile, _measure_spec
+
+
+class TuningMetrics(NamedTuple):
+    """Exact metrics of one design on the problem's mission (arrays are numpy).
+
+    Attributes:
+        speeds: mission speeds [m/s], shape (S,).
+        comfort: the measure per terrain and speed, shape (T, S): rms [m/s^2] for ``"hull"``
+            (sqrt of bounce^2 + (r pitch)^2) and ``"iso"``, absorbed power [W] for
+            ``"absorbed_power"``.
+        mission_comfort: the mission value of the measure: sqrt of the weighted mean square
+            [m/s^2] (hull, iso) or weighted mean power [W].
+        comfort_cost: C / C_baseline (1 at the baseline, dimensionless).
+        penalty: the constraint penalty (dimensionless); cost: comfort_cost + penalty.
+        bounce, pitch: rms hull bounce [m/s^2] and pitch [rad/s^2] acceleration at the C.G.,
+            shape (T, S).
+        deflection: rms suspension deflection [m], shape (T, S, N).
+        load_ratio: rms dynamic wheel load / static load (dimensionless), shape (T, S, N).
+        static_load: static wheel loads of the design [N], shape (N,).
+    """
+
+    speeds: np.ndarray
+    comfort: np.ndarray
+    mission_comfort: float
+    comfort_cost: float
+    penalty: float
+    cost: float
+    bounce: np.ndarray
+    pitch: np.ndarray
+    deflection: np.ndarray
+    load_ratio: np.ndarray
+    static_load: np.ndarray
+
+
+class ConstraintStatus(NamedTuple):
+    """One constraint at its worst speed and terrain.
+
+    Attributes:
+        kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]) or ``"wheel_load"``
+            (rms dynamic / static load vs the fraction, dimensionless).
+        wheel: wheel index (0 = leading wheel).
+        value, limit: worst value and its limit (units as ``kind``).
+        margin: 1 - value / limit (positive: met, with that relative room; negative: violated).
+        met: value <= limit.
+        speed: speed of the worst value [m/s]; terrain: index of its terrain.
+    """
+
+    kind: str
+    wheel: int
+    value: float
+    limit: float
+    margin: float
+    met: bool
+    speed: float
+    terrain: int
+
+
+class ConstraintReport(NamedTuple):
+    """Met/violated constraints of a design.
+
+    Attributes:
+        items: one :class:`ConstraintStatus` per constrained wheel and kind.
+        all_met: True when every constraint is met (True when there are none).
+        at_bounds: names of parameters within 1 % (in log scale) of a bound.
+    """
+
+    items: tuple
+    all_met: bool
+    at_bounds: tuple
+
+    def lines(self) -> list[str]:
+        """Human-readable lines (one per constraint)."""
+        units = {"travel": "m", "wheel_load": ""}
+        out = []
+        for it in self.items:
+            what = "3-sigma travel" if it.kind == "travel" else "rms dynamic / static load"
+            unit = units[it.kind]
+            out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel}: {what} {it.value:.4g}{unit} "
+                       f"<= {it.limit:.4g}{unit}, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
+                       f"terrain {it.terrain})")
+        if not self.items:
+            out.append("no constraints")
+        for name in self.at_bounds:
+            out.append(f"note: {name} is at a bound")
+        return out
+
+
+class TuningProblem:
+    """A suspension-tuning problem: the cost, its constraints, bounds and parametrisation.
+
+    Everything is validated eagerly here (a bad setting raises ``InvalidParameterError``, a
+    ``ValueError``, naming the parameter and its value); the baseline is evaluated once to
+    normalise the comfort. The cost functions are jittable and exactly differentiable.
+
+    Args:
+        vehicle: the baseline design (its k_s, c_s are the starting point; every other field
+            stays as given).
+        terrains: one :class:`~trackride_jax.Terrain` or a sequence (default: the paper's
+            sigma2 = 0.01 m^2, alpha = 1.5 rad/m).
+        mission: a :class:`MissionProfile` (default: 1-18 m/s, uniform), or a sequence of
+            speeds [m/s] (uniform shares).
+        terrain_weights: share of time on each terrain (>= 0, positive sum; default uniform).
+        measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (see the module docstring), or the name of
+            any registry output (``trackride_jax.OUTPUTS``): then M is the mean over its rows (the
+            largest for a ``reduce="max"`` output) of the reported value squared (of the value itself
+            for a mean-square output such as ``"absorbed_power"``).
+        pitch_length: r [m] of the ``"hull"`` measure, > 0; default sqrt(I_h / m_h).
+        station: station(s) of the ``"iso"`` / ``"absorbed_power"`` measures: x [m from the
+            C.G., rearwards +] or a name (as :func:`trackride_jax.rms_station_acceleration`).
+        iso_pitch_factor: k_e [m/rad] adding We-weighted pitch to ``"iso"`` (None: vertical only).
+        travel_limit: suspension travel L [m], > 0, scalar or one per wheel; None: no constraint.
+        load_fraction: f, > 0: rms dynamic wheel load <= f * static load; None: no constraint.
+        k_bounds: (lower, upper) suspension stiffness [N/m], 0 < lower < upper (default
+            ``DEFAULT_K_BOUNDS`` = 50-500 kN/m). The model has no static sag: comfort alone
+            drives k to the lower bound, so set it to what the hull's static deflection allows.
+        c_bounds: (lower, upper) damping of damped wheels [N s/m], 0 < lower < upper (default
+            ``DEFAULT_C_BOUNDS`` = 2-100 kN s/m).
+        parametrisation: ``"independent"``, ``"shared"`` or ``"grouped"``.
+        groups: for ``"grouped"``: a sequence of non-empty sequences of wheel indices
+            (0 = leading wheel) covering every wheel exactly once.
+        undamped_wheels: wheel indices with no damper (c fixed at 0); default: the wheels whose
+            baseline c_s is 0.
+        penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
+        constraint_margin: m, the relative safety margin of the penalty target (0 <= m < 1;
+            default 0.01).
+        solver: ``"auto"`` (default), ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
+            ``"auto"`` decides per design, inside the compiled cost, as everywhere in the
+            package (:class:`~trackride_jax.Auto`): the closed form in modal coordinates (no
+            matrix exponential, no Lyapunov solve; fastest) where the filter-extended system's
+            eigenbasis is well conditioned and its modes distinct (ISO weightings at several
+            stations, or Wk with We, share their band-limiting poles and repeat eigenvalues),
+            block elimination with a balanced, sized forcing otherwise (Bartels-Stewart on a
+            CPU, Kronecker on accelerators). ``"modal"`` always takes the closed form and gives
+            NaN where it cannot be exact. Same results to rounding. On a CPU whose cores are shared, the
+            Kronecker operator's LU (324 x 324 for seven wheels) goes through multi-threaded
+            LAPACK and slows down several-fold.
+
+    Raises:
+        InvalidParameterError: any invalid setting; also a baseline k_s / c_s outside the
+            bounds. NotStationaryError: the baseline has no stationary response.
+    """
+
+    def __init__(self, vehicle: Vehicle, terrains=None, mission=None, *, terrain_weights=None, measure="hull",
+                 pitch_length=None, station=0.0, iso_pitch_factor=None, travel_limit=None, load_fraction=None,
+                 k_bounds=DEFAULT_K_BOUNDS, c_bounds=DEFAULT_C_BOUNDS, parametrisation="independent", groups=None,
+                 undamped_wheels=None, penalty_weight=1.0e3, constraint_margin=1.0e-2, solver="auto"):
+        require_x64()
+        if not isinstance(vehicle, Vehicle) or not is_concrete(vehicle):
+            raise InvalidParameterError(
+                f"vehicle must be a concrete trackride_jax.Vehicle, got {type(vehicle).__name__}")
+        if vehicle.wheel_x.ndim != 1:
+            raise InvalidParameterError("vehicle must be a single design, not a stacked one")
+        n = vehicle.n_wheels
+        # terrains and mission
+        if terrains is None:
+            terrains = (Terrain(0.01, 1.5),)
+        elif isinstance(terrains, TerrainModel):
+            terrains = (terrains,)
+        terrains = tuple(terrains)
+        if not terrains or not all(isinstance(t, TerrainModel) for t in terrains):
+            raise InvalidParameterError(
+                f"terrains must be a terrain model (e.g. Terrain) or a non-empty sequence of them, got {terrains!r}")
+        for i, t in enumerate(terrains):
+            check_terrain_model(t, f"terrains[{i}]")
+            if not float(t.variance) > 0:
+                what = "sigma2" if isinstance(t, Terrain) else "the variance"
+                raise InvalidParameterError(f"{what} of every terrain must be positive [m^2], got {float(t.variance)!r}")
+        if mission is None:
+            mission = MissionProfile()
+        elif not isinstance(mission, MissionProfile):
+            mission = MissionProfile(mission)
+        self.vehicle = vehicle
+        self.terrains = terrains
+        self.mission = mission
+        self.terrain_weights = _weights("terrain_weights", terrain_weights, len(terrains))
+        # measure
+        self.measure_spec = _measure_spec(measure)
+        self.measure = measure
+        if pitch_length is None:
+            pitch_length = math.sqrt(float(vehicle.hull_pitch_inertia) / float(vehicle.hull_mass))
+        self.pitch_length = float(_positive("pitch_length", pitch_length, "m", allow_none=False))
+        self.station = station
+        stations = np.asarray(resolve_stations(vehicle, station), dtype=float)
+        if iso_pitch_factor is not None:
+            iso_pitch_factor = float(_positive("iso_pitch_factor", iso_pitch_factor, "m/rad"))
+        self.iso_pitch_factor = iso_pitch_factor
+        # constraints
+        travel = _positive("travel_limit", travel_limit, "m", shape=(n,))
+        self.travel_limit = None if travel is None else np.broadcast_to(travel, (n,)).astype(float)
+        fraction = _positive("load_fraction", load_fraction, "dimensionless")
+        self.load_fraction = None if fraction is None else float(fraction)
+        self.penalty_weight = float(_positive("penalty_weight", penalty_weight, "dimensionless", allow_none=False))
+        margin = float(constraint_margin) if np.ndim(constraint_margin) == 0 else math.nan
+        if not (math.isfinite(margin) and 0 <= margin < 1):
+            raise InvalidParameterError(f"constraint_margin must be in [0, 1), got {constraint_margin!r}")
+        self.constraint_margin = margin
+        # bounds, parametrisation
+        self.k_bounds = _bounds("k_bounds", k_bounds, "N/m")
+        self.c_bounds = _bounds("c_bounds", c_bounds, "N s/m")
+        self.parametrisation = _choice("parametrisation", parametrisation, PARAMETRISATIONS)
+        self.groups = self._groups(parametrisation, groups, n)
+        self.undamped_wheels = self._undamped(undamped_wheels, vehicle, n)
+        damped = [i for i in range(n) if i not in self.undamped_wheels]
+        k_groups = self.groups
+        c_groups = [[i for i in g if i in damped] for g in self.groups]
+        c_groups = [g for g in c_groups if g]
+        self.k_groups, self.c_groups = tuple(map(tuple, k_groups)), tuple(map(tuple, c_groups))
+        k_map = np.zeros((n, len(k_groups)))
+        for j, g in enumerate(k_groups):
+            k_map[list(g), j] = 1.0
+        c_map = np.zeros((n, len(c_groups)))
+        for j, g in enumerate(c_groups):
+            c_map[list(g), j] = 1.0
+        self.parameter_names = tuple(self._name("k_s", g, n) for g in k_groups) + tuple(
+            self._name("c_s", g, n) for g in c_groups)
+        self.parameter_units = ("N/m",) * len(k_groups) + ("N s/m",) * len(c_groups)
+        lo = np.array([self.k_bounds[0]] * len(k_groups) + [self.c_bounds[0]] * len(c_groups))
+        hi = np.array([self.k_bounds[1]] * len(k_groups) + [self.c_bounds[1]] * len(c_groups))
+        self.lower, self.upper = lo, hi
+        self.solver = get_solver(solver)
+        # data (dynamic jit arguments)
+        # terrains as exponential components: one unit solve per distinct wave-number, weighted per terrain
+        components = [tuple(np.asarray(x, dtype=float) for x in t.exponential_components()) for t in terrains]
+        one_component = all(a.shape == (1,) for _, a in components)
+        alphas, index = np.unique(np.concatenate([a for _, a in components]), return_inverse=True)
+        weights = np.zeros((len(terrains), alphas.size))
+        start = 0
+        for t, (c, a) in enumerate(components):
+            np.add.at(weights[t], index[start:start + a.size], c)
+            start += a.size
+        f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
+        data = dict(
+            speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=f64(alphas),
+            alpha_index=np.asarray(index.reshape(-1) if one_component else np.zeros(len(terrains)), dtype=np.int64),
+            sigma2s=f64([float(c[0]) for c, _ in components] if one_component else np.ones(len(terrains))),
+            component_weights=f64(weights), terrain_weights=f64(self.terrain_weights),
+            stations=f64(stations), pitch_length=f64(self.pitch_length), iso_pitch_factor=f64(iso_pitch_factor or 0.0),
+            travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
+            load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
+            penalty_weight=f64(self.penalty_weight),
+            baseline_comfort=f64(1.0), k_map=f64(k_map), c_map=f64(c_map), log_lo=f64(np.log(lo)),
+            log_span=f64(np.log(hi) - np.log(lo)), balance=np.ones(1))
+        data = {key: jnp.asarray(value) for key, value in data.items()}
+        data["baseline"] = vehicle
+        self._data = data
+        self._static = _Static(self.measure, n, len(stations), iso_pitch_factor is not None and self.measure == "iso",
+                               self.solver, self.measure_spec, one_component)
+        # starting point: the baseline projected on the parametrisation (checked in bounds)
+        self.initial_values = self._project(vehicle)
+        base_design = self.vehicle_from_values(self.initial_values)
+        check_stationary(vehicle)
+        check_stationary(base_design)
+        balance, squarings = self._balance_and_squarings(stations, alphas)
+        data["balance"] = jnp.asarray(np.asarray(balance, dtype=np.float64))
+        self.solver = dataclasses.replace(self.solver, max_squarings=squarings)
+        self._static = self._static._replace(solver=self.solver)
+        base = _evaluate(self._static, data, vehicle)
+        if not float(base["mission"]) > 0:
+            raise InvalidParameterError("the baseline comfort measure is zero: nothing to tune")
+        static_load = np.asarray(base["static_load"])
+        if (fraction is not None) and not np.all(static_load > 0):
+            raise InvalidParameterError(
+                f"load_fraction needs positive static wheel loads, got {format_value(static_load)} N")
+        data["baseline_comfort"] = jnp.asarray(np.asarray(base["mission"], dtype=np.float64))
+        self.baseline_comfort = float(base["mission"])
+        self.baseline_metrics = self.evaluate(vehicle)
+
+    # -- construction helpers
+    @staticmethod
+    def _groups(parametrisation, groups, n):
+        if parametrisation != "grouped":
+            if groups is not None:
+                raise InvalidParameterError(
+                    f"groups is only used with parametrisation='grouped', got groups={groups!r} with "
+                    f"parametrisation={parametrisation!r}")
+            return [[i] for i in range(n)] if parametrisation == "independent" else [list(range(n))]
+        if groups is None:
+            raise InvalidParameterError("parametrisation='grouped' needs groups (lists of wheel indices), got None")
+        try:
+            groups = [[int(i) for i in g] for g in groups]
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                f"groups must be a sequence of sequences of wheel indices, got {groups!r}") from None
+        flat = [i for g in groups for i in g]
+        if any(len(g) == 0 for g in groups) or sorted(flat) != list(range(n)):
+            raise InvalidParameterError(
+                f"groups must be non-empty and cover every wheel 0..{n - 1} exactly once, got {groups!r}")
+        return groups
+
+    @staticmethod
+    def _undamped(undamped, vehicle, n):
+        if undamped is None:
+            return tuple(int(i) for i in np.nonzero(np.asarray(vehicle.c_s) == 0)[0])
+        try:
+            undamped = sorted({int(i) for i in undamped})
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                f"undamped_wheels must be a sequence of wheel indices, got {undamped!r}") from None
+        if any(i < 0 or i >= n for i in undamped):
+            raise InvalidParameterError(f"undamped_wheels must be wheel indices in 0..{n - 1}, got {undamped!r}")
+        if len(undamped) == n:
+            raise InvalidParameterError(f"undamped_wheels lists every wheel {undamped!r}: the vehicle would have "
+                                        "no damping and no stationary response")
+        return tuple(undamped)
+
+    @staticmethod
+    def _name(field, group, n):
+        if len(group) == n and n > 1:
+            return field
+        return f"{field}[{','.join(str(i) for i in group)}]"
+
+    def _project(self, vehicle):
+        """Values of the parameters that represent ``vehicle`` (geometric mean over each group)."""
+        k = np.asarray(vehicle.k_s, dtype=float)
+        c = np.asarray(vehicle.c_s, dtype=float)
+        values = []
+        for field, arr, groups in (("k_s", k, self.k_groups), ("c_s", c, self.c_groups)):
+            for g in groups:
+                vals = arr[list(g)]
+                if not np.all(vals > 0):
+                    raise InvalidParameterError(
+                        f"{field} of wheel(s) {list(g)} must be positive to start from, got {format_value(vals)}"
+                        + (" (give undamped_wheels for wheels without a damper)" if field == "c_s" else ""))
+                values.append(float(np.exp(np.mean(np.log(vals)))))
+        values = np.array(values)
+        for i, name in enumerate(self.parameter_names):
+            if not self.lower[i] < values[i] < self.upper[i]:
+                bname = "k_bounds" if name.startswith("k") else "c_bounds"
+                raise InvalidParameterError(
+                    f"{name} = {values[i]!r} [{self.parameter_units[i]}] of the starting design lies outside "
+                    f"{bname} = {(float(self.lower[i]), float(self.upper[i]))!r}; widen {bname}")
+        return values
+
+    def _balance_and_squarings(self, stations, alphas):
+        """Fixed balancing of the forcing exponentials and the static number of squarings.
+
+        The balancing T (powers of 2, scipy ``matrix_balance``) is that of the baseline's
+        (n_x + 1)-square forcing matrix; the squarings bound the needs of the baseline and of
+        the stiffest, most damped design in the bounds at the longest time lag, plus head-room.
+        """
+        from scipy.linalg import matrix_balance
+
+        n = self.vehicle.n_wheels
+        big = self.vehicle.replace(k_s=np.full(n, self.k_bounds[1]), c_s=np.full(n, self.c_bounds[1]))
+        beta = float(np.max(alphas)) * float(np.max(self.mission.speeds))
+        lags = np.asarray(self.vehicle.lag_distances)
+        delta = float(np.max(np.diff(lags))) / float(np.min(self.mission.speeds))
+        scale, worst = None, 0.0
+        for v in (self.vehicle, big):
+            m = np.asarray(_forcing_matrix_jit(self._static, v, jnp.asarray(stations), beta))
+            if scale is None:
+                _, (scale, _) = matrix_balance(m, permute=False, separate=True)
+            balanced = m * scale[None, :] / scale[:, None]
+            worst = max(worst, _rows_norm(balanced) * delta)
+        return np.asarray(scale, dtype=float), squarings_for(worst) + _EXTRA_SQUARINGS
+
+    # -- public API
+    @property
+    def n_params(self) -> int:
+        """Number of tuned parameters."""
+        return len(self.parameter_names)
+
+    @property
+    def static(self):
+        """Hashable structure of the problem (for jit)."""
+        return self._static
+
+    @property
+    def data(self):
+        """The problem's arrays (a PyTree; pass with :attr:`static` to the module's jitted kernels)."""
+        return self._data
+
+    def position_from_values(self, values) -> np.ndarray:
+        """Unconstrained position u from parameter values (inside the bounds) [N/m, N s/m]."""
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if values.shape != (self.n_params,):
+            raise InvalidParameterError(f"values must have {self.n_params} entries {list(self.parameter_names)}, "
+                                        f"got shape {values.shape}")
+        if not np.all((values > self.lower) & (values < self.upper)):
+            raise InvalidParameterError(f"values must lie strictly inside the bounds, got {format_value(values)} "
+                                        f"(lower {format_value(self.lower)}, upper {format_value(self.upper)})")
+        x = (np.log(values) - np.log(self.lower)) / (np.log(self.upper) - np.log(self.lower))
+        return np.log(x) - np.log1p(-x)
+
+    def position_from_vehicle(self, vehicle: Vehicle) -> np.ndarray:
+        """Unconstrained position of a design (projected on the parametrisation; must be in bounds)."""
+        return self.position_from_values(self._project(vehicle))
+
+    def values_from_position(self, u):
+        """Parameter values [N/m for k_s, N s/m for c_s] at position u (jittable)."""
+        return _position_to_values(self._data, jnp.asarray(u, dtype=jnp.float64))
+
+    def vehicle_from_values(self, values) -> Vehicle:
+        """The design with these parameter values (k_s, c_s per the parametrisation; jittable)."""
+        return _values_to_vehicle(self._static, self._data, jnp.asarray(values, dtype=jnp.float64))
+
+    def vehicle_from_position(self, u) -> Vehicle:
+        """The design at position u (jittable)."""
+        return self.vehicle_from_values(self.values_from_position(u))
+
+    def initial_position(self) -> np.ndarray:
+        """Position of the baseline (projected on the parametrisation)."""
+        return self.position_from_values(self.initial_values)
+
+    def objective(self, u):
+        """The cost at unconstrained position u: scalar, dimensionless (jitted, differentiable)."""
+        return _cost_at_position(self._static, self._data, jnp.asarray(u, dtype=jnp.float64))
+
+    def objective_from_values(self, values):
+        """The cost as a function of the parameter values [N/m, N s/m] (jitted, differentiable)."""
+        return _cost_at_values(self._static, self._data, jnp.asarray(values, dtype=jnp.float64))
+
+    def objective_log_and_grad(self, log_values):
+        """(cost, d cost / d log values) for log parameter values (numpy in, jax out; jitted).
+
+        The same cost in the same parametrisation, for an outside optimiser with box bounds
+        ``log(lower) <= log values <= log(upper)`` (e.g. scipy L-BFGS-B).
+        """
+        return _objective_log_and_grad(self._static, self._data, jnp.asarray(log_values, dtype=jnp.float64))
+
+    def evaluate(self, vehicle: Vehicle) -> TuningMetrics:
+        """Exact metrics of any design with the baseline's structure (eager, numpy out)."""
+        if not isinstance(vehicle, Vehicle) or vehicle.n_wheels != self.vehicle.n_wheels:
+            raise InvalidParameterError("vehicle must be a Vehicle with the baseline's number of wheels")
+        out = jax.device_get(_evaluate(self._static, self._data, vehicle))
+        ms = np.asarray(out["ms"])
+        rms = self.measure != "absorbed_power" and not (self.measure_spec is not None and self.measure_spec.mean_square)
+        mission = float(out["mission"])
+        return TuningMetrics(np.asarray(self.mission.speeds), np.sqrt(ms) if rms else ms,
+                             math.sqrt(mission) if rms else mission, float(out["comfort"]), float(out["penalty"]),
+                             float(out["cost"]), np.asarray(out["bounce"]), np.asarray(out["pitch"]),
+                             np.asarray(out["deflection"]), np.asarray(out["load_ratio"]),
+                             np.asarray(out["static_load"]))
+
+    def constraint_report(self, metrics: TuningMetrics, values=None) -> ConstraintReport:
+        """Each constraint's worst value over speeds and terrains, met/violated, with its margin."""
+        items = []
+        speeds = np.asarray(self.mission.speeds)
+
+        def worst(arr, i):
+            flat = arr[..., i]
+            t, s = np.unravel_index(int(np.argmax(flat)), flat.shape)
+            return float(flat[t, s]), float(speeds[s]), int(t)
+
+        if self.travel_limit is not None:
+            for i in range(self.vehicle.n_wheels):
+                v, sp, t = worst(3.0 * metrics.deflection, i)
+                lim = float(self.travel_limit[i])
+                items.append(ConstraintStatus("travel", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
+        if self.load_fraction is not None:
+            for i in range(self.vehicle.n_wheels):
+                v, sp, t = worst(metrics.load_ratio, i)
+                lim = self.load_fraction
+                items.append(ConstraintStatus("wheel_load", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
+        at_bounds = ()
+        if values is not None:
+            x = (np.log(values) - np.log(self.lower)) / (np.log(self.upper) - np.log(self.lower))
+            at_bounds = tuple(n for n, xi in zip(self.parameter_names, x) if xi < 0.01 or xi > 0.99)
+        return ConstraintReport(tuple(items), all(it.met for it in items), at_bounds)
+
+    def settings(self) -> dict:
+        """The settings as plain Python values (for checkpoints: a resume must use the same)."""
+        return dict(measure=self.measure, parametrisation=self.parametrisation,
+                    k_groups=[list(g) for g in self.k_groups], c_groups=[list(g) for g in self.c_groups],
+                    k_bounds=list(self.k_bounds), c_bounds=list(self.c_bounds),
+                    speeds=[float(v) for v in self.mission.speeds],
+                    speed_weights=[float(w) for w in self.mission.shares],
+                    terrains=[[float(t.sigma2), float(t.alpha)] if isinstance(t, Terrain) else
+                              [type(t).__name__] + [[float(x) for x in np.asarray(part)] for part in
+                                                    t.exponential_components()] for t in self.terrains],
+                    terrain_weights=[float(w) for w in self.terrain_weights],
+                    travel_limit=None if self.travel_limit is None else [float(x) for x in self.travel_limit],
+                    load_fraction=self.load_fraction, pitch_length=self.pitch_length,
+                    stations=[float(x) for x in np.asarray(self._data["stations"])],
+                    iso_pitch_factor=self.iso_pitch_factor, penalty_weight=self.penalty_weight,
+                    constraint_margin=self.constraint_margin, parameter_names=list(self.parameter_names))

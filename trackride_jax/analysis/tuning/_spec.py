@@ -1,0 +1,80 @@
+"""The specification of a tuning problem: the mission (speeds and time shares), the measure names,
+the default bounds and speeds."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+import numpy as np
+from ..._errors import InvalidParameterError
+from ..._validate import check_speed_values
+from ..._validate import check_weights as _weights
+from ...outputs._registry import OUTPUTS, get_output
+
+
+MEASURES = ("hull", "iso", "absorbed_power")
+PARAMETRISATIONS = ("independent", "shared", "grouped")
+OPTIMIZERS = ("adam", "lbfgs")
+DEFAULT_K_BOUNDS = (5.0e4, 5.0e5)  # N/m: brackets the paper's 85-146 kN/m torsion bars
+DEFAULT_C_BOUNDS = (2.0e3, 1.0e5)  # N s/m: brackets the paper's 22.5 kN s/m dampers
+DEFAULT_SPEEDS = tuple(float(v) for v in range(1, 19))  # m/s, the paper's range
+MEASURE_UNITS = {"hull": "m/s^2", "iso": "m/s^2", "absorbed_power": "W"}
+
+
+def measure_unit(measure: str) -> str:
+    """Unit of a comfort measure's reported value: one of :data:`MEASURES` or a registry output."""
+    return MEASURE_UNITS[measure] if measure in MEASURE_UNITS else get_output(measure).unit
+
+
+def _measure_spec(measure):
+    """None for the combined measures (:data:`MEASURES`), else the registry output named ``measure``."""
+    if measure in MEASURES:
+        return None
+    if isinstance(measure, str) and measure in OUTPUTS:
+        return OUTPUTS[measure]
+    raise InvalidParameterError(f"unknown measure {measure!r}; valid choices are {list(MEASURES)} or a registry "
+                                f"output {list(OUTPUTS)}")
+ADAM_B2 = 0.9  # short memory of the squared gradient: the huge penalty gradients of an infeasible start fade fast
+STOP_REASONS = ("max_steps", "gtol", "ftol", "callback", "interrupted", "non_finite")
+
+
+# -- validation helpers -----------------------------------------------------------------------
+
+
+# -- mission ------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class MissionProfile:
+    """Speeds driven on a mission and the share of time spent at each.
+
+    Args:
+        speeds: speeds V [m/s], 1-D, positive and finite (default 1, 2, ..., 18 m/s).
+        weights: share of driving time at each speed (dimensionless, >= 0, positive sum; any
+            scale, normalised to sum 1). Default: uniform.
+
+    Attributes:
+        speeds: float64 array [m/s]; shares: normalised weights (sum 1).
+
+    Raises:
+        InvalidParameterError: empty or non-positive speeds, weights of the wrong length,
+            negative or non-finite, or summing to 0.
+    """
+
+    speeds: Any = DEFAULT_SPEEDS
+    weights: Any = None
+
+    def __post_init__(self):
+        try:
+            speeds = np.asarray(self.speeds, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"speeds must be numbers [m/s], got {self.speeds!r}") from None
+        check_speed_values(speeds)  # the check of every public function's speeds
+        object.__setattr__(self, "speeds", speeds)
+        object.__setattr__(self, "shares", _weights("weights", self.weights, speeds.size))
+
+    def __hash__(self):
+        return hash((self.speeds.tobytes(), self.shares.tobytes()))
+
+    def __eq__(self, other):
+        return (isinstance(other, MissionProfile) and np.array_equal(self.speeds, other.speeds)
+                and np.array_equal(self.shares, other.shares))
