@@ -238,7 +238,7 @@ import os, sys, time, json
 t0 = time.perf_counter()
 import numpy as np, jax, jax.numpy as jnp
 import trackride_jax as tr
-from trackride_jax.outputs._batch import stack_vehicles, sweep_hull_accelerations
+from trackride_jax import stack_vehicles, sweep_hull_accelerations
 t_import = time.perf_counter() - t0
 which, solver = sys.argv[1], sys.argv[2]
 speeds = np.arange(1.0, 19.0)
@@ -301,7 +301,7 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     import trackride_jax as tr
-    from trackride_jax.outputs._batch import stack_vehicles, sweep_hull_accelerations
+    from trackride_jax import stack_vehicles, sweep_hull_accelerations
 
     fig = {"cpu": cpu_name(), "cores": os.cpu_count(), "blas_threads": _BLAS_THREADS,
            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "quick": quick}
@@ -352,22 +352,21 @@ def measure_solver(solver, args, quick, reps, big_batches, baseline_sample, terr
     import jax.numpy as jnp
 
     import trackride_jax as tr
-    from trackride_jax.outputs._batch import (_resolve_design_loop, _sweep_kernel, sharded_sweep_hull_accelerations,
-                                      stack_vehicles, sweep_hull_accelerations)
-    from trackride_jax.solvers._lyapunov import get_solver
+    from trackride_jax import sharded_sweep_hull_accelerations, stack_vehicles, sweep_hull_accelerations
 
     fig = {}
     print(f"\n===== trackride_jax solver={solver!r} =====")
     # -- (a) the paper sweep -------------------------------------------------------------------
     designs_a = paper_designs()
     stack_a = stack_vehicles([to_vehicle(tr, p) for p in designs_a])
-    loop = _resolve_design_loop("auto", jax.default_backend(), get_solver(solver), len(designs_a))
     speeds_j = jnp.asarray(SPEEDS)
+    # the compiled kernel alone: the public call inside jit (no eager checks; per-design method choice traced)
+    kernel_a = jax.jit(lambda s, t, v: sweep_hull_accelerations(s, t, v, solver=solver))
     run_base_a = lambda: baseline_sweep(designs_a, SIGMA2, ALPHA, SPEEDS)  # noqa: E731
     run_a = lambda: jax.block_until_ready(  # noqa: E731
         sweep_hull_accelerations(stack_a, terrain, SPEEDS, solver=solver))
     kern_a = lambda: jax.block_until_ready(  # noqa: E731
-        _sweep_kernel(stack_a, terrain, speeds_j, "exact", get_solver(solver), loop))
+        kernel_a(stack_a, terrain, speeds_j))
     (t_base_a, t_jax_a, t_kern_a), times_a = interleaved_medians([run_base_a, run_a, kern_a], reps * 2)
     fig["a"] = dict(baseline_s=t_base_a, jax_s=t_jax_a, jax_kernel_s=t_kern_a, ratio=t_base_a / t_jax_a,
                     ratio_kernel=t_base_a / t_kern_a, times=times_a)
@@ -475,44 +474,29 @@ def measure_solver(solver, args, quick, reps, big_batches, baseline_sample, terr
 
 
 def profile(tr, jax, jnp, reps):
-    """Median time of each stage of one design's exact 18-speed sweep, each stage jitted alone."""
-    from trackride_jax.solvers._covariance import _covariance_unit
-    from trackride_jax.solvers._forcing import forcing_blocks
-    from trackride_jax.solvers._lyapunov import Kronecker, Modal, _solve_stack
-    from trackride_jax.solvers._modal import eig
-    from trackride_jax.outputs._response import _output_variance_and_status
-    from trackride_jax.model._system import hull_acceleration_rows, vehicle_state_space
-
+    """Median time of each stage of one design's exact 18-speed sweep, each stage a public call jitted alone."""
     v = tr.paper_vehicle()
+    terrain = tr.Terrain(SIGMA2, ALPHA)
     speeds = jnp.asarray(SPEEDS)
-    solver = Kronecker()
-    fx, dx = vehicle_state_space(v)
-    lags = v.lag_distances
+    fx = tr.vehicle_state_space(v).F_X
     nx = fx.shape[0]
     rhs = jnp.broadcast_to(jnp.eye(nx), (speeds.shape[0], nx, nx))
 
+    def rms(solver):
+        return jax.jit(lambda veh: tr.rms_hull_accelerations(veh, terrain, speeds, solver=solver))
+
     stages = {
-        "F_X, D_X assembly": (jax.jit(lambda v: vehicle_state_space(v)), (v,)),
-        "exact forcing, 18 speeds (6 expm each)": (
-            jax.jit(lambda fx, dx: jax.vmap(lambda s: forcing_blocks("exact", fx, dx, ALPHA * s, lags / s))(speeds)),
-            (fx, dx)),
-        "per-speed (F_X - beta I) solves": (
-            jax.jit(lambda fx, r: jax.vmap(lambda s, q: jnp.linalg.solve(fx - ALPHA * s * jnp.eye(nx), q))(speeds, r)),
-            (fx, rhs)),
-        "Kronecker LU of F_X (324 x 324)": (jax.jit(lambda fx: solver.factor(fx)), (fx,)),
-        "Kronecker factor + 18 Lyapunov solves": (jax.jit(lambda fx, r: _solve_stack(solver, fx, r)), (fx, rhs)),
-        "whole covariance (18 speeds)": (
-            jax.jit(lambda v: _covariance_unit(v, ALPHA, speeds, "exact", solver)), (v,)),
-        "whole rms sweep (18 speeds)": (
-            jax.jit(lambda v: _output_variance_and_status(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", solver)),
-            (v,)),
-        "modal: eig of F_X with W = V^-1 (left vectors)": (jax.jit(eig), (fx,)),
-        "modal: whole rms sweep (18 speeds)": (
-            jax.jit(lambda v: _output_variance_and_status(v, ALPHA, speeds, hull_acceleration_rows(v), "exact", Modal())),
-            (v,)),
+        "F_X, D_X assembly": (jax.jit(lambda veh: tr.vehicle_state_space(veh)), (v,)),
+        "Kronecker factor + 18 Lyapunov solves": (
+            jax.jit(lambda a, q: tr.solve_continuous_lyapunov(a, q, solver="kronecker")), (fx, rhs)),
+        "whole covariance (18 speeds, Kronecker)": (
+            jax.jit(lambda veh: tr.stationary_covariance(veh, terrain, speeds, solver="kronecker")), (v,)),
+        "whole rms sweep (18 speeds, Kronecker)": (rms("kronecker"), (v,)),
+        "modal: whole rms sweep (18 speeds)": (rms("modal"), (v,)),
+        "auto: whole rms sweep (18 speeds)": (rms("auto"), (v,)),
     }
     out = {}
-    print("\n[profile] one design x 18 speeds, exact, Kronecker solver unless named (each stage compiled alone):")
+    print("\n[profile] one design x 18 speeds, exact (each stage a public call compiled alone):")
     for name, (fn, fargs) in stages.items():
         t, _ = median_time(lambda: jax.block_until_ready(fn(*fargs)), reps * 3)
         out[name] = t * 1e3

@@ -24,7 +24,7 @@ import jax
 import numpy as np
 
 import trackride_jax as tr
-from trackride_jax.analysis.tuning import MissionProfile, TuningProblem, tune
+from trackride_jax import MissionProfile, TuningProblem, tune
 
 
 def main(argv=None) -> int:

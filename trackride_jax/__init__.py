@@ -27,6 +27,7 @@ from .verify._frequency import output_psd as output_psd
 from .solvers._lyapunov import Auto as Auto
 from .solvers._lyapunov import BartelsStewart as BartelsStewart
 from .solvers._lyapunov import Kronecker as Kronecker
+from .solvers._lyapunov import LyapunovSolver as LyapunovSolver
 from .solvers._lyapunov import DEFAULT_SOLVER as DEFAULT_SOLVER
 from .solvers._lyapunov import Modal as Modal
 from .solvers._lyapunov import solve_continuous_lyapunov as solve_continuous_lyapunov
@@ -90,6 +91,19 @@ from .outputs._registry import register_output as register_output
 from .outputs._registry import unregister_output as unregister_output
 from .outputs._registry import pitch_acceleration_row as pitch_acceleration_row
 from .outputs._registry import resolve_stations as resolve_stations
+from .analysis._paper_study import PaperStudy as PaperStudy
+from .analysis._paper_study import paper_study as paper_study
+from .analysis._sensitivity import RankedParameter as RankedParameter
+from .analysis._sensitivity import jacobian_rows as jacobian_rows
+from .analysis._sensitivity import rank_parameters as rank_parameters
+from .analysis._sensitivity import top_parameters as top_parameters
+from .analysis.tuning import ConstraintReport as ConstraintReport
+from .analysis.tuning import ConstraintStatus as ConstraintStatus
+from .analysis.tuning import StepInfo as StepInfo
+from .analysis.tuning import TuningHistory as TuningHistory
+from .analysis.tuning import TuningMetrics as TuningMetrics
+from .report._paper_study import claims_headline as claims_headline
+from .report._paper_study import paper_study_report as paper_study_report
 from . import _compat as _compat
 
 _compat.install(__name__)

@@ -168,7 +168,7 @@ class PaperStudy(NamedTuple):
         exact: ``HullAccelerations(bounce [m/s^2], pitch [rad/s^2])``, each (S, K, V), exact.
         paper: the same under eq. (12) as printed.
         monte_carlo: :class:`MonteCarloComparison`, or None when no Monte-Carlo speeds.
-        history: one simulated :class:`~trackride_jax.verify._montecarlo.TimeHistory` of the hull
+        history: one simulated :class:`~trackride_jax.TimeHistory` of the hull
             accelerations (case of the Monte-Carlo check), or None.
         history_speed: its speed [m/s] (None without a history).
         claims: :class:`ClaimsCheck`.

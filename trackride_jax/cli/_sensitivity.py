@@ -63,7 +63,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
         out_dir: output directory (created if missing; must not be a file).
         vehicle: the design (default: the paper's vehicle); terrain: default sigma2 = 0.01 m^2,
             alpha = 1.5 rad/m; speeds: default 1-18 m/s in steps of 1 m/s.
-        outputs, station, formulation: as :func:`~trackride_jax.analysis._sensitivity.sensitivities`.
+        outputs, station, formulation: as :func:`~trackride_jax.sensitivities`.
         top: rows of each ranking table in the report.
         solver: ``"auto"`` (default; exact for every design, see :class:`~trackride_jax.Auto`),
             ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.

@@ -135,7 +135,7 @@ def _station(text):
 
 
 def problem_from_args(args):
-    """A :class:`~trackride_jax.analysis.tuning.TuningProblem` from parsed arguments (validated)."""
+    """A :class:`~trackride_jax.TuningProblem` from parsed arguments (validated)."""
     from ..model._terrain import Terrain
     from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
     from ..model._vehicle import paper_vehicle

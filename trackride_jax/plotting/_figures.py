@@ -30,7 +30,7 @@ def plot_paper_figure(result, quantity: str = "bounce") -> Figure:
     stiffness k_s [N/m], solid = exact stationary covariance, dashed = eq. (12) as printed.
 
     Args:
-        result: a :class:`~trackride_jax.analysis._paper_study.PaperStudy` (rms arrays shaped
+        result: a :class:`~trackride_jax.PaperStudy` (rms arrays shaped
             (sigma2, stiffness, speed)).
         quantity: ``"bounce"`` (m/s^2, Figure 2) or ``"pitch"`` (rad/s^2, Figure 3).
 
@@ -79,7 +79,7 @@ def plot_time_history(history, speed=None,
     acceleration [rad/s^2]), each with its sample rms as a dotted line.
 
     Args:
-        history: a :class:`~trackride_jax.verify._montecarlo.TimeHistory` (time [s], outputs
+        history: a :class:`~trackride_jax.TimeHistory` (time [s], outputs
             (T, n_outputs), terrain (T, N) [m]).
         speed: vehicle speed V [m/s] for the title, optional.
         labels: y-axis label (with unit) of each output column.

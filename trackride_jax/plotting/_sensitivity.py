@@ -3,7 +3,7 @@
 Built with :class:`matplotlib.figure.Figure` directly, not through ``pyplot`` (no GUI backend,
 no global figure registry), as :mod:`trackride_jax.plotting`. Save with
 :func:`trackride_jax.io.save_figure` (atomic PNG). Nothing here computes a sensitivity: the
-numbers come from :func:`trackride_jax.analysis._sensitivity.sensitivities`.
+numbers come from :func:`trackride_jax.sensitivities`.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
     at most 10 speeds and 12 wheels.
 
     Args:
-        result: a :class:`~trackride_jax.analysis._sensitivity.Sensitivities`.
+        result: a :class:`~trackride_jax.Sensitivities`.
         output: an output label of the result (``"pitch"``, ``"deflection[3]"``).
         fields: per-wheel Vehicle field(s), default ``("k_s", "c_s")``.
 

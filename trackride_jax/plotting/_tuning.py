@@ -28,7 +28,7 @@ def plot_cost_history(history) -> Figure:
     1 = at the limit; right axis).
 
     Args:
-        history: a :class:`~trackride_jax.analysis.tuning.TuningHistory` (or anything with the arrays
+        history: a :class:`~trackride_jax.TuningHistory` (or anything with the arrays
             ``step``, ``cost``, ``comfort``, ``penalty``, ``grad_norm``, ``travel``, ``load``).
     """
     step = np.asarray(history.step)
@@ -69,7 +69,7 @@ def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terr
     baseline, solid = tuned.
 
     Args:
-        baseline_metrics, metrics: :class:`~trackride_jax.analysis.tuning.TuningMetrics` of the two
+        baseline_metrics, metrics: :class:`~trackride_jax.TuningMetrics` of the two
             designs (arrays shaped (terrain, speed)).
         measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (axis label).
         terrain_labels: one label per terrain (default "terrain 0", ...).

@@ -34,6 +34,7 @@ the same factors: a gradient costs about one extra solve per right-hand side.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import functools
 
@@ -56,8 +57,24 @@ def _check_squarings(solver) -> None:
             f"forcing's matrix exponentials), got {m!r}")
 
 
+class LyapunovSolver(abc.ABC):
+    """Base of the Lyapunov solvers: ``factor(a)`` once per A, ``solve(factors, q, transpose)`` per
+    right-hand side (module docstring). Subclasses are small frozen dataclasses with a ``name``
+    and ``max_squarings`` (the forcing's matrix exponentials inside ``jit``); every solver gets
+    the same reverse-mode rule (:func:`_solve_stack`). A user's own object with ``factor`` and
+    ``solve`` is accepted too (it need not subclass this)."""
+
+    @abc.abstractmethod
+    def factor(self, a):
+        """The work that depends on A only (once per vehicle block)."""
+
+    @abc.abstractmethod
+    def solve(self, factors, q, transpose=False):
+        """X with A X + X A^T + Q = 0 (``transpose``: A^T X + X A + Q = 0) from ``factor(a)``."""
+
+
 @dataclasses.dataclass(frozen=True)
-class Kronecker:
+class Kronecker(LyapunovSolver):
     """Vectorised solve: (A (x) I + I (x) A) vec(X) = -vec(Q), by one LU of the n^2 x n^2 operator.
 
     The LU factors of the Kronecker-sum operator are computed once per A and reused for every
@@ -106,7 +123,7 @@ def _triangular_lyapunov(t, c):
 
 
 @dataclasses.dataclass(frozen=True)
-class BartelsStewart:
+class BartelsStewart(LyapunovSolver):
     """Schur-based solve (Bartels & Stewart, 1972) with the complex Schur form A = U T U^H.
 
     ``factor`` computes the Schur form once per A; each solve transforms Q, back-substitutes
@@ -138,7 +155,7 @@ class BartelsStewart:
 
 
 @dataclasses.dataclass(frozen=True)
-class Modal:
+class Modal(LyapunovSolver):
     """Eigen-decomposition A = V diag(lambda) V^{-1}: X = V [-Q~_ab / (lambda_a + lambda_b)] V^T.
 
     ``factor`` is one ``eig`` per A; each solve is three n x n products and an elementwise
@@ -172,7 +189,7 @@ class Modal:
 
 
 @dataclasses.dataclass(frozen=True)
-class Auto:
+class Auto(LyapunovSolver):
     """The default: per design, the fastest method whose result is exact for that design.
 
     In the stationary-covariance functions (every public function of the package) it takes
