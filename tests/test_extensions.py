@@ -14,6 +14,7 @@ import trackride_jax as tr
 from helpers import rel_err, scipy_output_rms, vehicle_n3
 
 SPEEDS = np.array([3.0, 9.0, 15.0])
+FAST = "modal"  # where the subject is the plumbing, not the method choice (tested in test_trust)
 
 
 # -- a throwaway output: the suspension deflection *rate* per wheel ------------------------------
@@ -57,7 +58,7 @@ def test_registered_output_in_metrics_psd_sensitivities_and_tuning(deflection_ra
           - np.asarray(tr.ride_metric(v.replace(k_s=v.k_s.at[0].add(-h)), terrain, 9.0, "deflection_rate"))) / (2 * h)
     np.testing.assert_allclose(res.derivatives[:, 0, res.parameter_index("k_s[1]")], fd, rtol=1e-6)
     # a tuning measure: the mission comfort is the mean over wheels and speeds of the value squared
-    problem = tr.TuningProblem(v, terrain, tr.MissionProfile(SPEEDS), measure="deflection_rate")
+    problem = tr.TuningProblem(v, terrain, tr.MissionProfile(SPEEDS), measure="deflection_rate", solver=FAST)
     assert float(problem.baseline_metrics.mission_comfort) == pytest.approx(np.sqrt(np.mean(value**2)), rel=1e-10)
     assert float(problem.objective(problem.initial_position())) == pytest.approx(1.0, rel=1e-12)
 
@@ -128,7 +129,7 @@ def test_reimplemented_first_order_terrain_equals_terrain_everywhere():
     designs = tr.stack_vehicles([v, v.replace(k_s=8e4)])
     sweep = tr.sweep_hull_accelerations(designs, new, SPEEDS)
     np.testing.assert_allclose(sweep.bounce, tr.sweep_hull_accelerations(designs, old, SPEEDS).bounce, rtol=1e-13)
-    cost = lambda veh, ter: jnp.sum(tr.rms_hull_accelerations(veh, ter, SPEEDS).pitch)  # noqa: E731
+    cost = lambda veh, ter: jnp.sum(tr.rms_hull_accelerations(veh, ter, SPEEDS, solver=FAST).pitch)  # noqa: E731
     g_new = jax.grad(cost, argnums=(0, 1))(v, new)
     g_old = jax.grad(cost, argnums=(0, 1))(v, old)
     np.testing.assert_allclose(g_new[0].c_s, g_old[0].c_s, rtol=1e-12)
@@ -162,7 +163,8 @@ def test_two_component_terrain_against_scipy_frequency_domain_and_monte_carlo():
     hc = 1.0
     fd_c = (cost(v.replace(c_s=v.c_s.at[0].add(hc)), terrain) - cost(v.replace(c_s=v.c_s.at[0].add(-hc)), terrain)) / (2 * hc)
     np.testing.assert_allclose(g_v.c_s[0], fd_c, rtol=1e-6)
-    problem = tr.TuningProblem(v, [terrain, tr.Terrain(0.01, 1.5)], tr.MissionProfile(SPEEDS), measure="hull")
+    problem = tr.TuningProblem(v, [terrain, tr.Terrain(0.01, 1.5)], tr.MissionProfile(SPEEDS), measure="hull",
+                               solver=FAST)
     hull = problem.baseline_metrics
     np.testing.assert_allclose(hull.bounce[0], value[:, 0], rtol=1e-10)
     # Monte-Carlo: the sum of two independent profiles covers the exact rms

@@ -45,6 +45,7 @@ the same shapes reuse the compiled kernels.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
@@ -56,7 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validate import check_formulation, check_speeds
-from ..solvers._covariance import check_stationary
+from ..solvers._covariance import check_stationary, resolve_auto
 from .._errors import InvalidParameterError, format_value, is_concrete, require_x64
 from ..solvers._lyapunov import get_solver
 from ..outputs._metrics import ride_metrics
@@ -413,19 +414,28 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
         raise InvalidParameterError(f"speeds must be a scalar or a 1-D array [m/s], got shape {speeds.shape}")
     speeds = jnp.atleast_1d(speeds)
     check_formulation(formulation)
-    get_solver(solver)
+    solver = get_solver(solver)
     check_stationary(vehicle)
     x_station = _check_station(vehicle, station)
 
-    fn = functools.partial(evaluate_outputs, speeds=speeds, station=x_station, names=names,
-                           formulation=formulation, solver=solver)
+    def jacobian(method):
+        fn = functools.partial(evaluate_outputs, speeds=speeds, station=x_station, names=names,
+                               formulation=formulation, solver=method)
 
-    def with_aux(v, t):
-        y = fn(v, t)
-        return y, y
+        def with_aux(v, t):
+            y = fn(v, t)
+            return y, y
 
-    # One reverse-mode Jacobian for all outputs x speeds (not under an outer jit: see module doc).
-    (jac_v, jac_t), y = jax.jacrev(with_aux, argnums=(0, 1), has_aux=True)(vehicle, terrain)
+        # One reverse-mode Jacobian for all outputs x speeds (not under an outer jit: see module doc).
+        return jax.jacrev(with_aux, argnums=(0, 1), has_aux=True)(vehicle, terrain)
+
+    # The design is concrete, so "auto" decides before tracing, as every eager call does: the modal
+    # form first (its kernels mark, with NaN, a system they cannot solve exactly), and only then
+    # block elimination - the traced per-design choice would compile both methods.
+    first = resolve_auto(solver, formulation)
+    (jac_v, jac_t), y = jacobian(first)
+    if first is not solver and first.method == "modal" and not bool(np.all(np.isfinite(np.asarray(y)))):
+        (jac_v, jac_t), y = jacobian(dataclasses.replace(first, method="elimination"))
 
     values = np.asarray(y, dtype=np.float64)
     n_out, n_speeds = values.shape

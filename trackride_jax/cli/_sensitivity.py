@@ -21,13 +21,13 @@ from pathlib import Path
 from .. import io as tio
 from .._errors import InvalidParameterError
 from ..analysis._sensitivity import JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities
+from ..outputs._registry import STATION_NAMES
 from ..report._sensitivity import sensitivity_report_markdown, summary_sentences
 from ..model._terrain import Terrain
 from ..model._vehicle import paper_vehicle
 
 DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
                        "max_wheel_load_ratio")
-STATION_NAMES = ("cg", "leading_wheel", "trailing_wheel")
 
 
 def heatmap_file_name(output: str) -> str:

@@ -34,6 +34,8 @@ VEHICLE_FIELDS: dict[str, tuple[str, str, str]] = {
     "lags": ("wheel", "m", "distance of each wheel behind the leading wheel"),
 }
 _FIELD_NAMES = tuple(VEHICLE_FIELDS)
+SUSPENSION_FIELDS = ("k_s", "c_s")
+"""The per-wheel suspension settings (the tuning knobs): torsion-bar stiffness and damping."""
 
 
 def _as_f64(name: str, value: Any) -> jax.Array:

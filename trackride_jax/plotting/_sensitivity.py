@@ -13,9 +13,9 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
 from .._errors import InvalidParameterError
+from ..model._vehicle import SUSPENSION_FIELDS
 from ..model._vehicle import VEHICLE_FIELDS
 
-SUSPENSION_FIELDS = ("k_s", "c_s")
 _FIELD_TITLES = {
     "k_s": "suspension stiffness $k_s$",
     "c_s": "suspension damping $c_s$",

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._errors import InvalidParameterError
+from ..model._vehicle import SUSPENSION_FIELDS as _SUSPENSION_FIELDS
 from ..analysis._sensitivity import JACOBIAN_HEADER, RankedParameter, Sensitivities, _bands_with_speeds, rank_parameters
 
 # Words for sentences: field -> phrase.
@@ -25,7 +26,6 @@ _PHRASES = {
     "sigma2": "the terrain variance sigma2",
     "alpha": "the terrain coefficient alpha",
 }
-_SUSPENSION_FIELDS = ("k_s", "c_s")
 
 
 # -- words -------------------------------------------------------------------------------------

@@ -209,7 +209,7 @@ def rerun_refused(kernel, solver, result, status, vehicle, size):
     ``size(solver, vehicle)`` sizes the forcing's squarings. Only an ``Auto(method="modal")``
     call is rerun, and only the refused designs of a stack (their results replace the NaNs).
     """
-    if not (isinstance(solver, Auto) and solver.method == "modal" and is_concrete(status)):
+    if not (isinstance(solver, Auto) and solver.method == "modal" and is_concrete(status, vehicle)):
         return result, status
     st = np.asarray(status)
     refused = st == MODAL_ILL_CONDITIONED
