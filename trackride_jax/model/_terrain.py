@@ -98,6 +98,8 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
         raise InvalidParameterError(
             f"{name} must be a trackride_jax terrain model (Terrain or a TerrainModel subclass), "
             f"got {type(terrain).__name__}")
+    if type(terrain) is Terrain:  # scalar fields, values checked when it was built: nothing to add (and no dispatch)
+        return
     c, a = terrain.exponential_components()
     if jnp.ndim(c) != 1 or jnp.shape(c) != jnp.shape(a) or jnp.shape(a)[0] < 1:
         raise InvalidParameterError(
@@ -111,6 +113,13 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
         if not np.all(np.isfinite(a) & (a > 0)):
             raise InvalidParameterError(f"{name}: component wave-numbers must be positive and finite [rad/m], "
                                         f"got {format_value(a)}")
+
+
+def host_wavenumbers(terrain) -> np.ndarray:
+    """The wave-numbers a_k [rad/m] of a concrete terrain as a numpy array (for eager sizing decisions)."""
+    if type(terrain) is Terrain:
+        return np.asarray(terrain.alpha, dtype=np.float64).reshape(1)
+    return np.asarray(terrain.exponential_components()[1], dtype=np.float64)
 
 
 def first_order_or_refuse(terrain, what: str):

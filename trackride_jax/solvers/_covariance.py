@@ -31,7 +31,7 @@ from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposit
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
-from ..model._terrain import TerrainModel, check_terrain_model, first_order_or_refuse
+from ..model._terrain import TerrainModel, check_terrain_model, first_order_or_refuse, host_wavenumbers
 from ..model._vehicle import Vehicle
 
 
@@ -107,11 +107,6 @@ def check_terrain(terrain, formulation="exact") -> None:
         first_order_or_refuse(terrain, "formulation='paper' (eq. 12 as printed)")
 
 
-def terrain_wavenumbers(terrain) -> jax.Array:
-    """The wave-numbers a_k [rad/m] of the terrain's components, shape (K,)."""
-    return terrain.exponential_components()[1]
-
-
 def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, solver, balance=None,
                         default_squarings=DEFAULT_MAX_SQUARINGS):
     """(unit results per terrain component (K, ...), status): :func:`variance_with_status` at each
@@ -172,7 +167,7 @@ def check_system(solver, system_fn, vehicle, terrain, speeds, formulation, size=
         return solver
     if size and is_concrete(terrain, speeds):  # only a wholly eager call may rerun refused designs
         solver = resolve_auto(solver, formulation)
-    if not (size and not modal_only(formulation, solver) and is_concrete(terrain_wavenumbers(terrain), speeds)):
+    if not (size and not modal_only(formulation, solver) and is_concrete(terrain, speeds)):
         return solver
     return sizer(system_fn, terrain, speeds, formulation)(solver, vehicle)
 
@@ -198,7 +193,7 @@ def sizer(system_fn, terrain, speeds, formulation, minimum=DEFAULT_MAX_SQUARINGS
     def size(solver, vehicle):
         fx, dx = system_fn(vehicle)
         return sized_solver(solver, np.asarray(fx), np.asarray(dx), np.asarray(vehicle.lag_distances), speeds,
-                            np.asarray(terrain_wavenumbers(terrain)), formulation, minimum)
+                            host_wavenumbers(terrain), formulation, minimum)
     return size
 
 
