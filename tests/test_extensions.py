@@ -183,3 +183,19 @@ def test_methods_that_need_a_first_order_terrain_refuse_others_by_name():
         tr.rms_hull_accelerations(v, (0.01, 1.5), 5.0)
     with pytest.raises(tr.InvalidParameterError, match="wave-numbers must be positive"):
         tr.rms_hull_accelerations(v, TwoScales((0.01, 0.01), (1.0, -1.0)), 5.0)
+
+
+def test_new_paths_under_jit_with_captured_inputs_and_on_a_repeated_mode_design(deflection_rate):
+    """A registry output and a two-component terrain, captured from the enclosing scope inside jit,
+    and the default solver on identical wheels with k_tt = 0 (exactly repeated modes: the modal
+    form refuses them), against scipy one component at a time."""
+    v = tr.paper_vehicle().replace(k_tt=0.0)
+    terrain = TwoScales(*TWO)
+    speeds = jnp.asarray([4.0, 12.0])
+    eager = np.asarray(tr.ride_metric(v, terrain, speeds, "deflection_rate"))
+    traced = np.asarray(jax.jit(lambda s: tr.ride_metric(v, terrain, s, "deflection_rate"))(speeds))
+    np.testing.assert_allclose(traced, eager, rtol=1e-10)
+    rows = np.asarray(_deflection_rate_rows(v, None))[[0, 3]]
+    ref = np.sqrt(sum(np.stack([scipy_output_rms(v, tr.Terrain(c, a), float(s), rows) for s in speeds]) ** 2
+                      for c, a in zip(*TWO)))
+    assert rel_err(eager[:, [0, 3]], ref) < 1e-9

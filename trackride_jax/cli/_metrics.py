@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import io as tio
+from .._validate import check_positive
 from ..model._terrain import Terrain
 from ._common import add_common, parse_speeds, parse_station, vehicle_from_args
 
@@ -28,7 +29,7 @@ def cmd_metrics(args) -> int:
     speeds = parse_speeds(args.speeds)
     station = parse_station(args.station)
     kw = dict(formulation=args.formulation, solver=args.solver)
-    limit_m = float(m.check_positive("travel_limit", args.travel_limit, "m"))
+    limit_m = float(check_positive("travel_limit", args.travel_limit, "m"))
     values = {k: np.asarray(x) for k, x in m.ride_metrics(vehicle, terrain, speeds, COLUMNS, station, **kw).items()}
     limit = m.ride_limiting_speed(vehicle, terrain, args.power_limit, station,
                                   speed_range=(float(speeds.min()), float(speeds.max())), **kw)

@@ -165,21 +165,6 @@ class LinearSystem(NamedTuple):
         """[F_X, D_X], shape (n_x, n_x + N): row r gives dX_r/dt in terms of X_a."""
         return jnp.concatenate([self.F_X, self.D_X], axis=-1)
 
-    def acceleration_rows(self, weights) -> jax.Array:
-        """Rows (k, n_x + N) of the accelerations ``weights @ q''`` for weights of shape (k, n_q)."""
-        n_q = self.n_states // 2
-        return jnp.asarray(weights) @ self.augmented_rows()[velocity_index(jnp.arange(n_q))]
-
-    def position_rows(self, weights) -> jax.Array:
-        """Rows (k, n_x + N) of the displacements ``weights @ q`` for weights of shape (k, n_q)."""
-        weights = jnp.asarray(weights)
-        rows = jnp.zeros((weights.shape[0], self.n_states + self.n_inputs), dtype=weights.dtype)
-        return rows.at[:, position_index(0):position_index(self.n_states // 2):2].set(weights)
-
-    def input_columns(self) -> slice:
-        """The columns of h in X_a."""
-        return slice(self.n_states, self.n_states + self.n_inputs)
-
 
 def linear_system(vehicle: Vehicle) -> LinearSystem:
     """The vehicle's :class:`LinearSystem` (F_X, D_X of eq. 9 and the lag distances)."""

@@ -67,12 +67,6 @@ class TerrainModel(abc.ABC):
             return None
         return c[0], a[0]
 
-    def autocorrelation(self, ds) -> jax.Array:
-        """R(ds) = sum_k c_k exp(-a_k |ds|) [m^2] at distance lags ds [m] (any shape)."""
-        c, a = self.exponential_components()
-        ds = jnp.abs(jnp.asarray(ds, dtype=jnp.float64))
-        return jnp.sum(c * jnp.exp(-a * ds[..., None]), axis=-1)
-
     def psd(self, omega, speed) -> jax.Array:
         """Two-sided temporal PSD S_h(omega) [m^2 s/rad] at circular frequency omega [rad/s], speed V [m/s].
 
@@ -82,10 +76,6 @@ class TerrainModel(abc.ABC):
         beta = a * speed
         omega = jnp.asarray(omega, dtype=jnp.float64)[..., None]
         return jnp.sum(c / jnp.pi * beta / (omega**2 + beta**2), axis=-1)
-
-    def spatial_psd(self, wavenumber) -> jax.Array:
-        """Two-sided spatial PSD Phi(Omega) [m^3/rad] at wave-number Omega [rad/m]: sum_k c_k / pi * a_k / (Omega^2 + a_k^2)."""
-        return self.psd(wavenumber, 1.0)
 
 
 def check_terrain_model(terrain, name: str = "terrain") -> None:

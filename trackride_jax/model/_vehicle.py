@@ -138,7 +138,7 @@ class Vehicle:
         return self.lags
 
     def linear_system(self):
-        """The model as a :class:`~trackride_jax.model.LinearSystem` (F_X, D_X, lags): what the
+        """The model as a :class:`~trackride_jax.LinearSystem` (F_X, D_X, lags): what the
         covariance methods solve. Independent of speed and terrain."""
         from ._system import linear_system
 

@@ -26,7 +26,7 @@ import numpy as np
 from .._errors import InvalidParameterError, format_value, is_concrete
 from ..model._filters import ABSORBED_POWER, WE, WK
 from ..model._system import (HULL_BOUNCE_RATE, HULL_PITCH_RATE, augmented_size, deflection_matrix,
-                             hull_acceleration_rows, position_index, static_wheel_loads, vehicle_state_space,
+                             hull_acceleration_rows, linear_system, position_index, static_wheel_loads,
                              velocity_index, wheel_dof, wheel_position_index)
 
 FILTERS = {"wk": WK, "we": WE, "absorbed_power": ABSORBED_POWER}
@@ -71,8 +71,7 @@ def resolve_stations(vehicle, station) -> jax.Array:
 # -- output rows on X_a = [X; h] ---------------------------------------------------------------
 
 def _augmented_rows(vehicle):
-    fx, dx = vehicle_state_space(vehicle)
-    return jnp.concatenate([fx, dx], axis=1)  # row r: d(X_r)/dt in terms of X_a
+    return linear_system(vehicle).augmented_rows()  # row r: d(X_r)/dt in terms of X_a
 
 
 def station_acceleration_rows(vehicle, x) -> jax.Array:

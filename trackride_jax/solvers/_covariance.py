@@ -243,13 +243,6 @@ def sized_solver(solver, fx, dx, lags, speeds, alpha, formulation, minimum=DEFAU
     return solver if need == solver.max_squarings else dataclasses.replace(solver, max_squarings=need)
 
 
-def _covariance_unit(vehicle, alpha, speeds, formulation, solver):
-    """Z for a unit first-order terrain at wave-number alpha, each speed of the 1-D array ``speeds``:
-    shape (S, n, n), and the status."""
-    fx, dx = vehicle_state_space(vehicle)
-    return variance_with_status(fx, dx, vehicle.lag_distances, alpha, speeds, None, formulation, solver)
-
-
 def _elimination(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
                  default_squarings=DEFAULT_MAX_SQUARINGS):
     """Z (S, n, n) for unit sigma2 by block elimination with the Lyapunov ``solver`` (no checks)."""
