@@ -34,7 +34,6 @@ from .solvers._lyapunov import solve_continuous_lyapunov as solve_continuous_lya
 from .outputs._metrics import ISOWeightedRMS as ISOWeightedRMS
 from .outputs._metrics import ModalTable as ModalTable
 from .outputs._metrics import PSD_METRICS as PSD_METRICS
-from .outputs._metrics import RideLimitingSpeed as RideLimitingSpeed
 from .outputs._metrics import WheelLoad as WheelLoad
 from .outputs._metrics import absorbed_power as absorbed_power
 from .outputs._metrics import comfort_reaction as comfort_reaction
@@ -42,7 +41,11 @@ from .outputs._metrics import dynamic_wheel_load_rows as dynamic_wheel_load_rows
 from .outputs._metrics import iso_weighted_rms as iso_weighted_rms
 from .outputs._metrics import metric_psd as metric_psd
 from .outputs._metrics import modal_analysis as modal_analysis
-from .outputs._metrics import ride_limiting_speed as ride_limiting_speed
+from .analysis._mobility import MobilityCurve as MobilityCurve
+from .analysis._mobility import RideLimitingSpeed as RideLimitingSpeed
+from .analysis._mobility import mobility_curve as mobility_curve
+from .analysis._mobility import ride_limiting_speed as ride_limiting_speed
+from .analysis._mobility import terrain_roughness as terrain_roughness
 from .outputs._metrics import rms_station_acceleration as rms_station_acceleration
 from .outputs._metrics import rms_suspension_deflection as rms_suspension_deflection
 from .outputs._metrics import rms_wheel_acceleration as rms_wheel_acceleration

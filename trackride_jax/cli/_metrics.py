@@ -29,10 +29,14 @@ def cmd_metrics(args) -> int:
     speeds = parse_speeds(args.speeds)
     station = parse_station(args.station)
     kw = dict(formulation=args.formulation, solver=args.solver)
-    limit_m = float(check_positive("travel_limit", args.travel_limit, "m"))
+    limit_m = float(check_positive("--travel-limit", args.travel_limit, "m"))
     values = {k: np.asarray(x) for k, x in m.ride_metrics(vehicle, terrain, speeds, COLUMNS, station, **kw).items()}
-    limit = m.ride_limiting_speed(vehicle, terrain, args.power_limit, station,
-                                  speed_range=(float(speeds.min()), float(speeds.max())), **kw)
+    power_limit = float(check_positive("--power-limit", args.power_limit, "W"))
+    if speeds.size >= 2 and speeds.min() < speeds.max():
+        limit_message = m.ride_limiting_speed(vehicle, terrain, power_limit, station,
+                                              speed_range=(float(speeds.min()), float(speeds.max())), **kw).message
+    else:
+        limit_message = "not searched (give --speeds two or more speeds to search between them)"
     n = vehicle.n_wheels
     exceed = np.asarray(m.exceedance_probability(values["deflection"], limit_m))
     wk = values["wk_vertical"][:, 0]
@@ -59,7 +63,7 @@ def cmd_metrics(args) -> int:
               f"{wk[j]:8.3f} {v_['we_pitch'][j, 0]:8.3f} {v_['absorbed_power'][j, 0]:8.3f} "
               f"{v_['deflection'][j].max():12.4f} {exceed[j].max():10.3g} {v_['wheel_load_ratio'][j].max():14.3f}"
               f"  {comfort[j]}")
-    print(f"# ride-limiting speed ({args.power_limit:g} W): {limit.message}")
+    print(f"# ride-limiting speed ({power_limit:g} W): {limit_message}")
     if args.out:
         out = Path(args.out)
         tio.write_csv(out / "metrics.csv", header, rows)
@@ -73,7 +77,7 @@ def cmd_metrics(args) -> int:
                 speeds, np.concatenate([values["station_acceleration"], values["wk_vertical"]], axis=1),
                 "acceleration at station [m/s$^2$]", ["unweighted rms", "ISO 2631-1 Wk-weighted rms"],
                 "Vertical acceleration at the station"),
-            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit.message}"),
+            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit_message}"),
             "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels),
             "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels),
         }

@@ -314,76 +314,14 @@ def comfort_reaction(weighted_rms) -> str:
     return " / ".join(labels)
 
 
-# -- ride-limiting speed -----------------------------------------------------------------------
+# -- ride-limiting speed: trackride_jax.analysis._mobility (the 0.1 path keeps working) ----------
 
-class RideLimitingSpeed(NamedTuple):
-    """The speed at which absorbed power reaches a threshold.
+def __getattr__(name):
+    if name in ("ride_limiting_speed", "RideLimitingSpeed"):
+        from ..analysis import _mobility
 
-    Attributes:
-        speed: the ride-limiting speed [m/s], or None when the threshold is not reached in
-            the range (see ``reached`` and ``message``).
-        reached: whether absorbed power reaches the threshold inside the speed range.
-        threshold: the absorbed-power limit [W].
-        speeds, power: the sweep used [m/s] and its absorbed power [W].
-        message: a sentence saying what was found.
-    """
-
-    speed: float | None
-    reached: bool
-    threshold: float
-    speeds: np.ndarray
-    power: np.ndarray
-    message: str
-
-
-def ride_limiting_speed(vehicle, terrain, threshold=DEFAULT_ABSORBED_POWER_LIMIT, station=0.0,
-                        speed_range=(0.5, 30.0), n_grid=60, formulation="exact", solver="auto",
-                        xtol=1e-6) -> RideLimitingSpeed:
-    """Lowest speed at which absorbed power at ``station`` reaches ``threshold`` (default 6 W).
-
-    A batched sweep over ``n_grid`` speeds finds the first crossing; Brent's method on the
-    exact absorbed power refines it to ``xtol`` [m/s]. Eager (returns Python values).
-
-    Args:
-        vehicle, terrain: the design and the course (rms roughness sqrt(sigma2) [m]).
-        threshold: absorbed-power limit [W], > 0.
-        station: one station (x [m] or name), as :func:`rms_station_acceleration`.
-        speed_range: (lowest, highest) speed [m/s] searched, 0 < lowest < highest.
-        n_grid: sweep points (>= 2).
-
-    Returns:
-        :class:`RideLimitingSpeed`; ``speed`` is None when the threshold is never reached,
-        and equals the lowest speed when it is already exceeded there.
-    """
-    from scipy.optimize import brentq
-
-    threshold = float(check_positive("threshold", threshold, "W"))
-    lo, hi = (float(s) for s in speed_range)
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise InvalidParameterError(f"speed_range must be (lowest, highest) with 0 < lowest < highest [m/s], "
-                                    f"got {tuple(speed_range)!r}")
-    if int(n_grid) < 2:
-        raise InvalidParameterError(f"n_grid must be an integer >= 2, got {n_grid!r}")
-    if np.ndim(station) != 0:
-        raise InvalidParameterError(f"station must be a single station for ride_limiting_speed, got {station!r}")
-    grid = np.linspace(lo, hi, int(n_grid))
-    power = np.asarray(absorbed_power(vehicle, terrain, grid, station, formulation, solver))[:, 0]
-    above = np.nonzero(power >= threshold)[0]
-    if above.size == 0:
-        msg = (f"absorbed power stays below {threshold:g} W over {lo:g}-{hi:g} m/s "
-               f"(highest {power.max():.3g} W at {grid[np.argmax(power)]:.3g} m/s): no ride-limiting speed in range")
-        return RideLimitingSpeed(None, False, threshold, grid, power, msg)
-    i = int(above[0])
-    if i == 0:
-        msg = f"absorbed power already exceeds {threshold:g} W at the lowest speed {lo:g} m/s ({power[0]:.3g} W)"
-        return RideLimitingSpeed(lo, True, threshold, grid, power, msg)
-
-    def excess(v):
-        return float(absorbed_power(vehicle, terrain, v, station, formulation, solver)[0]) - threshold
-
-    speed = brentq(excess, grid[i - 1], grid[i], xtol=xtol)
-    msg = f"absorbed power reaches {threshold:g} W at {speed:.4g} m/s ({speed * 3.6:.4g} km/h)"
-    return RideLimitingSpeed(float(speed), True, threshold, grid, power, msg)
+        return getattr(_mobility, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # -- modal analysis ----------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 (nothing is shown or written here: ``trackride_jax.io.save_figure`` writes one atomically)."""
 
 from ._figures import plot_metric_vs_speed as plot_metric_vs_speed
+from ._figures import plot_mobility_curves as plot_mobility_curves
 from ._figures import plot_mode_shapes as plot_mode_shapes
 from ._figures import plot_paper_figure as plot_paper_figure
 from ._figures import plot_psd as plot_psd

@@ -216,3 +216,43 @@ def plot_mode_shapes(table, wheel_x, n_modes: int | None = None) -> Figure:
         ax.set_visible(False)
     fig.tight_layout()
     return fig
+
+
+def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
+    """The classic mobility plot: ride-limiting speed [km/h] against rms roughness [in] (log axis).
+
+    Args:
+        curves: :class:`~trackride_jax.MobilityCurve` objects (one line per design), all of the
+            same limit.
+        labels: legend entry per curve (e.g. the design's name), optional.
+        title: figure title; by default the limit, output and station.
+
+    Returns:
+        The figure. Roughness values where the limit is not reached in the speed range are
+        drawn at the highest speed searched, dotted, and say so in the legend.
+    """
+    curves = list(curves)
+    if not curves:
+        raise InvalidParameterError("curves must hold at least one MobilityCurve")
+    if labels is not None and len(labels) != len(curves):
+        raise InvalidParameterError(f"labels must have one entry per curve ({len(curves)}), got {len(labels)}")
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    for j, c in enumerate(curves):
+        line, = ax.plot(c.roughness_in, c.speed * 3.6, linewidth=1.5,
+                        label=None if labels is None else labels[j])
+        if not np.all(c.reached):
+            cap = np.where(c.reached, np.nan, c.speed_range[1] * 3.6)
+            ax.plot(c.roughness_in, cap, linestyle=":", color=line.get_color(),
+                    label=f"limit not reached below {c.speed_range[1] * 3.6:g} km/h" if j == 0 else None)
+    ax.set_xscale("log")
+    ax.set_xlabel("rms roughness [in]")
+    ax.set_ylabel("ride-limiting speed [km/h]")
+    first = curves[0]
+    station = first.station if isinstance(first.station, str) else f"x = {float(first.station):g} m"
+    ax.set_title(title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, which="both", alpha=0.3)
+    if labels is not None or not all(np.all(c.reached) for c in curves):
+        ax.legend(fontsize=8)
+    return fig

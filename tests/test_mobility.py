@@ -1,0 +1,119 @@
+"""Ride-limiting speed and the mobility curve against brute force + brentq, FD and quadrature."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+import trackride_jax as tr
+
+# a 5-wheel vehicle whose absorbed power at the C.G. has a local peak of 4.879 W near 9.23 m/s that
+# falls between two points of a 60-point grid over 0.5-30 m/s (both below 4.87 W)
+FIVE = tr.Vehicle(hull_mass=15000.0, hull_pitch_inertia=40000.0, wheel_mass=250.0,
+                  wheel_x=[-2.0, -1.0, 0.0, 1.0, 2.0], k_s=8e4, c_s=1e4, k_w=1e6, k_tt=2e4)
+COURSE = tr.Terrain(0.00464, 0.8)
+DENSE = np.linspace(0.5, 30.0, 20001)
+
+
+def brute_force_lowest_crossing(vehicle, terrain, level, output="absorbed_power"):
+    """Lowest speed with the quantity >= level: a 20001-point scan, then brentq on the public metric."""
+    def value(v):  # in the output's unit, as the threshold is
+        return np.asarray(tr.ride_metric(vehicle, terrain, v, output))[..., 0]
+
+    q = value(DENSE)
+    above = np.nonzero(q >= level)[0]
+    if above.size == 0:
+        return None
+    if above[0] == 0:
+        return DENSE[0]
+    k = above[0]
+    return brentq(lambda v: float(value(np.array([v]))[0]) - level, DENSE[k - 1], DENSE[k], xtol=1e-13)
+
+
+def test_narrow_peak_between_grid_points_is_found():
+    grid = np.linspace(0.5, 30.0, 60)
+    on_grid = np.asarray(tr.absorbed_power(FIVE, COURSE, grid))[:, 0]
+    level = 4.875
+    ref = brute_force_lowest_crossing(FIVE, COURSE, level)
+    # the case the 0.1 grid search missed: every grid point up to the one after the crossing is below the
+    # level, so the first sample above it (where that search refined) lies at a much higher speed
+    k = np.searchsorted(grid, ref)
+    assert np.all(on_grid[:k + 1] < level) and grid[np.argmax(on_grid >= level)] > ref + 5.0
+    res = tr.ride_limiting_speed(FIVE, COURSE, threshold=level, xtol=1e-10)
+    assert res.reached and abs(res.speed - ref) < 1e-8, (res.speed, ref)
+
+
+@pytest.mark.parametrize("level", [0.3, 2.0, 4.7])
+def test_ride_limiting_speed_matches_brute_force(level):
+    ref = brute_force_lowest_crossing(FIVE, COURSE, level)
+    res = tr.ride_limiting_speed(FIVE, COURSE, threshold=level, xtol=1e-10)
+    assert abs(res.speed - ref) < 1e-8, (res.speed, ref)
+
+
+def test_mobility_curve_equals_brentq_at_each_roughness():
+    shape = tr.Terrain(1.0, 0.8)
+    roughness = np.array([0.02, 0.05, 0.09, 0.15])
+    curve = tr.mobility_curve(FIVE, shape, roughness, threshold=6.0, xtol=1e-10)
+    for r, v in zip(roughness, curve.speed):
+        ref = brute_force_lowest_crossing(FIVE, tr.Terrain(r**2, 0.8), 6.0)  # that course, built directly
+        if ref is None:
+            assert np.isnan(v)
+        else:
+            assert abs(v - ref) < 1e-8, (r, v, ref)
+    assert np.all(np.diff(curve.speed[np.isfinite(curve.speed)]) <= 0)  # rougher: not faster
+    assert curve.rows()[0]["roughness_in"] == pytest.approx(0.02 / 0.0254)
+
+
+def test_wk_limit_is_a_level_of_the_weighted_rms():
+    res = tr.ride_limiting_speed(FIVE, COURSE, threshold=0.5, output="wk_vertical", xtol=1e-10)
+    ref = brute_force_lowest_crossing(FIVE, COURSE, 0.5, output="wk_vertical")
+    assert abs(res.speed - ref) < 1e-8
+
+
+def test_speed_gradient_matches_finite_differences():
+    shape = tr.Terrain(1.0, 0.8)
+    r = np.array([0.1])
+    curve = tr.mobility_curve(FIVE, shape, r, gradient=True)
+    assert curve.reached[0] and not curve.at_lowest_speed[0]
+    for field, i, h, d in (("k_s", 0, 20.0, curve.d_speed_d_k_s), ("c_s", 2, 2.0, curve.d_speed_d_c_s)):
+        def speed(dx):
+            x = np.asarray(getattr(FIVE, field), dtype=float).copy()
+            x[i] += dx
+            return tr.mobility_curve(FIVE.replace(**{field: x}), shape, r, xtol=1e-12).speed[0]
+
+        fd = (speed(h) - speed(-h)) / (2 * h)
+        assert abs(d[0, i] - fd) <= 1e-5 * abs(fd), (field, d[0, i], fd)
+
+
+def test_terrain_roughness_against_quadrature():
+    terrain = tr.Terrain(0.004, 0.7)
+    assert tr.terrain_roughness(terrain) == pytest.approx(np.sqrt(0.004), rel=1e-14)
+    n1, n2 = 0.05, 2.0  # cycles/m
+    one_sided = lambda om: 2 * 0.004 * 0.7 / (np.pi * (0.7**2 + om**2))  # noqa: E731  [m^3/rad]
+    var, _ = quad(one_sided, 2 * np.pi * n1, 2 * np.pi * n2, epsabs=0, epsrel=1e-12)
+    assert tr.terrain_roughness(terrain, band=(n1, n2)) == pytest.approx(np.sqrt(var), rel=1e-10)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: tr.mobility_curve(FIVE, COURSE, [0.05, -1.0]), "roughness must be positive"),
+    (lambda: tr.terrain_roughness(COURSE, band=(2.0, 1.0)), "band must be"),
+    (lambda: tr.ride_limiting_speed(FIVE, COURSE, output="deflection"), "one value per speed"),
+    (lambda: tr.ride_limiting_speed(FIVE, COURSE, speed_range=(5.0, 5.0)), "speed_range"),
+    (lambda: tr.ride_limiting_speed(FIVE, COURSE, station=[0.0, 1.0]), "single station"),
+])
+def test_bad_input_names_the_parameter(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_cli_mobility_writes_csv_and_plot(tmp_path):
+    from trackride_jax.cli import main
+
+    out = tmp_path / "m"
+    assert main(["mobility", "--points", "4", "--roughness", "2,5", "--out", str(out)]) == 0
+    text = (out / "mobility.csv").read_text().splitlines()
+    assert text[0].startswith("roughness_m,roughness_in,speed_m_per_s_paper_vehicle")
+    assert len(text) == 5 and (out / "mobility.png").stat().st_size > 0
+    r_m, r_in, v, reached = (float(x) for x in text[-1].split(","))
+    assert reached == 1.0
+    assert abs(v - brute_force_lowest_crossing(tr.paper_vehicle(), tr.Terrain(r_m**2, 1.5), 6.0)) < 1e-6

@@ -1,0 +1,95 @@
+"""``trackride mobility``: ride-limiting speed against rms roughness (mobility.csv, mobility.png)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io as tio
+from .._errors import InvalidParameterError
+from ..model._terrain import Terrain
+from ._common import add_common, parse_station, vehicle_from_args
+
+
+def _pair(text, option, unit):
+    try:
+        lo, hi = (float(p) for p in text.replace(":", ",").split(","))
+    except ValueError:
+        raise InvalidParameterError(f"{option} must be 'low,high' [{unit}], got {text!r}") from None
+    if not (0 < lo < hi < np.inf):
+        raise InvalidParameterError(f"{option} must be 'low,high' with 0 < low < high [{unit}], got {text!r}")
+    return lo, hi
+
+
+def cmd_mobility(args) -> int:
+    """Run ``trackride mobility``: one exact level set per design, one CSV, one plot."""
+    from pathlib import Path
+
+    from ..analysis._mobility import INCH, mobility_curve
+    from ..plotting._figures import plot_mobility_curves
+
+    designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]
+    for path in args.compare or ():
+        designs.append((Path(path).stem, tio.load_vehicle(path)))
+    shape = Terrain(1.0, args.alpha)  # the shape: first-order, cut-off alpha; its scale is set per roughness
+    lo_in, hi_in = _pair(args.roughness, "--roughness", "in")
+    if int(args.points) < 2:
+        raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
+    roughness = np.geomspace(lo_in, hi_in, int(args.points)) * INCH
+    speed_range = _pair(args.speed_range, "--speed-range", "m/s")
+    station = parse_station(args.station)
+    if args.wk_limit is not None:
+        output, threshold, what = "wk_vertical", args.wk_limit, f"Wk-weighted rms {args.wk_limit:g} m/s^2"
+    else:
+        output, threshold, what = "absorbed_power", args.power_limit, f"absorbed power {args.power_limit:g} W"
+    kw = dict(threshold=threshold, station=station, output=output, speed_range=speed_range,
+              formulation=args.formulation, solver=args.solver)
+    curves = []
+    for j, (name, vehicle) in enumerate(designs):
+        curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
+    print(f"# ride-limiting speed for {what} at station {args.station}; first-order terrain shape, "
+          f"alpha={args.alpha} rad/m (roughness = rms elevation over all wavelengths)")
+    print(f"{'rms [in]':>9} {'rms [mm]':>9} " + " ".join(f"{name[:14]:>14}" for name, _ in designs) + "   [km/h]")
+    for r in range(roughness.size):
+        cells = " ".join(f"{c.speed[r] * 3.6:14.2f}" if c.reached[r] else f"{'> ' + format(speed_range[1] * 3.6, 'g'):>14}"
+                         for c in curves)
+        print(f"{roughness[r] / INCH:9.3f} {roughness[r] * 1e3:9.2f} {cells}")
+    header = ["roughness_m", "roughness_in"]
+    columns = [roughness[:, None], (roughness / INCH)[:, None]]
+    for (name, _), c in zip(designs, curves):
+        key = name.replace(" ", "_")
+        header += [f"speed_m_per_s_{key}", f"reached_{key}"]
+        columns += [c.speed[:, None], c.reached[:, None].astype(float)]
+    first = curves[0]
+    if first.d_speed_d_k_s is not None:
+        n = first.d_speed_d_k_s.shape[1]
+        header += [f"dspeed_dk_s_{i + 1}_m_per_s_per_N_per_m" for i in range(n)]
+        header += [f"dspeed_dc_s_{i + 1}_m_per_s_per_N_s_per_m" for i in range(n)]
+        columns += [first.d_speed_d_k_s, first.d_speed_d_c_s]
+    table = np.concatenate(columns, axis=1)
+    rows = [[float(x) for x in row] for row in table]
+    out = Path(args.out)
+    tio.write_csv(out / "mobility.csv", header, rows)
+    tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
+    print(f"# written to {out}/mobility.csv and mobility.png")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride mobility`` on an argparse ``subparsers`` object; returns its parser."""
+    p = subparsers.add_parser("mobility", help="ride-limiting speed against rms roughness (CSV + plot)")
+    add_common(p)
+    p.add_argument("--compare", action="append", metavar="FILE",
+                   help="another vehicle TOML file drawn on the same figure (repeatable)")
+    p.add_argument("--roughness", default="0.1,5", help="rms roughness range 'low,high' [in] (default 0.1,5)")
+    p.add_argument("--points", type=int, default=50, help="roughness values, log-spaced (default 50)")
+    p.add_argument("--speed-range", default="0.5,30", help="speeds searched 'low,high' [m/s] (default 0.5,30)")
+    p.add_argument("--station", default="cg",
+                   help="x [m from the C.G., rearwards +] or cg|leading_wheel|trailing_wheel (default cg)")
+    p.add_argument("--power-limit", type=float, default=6.0, help="absorbed-power limit [W] (default 6)")
+    p.add_argument("--wk-limit", type=float, help="limit the ISO 2631-1 Wk-weighted rms acceleration [m/s^2] "
+                                                   "instead of the absorbed power")
+    p.add_argument("--gradient", action="store_true",
+                   help="also write d speed / d k_s and d c_s per wheel of the first design")
+    p.add_argument("--out", default="mobility", help="output directory (default mobility)")
+    p.set_defaults(func=cmd_mobility)
+    return p
