@@ -41,6 +41,9 @@ from .outputs._metrics import dynamic_wheel_load_rows as dynamic_wheel_load_rows
 from .outputs._metrics import iso_weighted_rms as iso_weighted_rms
 from .outputs._metrics import metric_psd as metric_psd
 from .outputs._metrics import modal_analysis as modal_analysis
+from .model._iso8608 import ISO_CLASSES as ISO_CLASSES
+from .model._iso8608 import ISO8608Terrain as ISO8608Terrain
+from .model._iso8608 import iso_class_of as iso_class_of
 from .analysis._mobility import MobilityCurve as MobilityCurve
 from .analysis._mobility import RideLimitingSpeed as RideLimitingSpeed
 from .analysis._mobility import mobility_curve as mobility_curve

@@ -1,0 +1,80 @@
+"""ISO 8608 terrains: the standard's constants, the fit against the power law, and every path
+(covariance vs scipy per component and the frequency-domain integral, gradient in G_d(n0),
+jit with a traced G_d(n0), Monte-Carlo)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import trackride_jax as tr
+from helpers import rel_err, scipy_output_rms, vehicle_n3
+
+SPEEDS = np.array([4.0, 12.0])
+
+
+def test_class_constants_and_limits():
+    # ISO 8608 class geometric means G_d(n0) [1e-6 m^3], a factor 4 per class
+    expected = dict(A=16, B=64, C=256, D=1024, E=4096, F=16384, G=65536, H=262144)
+    assert {k: round(v * 1e6) for k, v in tr.ISO_CLASSES.items()} == expected
+    # check value of the notes: class A gives Phi(Omega0 = 1 rad/m) = 16e-6 (0.2 pi)^2 / (2 pi) = 1.005e-6 m^3
+    a = tr.ISO8608Terrain("A")
+    assert a.target_psd(1 / (2 * np.pi)) / (2 * np.pi) == pytest.approx(16e-6 * (0.2 * np.pi) ** 2 / (2 * np.pi))
+    assert a.target_psd(1 / (2 * np.pi)) / (2 * np.pi) == pytest.approx(1.005e-6, rel=1e-3)
+    # class limits at half and double the mean
+    assert [tr.iso_class_of(g * 1e-6) for g in (31.9, 32.1, 127.9, 128.1, 600.0, 3e5)] == list("ABBCDH")
+
+
+@pytest.mark.parametrize("w", [2.0, 1.5, 1.8, 1.0])
+def test_fit_follows_the_power_law_over_the_band(w):
+    t = tr.ISO8608Terrain(400e-6, w, band=(0.02, 2.0))
+    assert t.fit_error <= 5e-3
+    # the model's PSD through the base-class temporal PSD (not the fit's own formula): G(n) = 4 pi V S_h(2 pi n V)
+    n = np.geomspace(0.02, 2.0, 997)
+    speed = 7.0
+    g = 4 * np.pi * speed * np.asarray(t.psd(2 * np.pi * n * speed, speed))
+    target = 400e-6 * (n / 0.1) ** (-w)
+    assert np.max(np.abs(g / target - 1)) <= 1e-2
+
+
+def test_iso_terrain_everywhere_against_independent_references():
+    v = vehicle_n3()
+    terrain = tr.ISO8608Terrain("D", 1.7, band=(0.05, 3.0))
+    rows = np.asarray(tr.hull_acceleration_rows(v))
+    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
+    c, a = (np.asarray(x) for x in terrain.exponential_components())
+    ref = np.sqrt(sum(np.stack([scipy_output_rms(v, tr.Terrain(ck, ak), s, rows) for s in SPEEDS]) ** 2
+                      for ck, ak in zip(c, a)))
+    assert rel_err(value, ref) < 1e-9
+    freq = np.sqrt(tr.frequency_domain_variance(v, terrain, 12.0, rows, rtol=1e-9))
+    np.testing.assert_allclose(value[1], freq, rtol=1e-6)
+    # linear in G_d(n0): d rms / d G = rms / (2 G), also with G traced inside jit
+    gd = float(terrain.gd_n0)
+    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
+        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    grad = jax.jacfwd(f)(jnp.float64(gd))
+    np.testing.assert_allclose(grad, value[:, 0] / (2 * gd), rtol=1e-9)
+    mc = tr.monte_carlo_rms(v, terrain, 12.0, runs=8, duration=30.0, dt=1e-3, seed=3)
+    exact = np.asarray(tr.rms_outputs(v.replace(lags=mc.lags_used), terrain, 12.0, rows))
+    assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
+
+
+def test_roughness_over_a_band_and_mobility_on_an_iso_shape():
+    t = tr.ISO8608Terrain("C", 2.0, band=(0.01, 3.0))
+    # band rms of the power law itself, integrated by hand: int G_d dn = G0 n0^2 (1/n1 - 1/n2) for w = 2
+    n1, n2 = 0.05, 3.0
+    exact = np.sqrt(256e-6 * 0.1**2 * (1 / n1 - 1 / n2))
+    assert tr.terrain_roughness(t, band=(n1, n2)) == pytest.approx(exact, rel=5e-3)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(gd_n0="J"), "unknown ISO 8608 class 'J'"),
+    (dict(gd_n0=-1e-6), "gd_n0 must be positive"),
+    (dict(waviness=3.0), "waviness must lie in"),
+    (dict(band=(2.0, 1.0)), "band must be"),
+    (dict(waviness=(1.6, 2.0), tolerance=1e-3), "tolerance"),
+])
+def test_bad_iso_parameters_name_the_parameter(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        tr.ISO8608Terrain(**kwargs)

@@ -1,0 +1,246 @@
+"""ISO 8608 road and terrain spectra as exact sum-of-exponentials terrain models.
+
+ISO 8608 (mechanical vibration - road surface profiles - reporting of measured data) describes
+a profile by its one-sided displacement PSD in spatial frequency n [cycles/m],
+
+    G_d(n) = G_d(n0) (n / n0)^(-w),     n0 = 0.1 cycles/m,
+
+with waviness w = 2 for the classification and classes A-H by G_d(n0): geometric means
+16, 64, 256, ... 262144 x 1e-6 m^3 (a factor 4 per class), class limits at half and double
+the mean (ISO 8608, as summarised in ../shared/notes/terrain.md; pinned by tests). Measured
+profiles have w between about 1.5 and 3.5, and the standard also reports two-slope spectra
+(w1 below n0, w2 above it).
+
+A power law has infinite variance, so a model is only defined over a stated band
+[n1, n2] cycles/m. :class:`ISO8608Terrain` fits, over that band, a sum of K first-order
+components (the package's terrain-model form, ``model._terrain``): one-sided in n,
+
+    G_fit(n) = sum_k c_k 4 a_k / (a_k^2 + (2 pi n)^2),    c_k >= 0 [m^2], a_k > 0 [rad/m]
+
+(the component with autocorrelation c exp(-a |ds|) has the two-sided PSD
+c a / (pi (a^2 + Omega^2)) in Omega [rad/m]; G_d(n) = 2 pi x 2 x that at Omega = 2 pi n). The
+a_k are log-spaced from 1.5 decades below the band to half a decade above it, the c_k are
+found by non-negative least squares on the relative error at log-spaced n in the band
+(scipy.optimize.nnls), and the density of the a_k is raised until the largest relative PSD
+error over the band, checked on a 4x finer grid, is at most ``tolerance`` (default 0.5 %;
+the issue's floor is 1 %). The model reports it (``fit_error``). Every covariance method,
+sweep, gradient, tuning mission, sensitivity, the Monte-Carlo simulator and the
+frequency-domain check then handle it exactly, as any terrain model (the response is linear
+in the components).
+
+Range: with non-negative c_k each component falls as n^-2 above its a_k, so the sum can
+follow slopes 0 < w <= 2 (and two-slope spectra with both slopes in that range); w > 2 (profiles
+smoother at short wavelengths) needs components of both signs or a higher-order shaping filter,
+which this model refuses by name. Outside the band the fit is not a power law: below n1 it
+flattens (the long-wavelength cut-off that keeps the variance finite), above n2 it falls as n^-2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InvalidParameterError, format_value, is_concrete
+from ._terrain import TerrainModel
+
+N0 = 0.1  # cycles/m, ISO 8608 reference spatial frequency
+ISO_CLASSES = {k: 16e-6 * 4.0**i for i, k in enumerate("ABCDEFGH")}
+"""ISO 8608 class -> geometric-mean G_d(n0) [m^3] (A 16e-6 ... H 262144e-6); class limits at half
+and double the mean."""
+DEFAULT_BAND = (0.01, 3.0)
+"""Default band [cycles/m]: wavelengths 0.33-100 m. The lower end is the long-wavelength limit
+ISO 8608 notes for on-road measurement (0.01 cycles/m; 0.05 off-road); the upper one lies above
+the ride-relevant range of a tracked vehicle (at 30 m/s, 3 cycles/m is 90 Hz)."""
+DEFAULT_TOLERANCE = 5e-3
+MAX_WAVINESS = 2.0
+
+
+def iso_class_of(gd_n0) -> str:
+    """The ISO 8608 class (A-H) whose limits contain G_d(n0) [m^3] (class mean / 2 <= G < mean x 2)."""
+    g = float(gd_n0)
+    for name, mean in ISO_CLASSES.items():
+        if g < 2 * mean:
+            return name if g >= mean / 2 or name == "A" else "A"
+    return "H"
+
+
+def _target(n, gd_n0, w1, w2):
+    """The ISO one-sided PSD G_d(n) [m^3]: slope w1 below n0, w2 above it."""
+    return gd_n0 * np.where(n <= N0, (n / N0) ** (-w1), (n / N0) ** (-w2))
+
+
+def _component_psd(n, a):
+    """One-sided G(n) [m^3] of unit components (c = 1 m^2) with wave-numbers a [rad/m]: (len(n), K)."""
+    om = 2 * np.pi * n[:, None]
+    return 4 * a[None, :] / (a[None, :] ** 2 + om**2)
+
+
+def fit_exponential_components(n_band, target, tolerance=DEFAULT_TOLERANCE, max_per_decade=8):
+    """Fit c_k >= 0 on log-spaced a_k to a one-sided PSD over a band (module docstring).
+
+    Args:
+        n_band: (n1, n2) cycles/m.
+        target: callable G(n) [m^3] on an array of n, positive over the band.
+        tolerance: largest relative PSD error accepted over the band.
+
+    Returns:
+        (c [m^2], a [rad/m], error): the kept components (c_k > 0) and the largest relative
+        error over the band on a grid 4x finer than the fit's.
+
+    Raises:
+        InvalidParameterError: when no density up to ``max_per_decade`` reaches ``tolerance``.
+    """
+    from scipy.optimize import nnls
+
+    n1, n2 = n_band
+    decades = math.log10(n2 / n1)
+    best = None
+    for per_decade in range(2, max_per_decade + 1):
+        a = 2 * np.pi * np.geomspace(n1 / 30.0, n2 * math.sqrt(10.0), int(math.ceil((decades + 2.5) * per_decade)) + 1)
+        n_fit = np.geomspace(n1, n2, int(math.ceil(decades * 60)) + 2)
+        g = target(n_fit)
+        m = _component_psd(n_fit, a) / g[:, None]
+        scale = np.max(m, axis=0)
+        c, _ = nnls(m / scale, np.ones(n_fit.size), maxiter=50 * a.size)
+        c = c / scale
+        keep = c > 0
+        c, a = c[keep], a[keep]
+        n_check = np.geomspace(n1, n2, 4 * n_fit.size)
+        err = float(np.max(np.abs(_component_psd(n_check, a) @ c / target(n_check) - 1.0)))
+        if best is None or err < best[2]:
+            best = (c, a, err)
+        if err <= tolerance:
+            return best
+    raise InvalidParameterError(f"tolerance: the sum-of-exponentials fit reaches a relative PSD error of {best[2]:.3g} "
+                                f"over {n1:g}-{n2:g} cycles/m, above the tolerance {tolerance:g} (a two-slope "
+                                f"spectrum's kink at n0 cannot be followed closer by smooth components: pass a "
+                                f"larger tolerance)")
+
+
+@jax.tree_util.register_pytree_node_class
+class ISO8608Terrain(TerrainModel):
+    """ISO 8608 terrain: G_d(n) = G_d(n0) (n / n0)^-w over a band, as exponential components.
+
+    ``gd_n0`` [m^3] is the PyTree leaf (differentiable, may be traced: the components scale
+    with it); the shape (waviness, band) is fitted once on the host when the model is built.
+    See the module docstring for the fit, its error and its range (0 < w <= 2).
+
+    Args:
+        gd_n0: G_d(n0) [m^3] at n0 = 0.1 cycles/m, or an ISO class name "A"-"H" (the class's
+            geometric mean, e.g. "C" = 256e-6 m^3).
+        waviness: w (dimensionless, 0 < w <= 2; ISO classification w = 2), or (w1, w2) for
+            a two-slope spectrum (w1 below n0, w2 above it).
+        band: (n1, n2) [cycles/m] over which the spectrum is followed (default
+            :data:`DEFAULT_BAND`, wavelengths 0.33-100 m).
+        tolerance: largest relative PSD error accepted over the band (default 0.5 %).
+
+    Attributes:
+        fit_error: the largest relative PSD error of the fit over the band.
+        iso_class: the ISO 8608 class of ``gd_n0``.
+    """
+
+    parameters = {"gd_n0": "m^3"}
+
+    def __init__(self, gd_n0="C", waviness=2.0, band=DEFAULT_BAND, tolerance=DEFAULT_TOLERANCE):
+        if isinstance(gd_n0, str):
+            key = gd_n0.strip().upper()
+            if key not in ISO_CLASSES:
+                raise InvalidParameterError(f"gd_n0: unknown ISO 8608 class {gd_n0!r}; valid classes are "
+                                            f"{list(ISO_CLASSES)} (or a G_d(n0) value in m^3)")
+            gd_n0 = ISO_CLASSES[key]
+        gd = jnp.asarray(gd_n0, dtype=jnp.float64)
+        if jnp.ndim(gd) != 0:
+            raise InvalidParameterError(f"gd_n0 must be a scalar [m^3], got shape {jnp.shape(gd)}")
+        if is_concrete(gd) and not (np.isfinite(float(gd)) and float(gd) > 0):
+            raise InvalidParameterError(f"gd_n0 must be positive and finite [m^3], got {format_value(gd)}")
+        w = np.atleast_1d(np.asarray(waviness, dtype=float))
+        if w.shape not in ((1,), (2,)) or not np.all(np.isfinite(w)):
+            raise InvalidParameterError(f"waviness must be w or (w1, w2), got {waviness!r}")
+        if np.any(w <= 0) or np.any(w > MAX_WAVINESS):
+            raise InvalidParameterError(
+                f"waviness must lie in (0, {MAX_WAVINESS:g}] for a sum of positive exponential components, got "
+                f"{waviness!r}; steeper spectra (w > 2) need a higher-order shaping filter (not yet available)")
+        try:
+            n1, n2 = (float(b) for b in band)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"band must be (n1, n2) [cycles/m], got {band!r}") from None
+        if not (0 < n1 < n2 < math.inf):
+            raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2, got {band!r}")
+        tol = float(tolerance)
+        if not (0 < tol < 1):
+            raise InvalidParameterError(f"tolerance must lie in (0, 1), got {tolerance!r}")
+        w1, w2 = (float(w[0]), float(w[-1]))
+        c, a, err = _fit_cached(w1, w2, n1, n2, tol)
+        self._set(gd, (w1, w2), (n1, n2), tol, c, a, err)
+
+    def _set(self, gd, waviness, band, tol, c, a, err):
+        object.__setattr__(self, "gd_n0", gd)
+        object.__setattr__(self, "_shape", (waviness, band, tol, c, a, err))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("ISO8608Terrain is immutable; build a new one")
+
+    @property
+    def waviness(self):
+        """w (a float) or (w1, w2) for a two-slope spectrum."""
+        w1, w2 = self._shape[0]
+        return w1 if w1 == w2 else (w1, w2)
+
+    @property
+    def band(self):
+        """(n1, n2) [cycles/m] over which the fit follows the spectrum."""
+        return self._shape[1]
+
+    @property
+    def fit_error(self) -> float:
+        """Largest relative PSD error of the fit over the band."""
+        return self._shape[5]
+
+    @property
+    def iso_class(self) -> str:
+        """The ISO 8608 class of ``gd_n0`` (needs a concrete value)."""
+        return iso_class_of(self.gd_n0)
+
+    def exponential_components(self):
+        """(gd_n0 x c_unit [m^2], a [rad/m]): the fitted components, scaled by G_d(n0)."""
+        c_unit, a = self._shape[3], self._shape[4]
+        return self.gd_n0 * jnp.asarray(c_unit), jnp.asarray(a)
+
+    def target_psd(self, n):
+        """The ISO spectrum G_d(n) [m^3] the model follows over its band (n in cycles/m)."""
+        w1, w2 = self._shape[0]
+        return _target(np.asarray(n, dtype=float), float(self.gd_n0), w1, w2)
+
+    def spatial_psd(self, n):
+        """The model's one-sided G(n) [m^3] at spatial frequency n [cycles/m] (the fit)."""
+        c, a = (np.asarray(x) for x in self.exponential_components())
+        return _component_psd(np.atleast_1d(np.asarray(n, dtype=float)), a) @ c
+
+    def tree_flatten(self):
+        return (self.gd_n0,), self._shape
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "gd_n0", children[0])
+        object.__setattr__(obj, "_shape", aux)
+        return obj
+
+    def __repr__(self):
+        g = f"{float(self.gd_n0):.4g}" if is_concrete(self.gd_n0) else "<traced>"
+        return (f"ISO8608Terrain(gd_n0={g} m^3, waviness={self.waviness}, band={self.band} cycles/m, "
+                f"{len(self._shape[4])} components, fit error {self.fit_error:.2g})")
+
+
+_FITS = {}
+
+
+def _fit_cached(w1, w2, n1, n2, tol):
+    key = (w1, w2, n1, n2, tol)
+    if key not in _FITS:
+        c, a, err = fit_exponential_components((n1, n2), lambda n: _target(n, 1.0, w1, w2), tol)
+        _FITS[key] = (tuple(float(x) for x in c), tuple(float(x) for x in a), err)
+    return _FITS[key]
