@@ -41,6 +41,10 @@ from .outputs._metrics import dynamic_wheel_load_rows as dynamic_wheel_load_rows
 from .outputs._metrics import iso_weighted_rms as iso_weighted_rms
 from .outputs._metrics import metric_psd as metric_psd
 from .outputs._metrics import modal_analysis as modal_analysis
+from .model._exponential import ExponentialTerrain as ExponentialTerrain
+from .io import load_terrain as load_terrain
+from .io import load_vehicle as load_vehicle
+from .io import save_terrain as save_terrain
 from .model._iso8608 import ISO_CLASSES as ISO_CLASSES
 from .model._iso8608 import ISO8608Terrain as ISO8608Terrain
 from .model._iso8608 import iso_class_of as iso_class_of

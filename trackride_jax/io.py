@@ -13,6 +13,22 @@ units (an optional ``name`` string is allowed)::
     k_w = 918000.0                 # N/m
     k_tt = 65672.0                 # N/m
     lags = [0.0, 0.848, 1.717, 2.542, 3.377, 4.187, 4.997]  # m, optional
+
+Terrain files are TOML too, with a ``model`` key and that model's fields (SI units; an
+optional ``name``)::
+
+    model = "first_order"          # Terrain: sigma2 [m^2], alpha [rad/m]
+    sigma2 = 0.01
+    alpha = 1.5
+
+    model = "iso8608"              # ISO8608Terrain: class (A-H) or gd_n0 [m^3], waviness, band
+    class = "D"                    # or gd_n0 = 1.024e-3
+    waviness = 2.0                 # or [w1, w2]
+    band = [0.05, 3.0]             # cycles/m, optional (default 0.01-3)
+
+    model = "exponential"          # ExponentialTerrain: c [m^2], a [rad/m], one value per component
+    c = [0.004, 0.0005]
+    a = [0.3, 2.5]
 """
 
 from __future__ import annotations
@@ -35,6 +51,88 @@ _REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
 
 class VehicleFileError(InvalidParameterError):
     """A vehicle file that cannot be read or describes an invalid vehicle."""
+
+
+class TerrainFileError(InvalidParameterError):
+    """A terrain file that cannot be read or describes an invalid terrain model."""
+
+
+TERRAIN_FILE_MODELS = {
+    "first_order": {"sigma2": "m^2", "alpha": "rad/m"},
+    "iso8608": {"class": "A-H", "gd_n0": "m^3", "waviness": "1", "band": "cycles/m", "tolerance": "1"},
+    "exponential": {"c": "m^2", "a": "rad/m"},
+}
+"""Terrain-file ``model`` -> its fields and units."""
+
+
+def load_terrain(path):
+    """Read a terrain model from a TOML file (format in the module docstring).
+
+    Raises:
+        TerrainFileError: unreadable or malformed file, unknown model or field, missing field,
+            or an invalid value; the message names the file and the field.
+    """
+    from .model._exponential import ExponentialTerrain
+    from .model._iso8608 import ISO8608Terrain
+    from .model._terrain import Terrain
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise TerrainFileError(f"terrain file {path}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise TerrainFileError(f"terrain file {path}: not valid TOML ({exc})") from None
+    data.pop("name", None)
+    model = data.pop("model", None)
+    if model not in TERRAIN_FILE_MODELS:
+        raise TerrainFileError(f"terrain file {path}: model must be one of {list(TERRAIN_FILE_MODELS)}, got {model!r}")
+    fields = TERRAIN_FILE_MODELS[model]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise TerrainFileError(f"terrain file {path}: unknown field(s) {unknown} for model {model!r}; valid fields "
+                               f"are {['name', 'model', *fields]}")
+    required = {"first_order": ("sigma2", "alpha"), "exponential": ("c", "a"), "iso8608": ()}[model]
+    missing = [f for f in required if f not in data]
+    if model == "iso8608" and ("class" in data) == ("gd_n0" in data):
+        missing.append("class or gd_n0 (exactly one)")
+    if missing:
+        raise TerrainFileError(f"terrain file {path}: missing field(s) {missing} for model {model!r}")
+    try:
+        if model == "first_order":
+            return Terrain(data["sigma2"], data["alpha"])
+        if model == "exponential":
+            return ExponentialTerrain(data["c"], data["a"])
+        kw = {k: data[k] for k in ("waviness", "band", "tolerance") if k in data}
+        return ISO8608Terrain(data["class"] if "class" in data else data["gd_n0"], **kw)
+    except (InvalidParameterError, TypeError, ValueError) as exc:
+        raise TerrainFileError(f"terrain file {path}: {exc}") from None
+
+
+def terrain_to_toml(terrain, name: str | None = None) -> str:
+    """The TOML text of a concrete terrain model, readable by :func:`load_terrain`
+    (``Terrain``, ``ISO8608Terrain``; any other model is written by its exponential components)."""
+    from .model._iso8608 import ISO8608Terrain
+    from .model._terrain import Terrain
+
+    lines = [f"name = {name!r}".replace("'", '"')] if name else []
+    if type(terrain) is Terrain:
+        lines += ['model = "first_order"', f"sigma2 = {_toml_value(terrain.sigma2)}  # m^2",
+                  f"alpha = {_toml_value(terrain.alpha)}  # rad/m"]
+    elif isinstance(terrain, ISO8608Terrain):
+        lines += ['model = "iso8608"', f"gd_n0 = {_toml_value(terrain.gd_n0)}  # m^3 at n0 = 0.1 cycles/m",
+                  f"waviness = {_toml_value(terrain.waviness)}", f"band = {_toml_value(terrain.band)}  # cycles/m",
+                  f"tolerance = {_toml_value(terrain._shape[2])}"]
+    else:
+        c, a = terrain.exponential_components()
+        lines += ['model = "exponential"', f"c = {_toml_value(np.atleast_1d(c))}  # m^2",
+                  f"a = {_toml_value(np.atleast_1d(a))}  # rad/m"]
+    return "\n".join(lines) + "\n"
+
+
+def save_terrain(path, terrain, name: str | None = None) -> None:
+    """Write a terrain file atomically (see :func:`terrain_to_toml`)."""
+    atomic_write_text(path, terrain_to_toml(terrain, name))
 
 
 def load_vehicle(path) -> Vehicle:

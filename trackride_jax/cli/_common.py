@@ -37,16 +37,35 @@ def vehicle_from_args(args):
     return vehicle.replace(**changes) if changes else vehicle
 
 
+def terrain_from_args(args):
+    """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``."""
+    from ..model._terrain import Terrain
+
+    if getattr(args, "terrain", None):
+        return tio.load_terrain(args.terrain)
+    return Terrain(args.sigma2, args.alpha)
+
+
+def terrain_words(args, terrain) -> str:
+    """How the terrain of a command is described in its output header."""
+    if getattr(args, "terrain", None):
+        return f"terrain {args.terrain}: {terrain!r}"
+    return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m"
+
+
 SOLVER_CHOICES = ("auto", "modal", "bartels-stewart", "kronecker")
 
 
-def add_common(p, solver=True):
+def add_common(p, solver=True, terrain_file=True):
     """The options every analysis command shares: vehicle, k_s/c_s overrides, terrain, formulation, solver."""
     p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
     p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
     p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
+    if terrain_file:
+        p.add_argument("--terrain", metavar="FILE",
+                       help="terrain TOML file (first_order, iso8608 or exponential; replaces --sigma2/--alpha)")
     p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
     if solver:
         p.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,

@@ -42,6 +42,17 @@ def main(argv=None) -> int:
     except (InvalidParameterError, ValueError) as exc:
         print(f"trackride: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # one line, the conventional 128 + SIGINT status, no traceback
+        print(f"trackride {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `trackride rms | head -3`: the reader left; stop quietly
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        except OSError:
+            pass
+        return 141
 
 
 if __name__ == "__main__":

@@ -6,8 +6,7 @@ import numpy as np
 
 from .. import io as tio
 from .._validate import check_positive
-from ..model._terrain import Terrain
-from ._common import add_common, parse_speeds, parse_station, vehicle_from_args
+from ._common import add_common, parse_speeds, parse_station, vehicle_from_args, terrain_from_args, terrain_words
 
 
 COLUMNS = ("bounce", "pitch", "station_acceleration", "wk_vertical", "we_pitch", "absorbed_power", "deflection",
@@ -25,7 +24,7 @@ def cmd_metrics(args) -> int:
     from ..plotting._figures import plot_metric_vs_speed
 
     vehicle = vehicle_from_args(args)
-    terrain = Terrain(args.sigma2, args.alpha)
+    terrain = terrain_from_args(args)
     speeds = parse_speeds(args.speeds)
     station = parse_station(args.station)
     kw = dict(formulation=args.formulation, solver=args.solver)
@@ -54,7 +53,7 @@ def cmd_metrics(args) -> int:
     table = np.concatenate([np.asarray(c, dtype=object) for c in columns], axis=1)
     rows = [[x if isinstance(x, str) else float(x) for x in row] for row in table]
     print(f"# ride metrics at station {args.station} (x [m] from the C.G., rearwards +), "
-          f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m, {args.formulation} formulation")
+          f"{terrain_words(args, terrain)}, {args.formulation} formulation")
     print(f"{'V [m/s]':>8} {'bounce':>8} {'pitch':>8} {'station':>8} {'Wk':>8} {'We':>8} {'AP [W]':>8} "
           f"{'max defl [m]':>12} {'max P(exc)':>10} {'max load ratio':>14}  comfort (ISO 2631-1 C)")
     v_ = values

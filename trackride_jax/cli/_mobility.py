@@ -30,7 +30,9 @@ def cmd_mobility(args) -> int:
     designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]
     for path in args.compare or ():
         designs.append((Path(path).stem, tio.load_vehicle(path)))
-    shape = Terrain(1.0, args.alpha)  # the shape: first-order, cut-off alpha; its scale is set per roughness
+    # the shape: --terrain FILE, else first-order with cut-off --alpha; its scale is set per roughness
+    shape = tio.load_terrain(args.terrain) if args.terrain else Terrain(1.0, args.alpha)
+    band = _pair(args.band, "--band", "cycles/m") if args.band else None
     lo_in, hi_in = _pair(args.roughness, "--roughness", "in")
     if int(args.points) < 2:
         raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
@@ -41,13 +43,15 @@ def cmd_mobility(args) -> int:
         output, threshold, what = "wk_vertical", args.wk_limit, f"Wk-weighted rms {args.wk_limit:g} m/s^2"
     else:
         output, threshold, what = "absorbed_power", args.power_limit, f"absorbed power {args.power_limit:g} W"
-    kw = dict(threshold=threshold, station=station, output=output, speed_range=speed_range,
+    kw = dict(threshold=threshold, station=station, output=output, speed_range=speed_range, band=band,
               formulation=args.formulation, solver=args.solver)
     curves = []
     for j, (name, vehicle) in enumerate(designs):
         curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
-    print(f"# ride-limiting speed for {what} at station {args.station}; first-order terrain shape, "
-          f"alpha={args.alpha} rad/m (roughness = rms elevation over all wavelengths)")
+    shape_words = f"terrain shape {shape!r}" if args.terrain else f"first-order terrain shape, alpha={args.alpha} rad/m"
+    band_words = "all wavelengths" if band is None else f"{band[0]:g}-{band[1]:g} cycles/m"
+    print(f"# ride-limiting speed for {what} at station {args.station}; {shape_words} "
+          f"(roughness = rms elevation over {band_words})")
     print(f"{'rms [in]':>9} {'rms [mm]':>9} " + " ".join(f"{name[:14]:>14}" for name, _ in designs) + "   [km/h]")
     for r in range(roughness.size):
         cells = " ".join(f"{c.speed[r] * 3.6:14.2f}" if c.reached[r] else f"{'> ' + format(speed_range[1] * 3.6, 'g'):>14}"
@@ -81,6 +85,7 @@ def add_parser(subparsers):
     p.add_argument("--compare", action="append", metavar="FILE",
                    help="another vehicle TOML file drawn on the same figure (repeatable)")
     p.add_argument("--roughness", default="0.1,5", help="rms roughness range 'low,high' [in] (default 0.1,5)")
+    p.add_argument("--band", help="roughness over the band 'n1,n2' [cycles/m] (default: all wavelengths)")
     p.add_argument("--points", type=int, default=50, help="roughness values, log-spaced (default 50)")
     p.add_argument("--speed-range", default="0.5,30", help="speeds searched 'low,high' [m/s] (default 0.5,30)")
     p.add_argument("--station", default="cg",

@@ -6,8 +6,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ..model._terrain import Terrain
-from ._common import add_common, parse_station, vehicle_from_args
+from ._common import add_common, parse_station, vehicle_from_args, terrain_from_args
 
 
 def cmd_psd(args) -> int:
@@ -17,7 +16,7 @@ def cmd_psd(args) -> int:
     from ..plotting._figures import plot_psd
 
     vehicle = vehicle_from_args(args)
-    terrain = Terrain(args.sigma2, args.alpha)
+    terrain = terrain_from_args(args)
     if not args.fmax > 0:
         raise InvalidParameterError(f"--fmax must be positive [Hz], got {args.fmax!r}")
     if int(args.points) < 2:

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from .. import io as tio
-from ..model._terrain import Terrain
 from ..outputs._response import rms_hull_accelerations
-from ._common import add_common, parse_speeds, vehicle_from_args
+from ._common import add_common, parse_speeds, vehicle_from_args, terrain_from_args, terrain_words
 
 
 def cmd_rms(args) -> int:
     vehicle = vehicle_from_args(args)
-    terrain = Terrain(args.sigma2, args.alpha)
+    terrain = terrain_from_args(args)
     speeds = parse_speeds(args.speeds)
     res = rms_hull_accelerations(vehicle, terrain, speeds, formulation=args.formulation, solver=args.solver)
     bounce, pitch = np.asarray(res.bounce), np.asarray(res.pitch)
@@ -20,7 +19,7 @@ def cmd_rms(args) -> int:
     rows = list(zip(speeds, bounce, pitch))
     if args.out:
         tio.write_csv(args.out, header, rows)
-    print(f"# rms hull accelerations, {args.formulation} formulation, sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m")
+    print(f"# rms hull accelerations, {args.formulation} formulation, {terrain_words(args, terrain)}")
     print(f"{'speed [m/s]':>12} {'bounce [m/s^2]':>15} {'pitch [rad/s^2]':>16}")
     for v, b, p in rows:
         print(f"{v:12.3f} {b:15.6f} {p:16.6f}")

@@ -96,10 +96,10 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
 
 def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
-    from ._common import parse_speeds
+    from ._common import parse_speeds, terrain_from_args, terrain_words
 
     vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
-    terrain = Terrain(args.sigma2, args.alpha)
+    terrain = terrain_from_args(args)
     speeds = parse_speeds(args.speeds)
     outputs = parse_outputs(args.outputs)
     station = parse_station(args.station)
@@ -107,8 +107,8 @@ def cmd_sensitivity(args) -> int:
         raise InvalidParameterError(f"--top must be an integer >= 1, got {args.top}")
     result, paths = run_sensitivity(args.out, vehicle, terrain, speeds, outputs, station, args.formulation,
                                     args.top, args.solver)
-    print(f"# ride sensitivities, {args.formulation} formulation, sigma2={args.sigma2} m^2, "
-          f"alpha={args.alpha} rad/m, station x={result.station:g} m")
+    print(f"# ride sensitivities, {args.formulation} formulation, {terrain_words(args, terrain)}, "
+          f"station x={result.station:g} m")
     for sentence in summary_sentences(result):
         print(f"- {sentence}")
     print("# written:")

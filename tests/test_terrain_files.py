@@ -1,0 +1,61 @@
+"""Terrain files (TOML) and the CLI's --terrain option; the CLI's exits on a closed pipe."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import trackride_jax as tr
+from trackride_jax.cli import main
+
+
+@pytest.mark.parametrize("terrain", [tr.Terrain(0.004, 0.9), tr.ISO8608Terrain("E", (1.7, 1.9), band=(0.05, 3.0),
+                                                                               tolerance=0.02),
+                                     tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5])])
+def test_terrain_file_round_trip(tmp_path, terrain):
+    path = tmp_path / "t.toml"
+    tr.save_terrain(path, terrain, name="course")
+    back = tr.load_terrain(path)
+    assert type(back) is type(terrain)
+    for x, y in zip(terrain.exponential_components(), back.exponential_components()):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+@pytest.mark.parametrize("text, match", [
+    ('model = "fractal"\n', "model must be one of"),
+    ('model = "first_order"\nsigma2 = 0.01\n', r"missing field\(s\) \['alpha'\]"),
+    ('model = "iso8608"\nclas = "E"\n', r"unknown field\(s\) \['clas'\]"),
+    ('model = "iso8608"\nclass = "E"\ngd_n0 = 1e-3\n', "class or gd_n0"),
+    ('model = "iso8608"\nclass = "E"\nwaviness = 3.0\n', "waviness must lie in"),
+    ('model = "exponential"\nc = [0.1]\na = [-1.0]\n', "a must be positive"),
+    ('model = "first_order"\nsigma2 = \n', "not valid TOML"),
+])
+def test_bad_terrain_files_name_file_and_field(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(tr.InvalidParameterError, match=match) as info:
+        tr.load_terrain(path)
+    assert str(path) in str(info.value)
+
+
+def test_cli_terrain_option_equals_the_api(tmp_path, capsys):
+    path = tmp_path / "iso.toml"
+    path.write_text('model = "iso8608"\nclass = "E"\nwaviness = 1.8\nband = [0.05, 3.0]\n')
+    assert main(["rms", "--terrain", str(path), "--speeds", "5,10", "--out", str(tmp_path / "rms.csv")]) == 0
+    rows = np.loadtxt(tmp_path / "rms.csv", delimiter=",", skiprows=1, comments="#")
+    ref = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.ISO8608Terrain("E", 1.8, band=(0.05, 3.0)),
+                                    np.array([5.0, 10.0]))
+    np.testing.assert_allclose(rows[:, 1], ref.bounce, rtol=1e-12)
+    assert "ISO8608Terrain" in capsys.readouterr().out
+    assert main(["rms", "--terrain", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_closed_pipe_ends_quietly():
+    proc = subprocess.Popen([sys.executable, "-m", "trackride_jax.cli", "rms", "--speeds", "1:18:1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader leaves before the first line is written (as `| head` does, earlier)
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert proc.returncode == 141
