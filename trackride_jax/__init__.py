@@ -45,6 +45,8 @@ from .model._exponential import ExponentialTerrain as ExponentialTerrain
 from .io import load_terrain as load_terrain
 from .io import load_vehicle as load_vehicle
 from .io import save_terrain as save_terrain
+from .model._profile_fit import ProfileFit as ProfileFit
+from .model._profile_fit import fit_profile as fit_profile
 from .model._iso8608 import ISO_CLASSES as ISO_CLASSES
 from .model._iso8608 import ISO8608Terrain as ISO8608Terrain
 from .model._iso8608 import iso_class_of as iso_class_of

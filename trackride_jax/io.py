@@ -109,6 +109,37 @@ def load_terrain(path):
         raise TerrainFileError(f"terrain file {path}: {exc}") from None
 
 
+def load_profile(path, distance_unit=1.0, elevation_unit=1.0):
+    """(distance [m], elevation [m]) from a CSV profile: a header line, then two numeric columns
+    (distance, elevation) in the units given as metres per unit (e.g. 1e-3 for mm).
+
+    Raises:
+        TerrainFileError: unreadable file, wrong column count, non-numeric or missing values
+            (the message names the file and the line).
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise TerrainFileError(f"profile file {path}: cannot be read ({exc.strerror})") from None
+    rows = []
+    for k, line in enumerate(lines[1:], start=2):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        parts = [p.strip() for p in line.split(",")]
+        if len(parts) != 2:
+            raise TerrainFileError(f"profile file {path}, line {k}: expected 2 columns (distance, elevation), "
+                                   f"got {len(parts)}")
+        try:
+            rows.append((float(parts[0]), float(parts[1])))
+        except ValueError:
+            raise TerrainFileError(f"profile file {path}, line {k}: not a number in {line.strip()!r}") from None
+    if not rows:
+        raise TerrainFileError(f"profile file {path}: no data rows after the header")
+    data = np.asarray(rows)
+    return data[:, 0] * float(distance_unit), data[:, 1] * float(elevation_unit)
+
+
 def terrain_to_toml(terrain, name: str | None = None) -> str:
     """The TOML text of a concrete terrain model, readable by :func:`load_terrain`
     (``Terrain``, ``ISO8608Terrain``; any other model is written by its exponential components)."""

@@ -5,6 +5,7 @@
     trackride reproduce [--out DIR] [--quick] [--seed N]
     trackride metrics [--vehicle FILE] [--speeds ...] [--station X] [--travel-limit M] [--out DIR]
     trackride mobility [--vehicle FILE] [--compare FILE] [--alpha A] [--roughness 0.1,5] [--out DIR]
+    trackride terrain fit PROFILE.csv [--elevation-unit mm] [--band n1,n2] [--out DIR]
     trackride psd [--vehicle FILE] --speed V [--metric NAME] [--fmax HZ] [--out DIR]
     trackride modes [--vehicle FILE] [--out DIR]
     trackride sensitivity [--vehicle FILE] [--speeds ...] [--outputs bounce,pitch,...] [--out DIR]
@@ -17,11 +18,11 @@ import argparse
 import sys
 
 from .._errors import InvalidParameterError
-from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _tune
+from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
 from ._common import parse_speeds  # noqa: F401  (public: trackride_jax.cli.parse_speeds)
 from ._reproduce import run_reproduce  # noqa: F401  (public: trackride_jax.cli.run_reproduce)
 
-COMMANDS = (_rms, _reproduce, _metrics, _mobility, _psd, _modes, _sensitivity, _tune)
+COMMANDS = (_rms, _reproduce, _metrics, _mobility, _psd, _modes, _sensitivity, _tune, _terrain)
 """One module per command, each with ``add_parser(subparsers)``, in the order of ``--help``."""
 
 

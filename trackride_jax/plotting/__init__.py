@@ -5,6 +5,7 @@ from ._figures import plot_metric_vs_speed as plot_metric_vs_speed
 from ._figures import plot_mobility_curves as plot_mobility_curves
 from ._figures import plot_mode_shapes as plot_mode_shapes
 from ._figures import plot_paper_figure as plot_paper_figure
+from ._figures import plot_profile_fit as plot_profile_fit
 from ._figures import plot_psd as plot_psd
 from ._figures import plot_time_history as plot_time_history
 from ._sensitivity import plot_elasticity_heatmap as plot_elasticity_heatmap

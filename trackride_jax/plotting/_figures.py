@@ -256,3 +256,35 @@ def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
     if labels is not None or not all(np.all(c.reached) for c in curves):
         ax.legend(fontsize=8)
     return fig
+
+
+def plot_profile_fit(fit, title: str = "") -> Figure:
+    """Measured (Welch) and fitted one-sided PSD G(n) [m^3] against n [cycles/m], log-log, with
+    the ISO 8608 class limits (w = 2, dotted) and the fitted band shaded.
+
+    Args:
+        fit: a :class:`~trackride_jax.ProfileFit`.
+        title: figure title; by default the fit's class and error.
+    """
+    from ..model._profile_fit import iso_class_lines
+
+    n, g = np.asarray(fit.n), np.asarray(fit.measured_psd)
+    pos = (n > 0) & (g > 0)
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    ax.loglog(n[pos], g[pos], color="0.5", linewidth=0.8, label="measured (Welch)")
+    grid = np.geomspace(n[pos][0], n[pos][-1], 400)
+    ax.loglog(grid, fit.terrain.spatial_psd(grid), color="C0", linewidth=1.8,
+              label=f"fit ({np.asarray(fit.terrain.a).size} components)")
+    for name, line in iso_class_lines(grid).items():
+        ax.loglog(grid, line, color="C3", linestyle=":", linewidth=0.7)
+        ax.text(grid[-1], line[-1], name, fontsize=7, color="C3", ha="left", va="center")
+    ax.axvspan(*fit.band, color="C0", alpha=0.06, label="fitted band")
+    ax.set_xlabel("spatial frequency n [cycles/m]")
+    ax.set_ylabel("one-sided PSD G(n) [m$^3$]")
+    ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0 * 1e6:.3g}e-6 m$^3$); "
+                          f"fit error {fit.fit_error:.2g} rms, data scatter {fit.scatter:.2g}")
+    ax.set_ylim(bottom=max(g[pos].min(), 1e-12) / 10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig

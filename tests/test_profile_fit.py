@@ -1,0 +1,77 @@
+"""The profile fit recovers a known terrain from a simulated profile, within Welch's scatter;
+the CLI writes a terrain file that reads back; bad profiles get clear errors."""
+
+import numpy as np
+import pytest
+
+import trackride_jax as tr
+from trackride_jax.cli import main
+
+TRUE = tr.ExponentialTerrain([0.004, 0.0004], [0.15, 2.0])  # m^2, rad/m
+
+
+def simulated_profile(terrain, dx=0.05, n=2**17, seed=0):
+    """Exact sampling of a sum of independent OU profiles (AR(1) recursion per component, numpy)."""
+    rng = np.random.default_rng(seed)
+    h = np.zeros(n)
+    for c, a in zip(np.asarray(terrain.c), np.asarray(terrain.a)):
+        rho = np.exp(-a * dx)
+        x = np.empty(n)
+        x[0] = rng.normal(0.0, np.sqrt(c))
+        noise = rng.normal(0.0, np.sqrt(c * (1 - rho**2)), n)
+        for i in range(1, n):  # kept simple: 2^17 steps per component
+            x[i] = rho * x[i - 1] + noise[i]
+        h += x
+    return np.arange(n) * dx, h
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return simulated_profile(TRUE)
+
+
+def test_fit_recovers_the_known_spectrum(profile):
+    s, h = profile
+    fit = tr.fit_profile(s + 3.0, h + 0.02 * s + 1.5)  # an offset and a 2 % grade are detrended away
+    # above the lowest few Welch bins (where a decade holds only a handful of them) the smooth fit
+    # averages many bins of relative scatter ~0.27 each: seeds 0-2 stay within 0.12
+    nb = np.geomspace(fit.band[0] * 4, fit.band[1], 60)
+    ratio = fit.terrain.spatial_psd(nb) / TRUE.spatial_psd(nb)
+    assert np.max(np.abs(ratio - 1)) < 0.15, ratio
+    assert fit.fit_error < 1.5 * fit.scatter
+    assert fit.iso_class == tr.iso_class_of(TRUE.spatial_psd(0.1)[0])
+    # and the band variance (what the vehicle feels) within a few per cent
+    band = (fit.band[0] * 2, fit.band[1])
+    assert tr.terrain_roughness(fit.terrain, band) == pytest.approx(tr.terrain_roughness(TRUE, band), rel=0.05)
+
+
+def test_cli_terrain_fit_writes_a_readable_terrain_file(tmp_path, profile):
+    s, h = profile
+    path = tmp_path / "course.csv"
+    np.savetxt(path, np.c_[s[:20000], h[:20000] * 1e3], delimiter=",", header="distance_m,elevation_mm",
+               comments="")
+    out = tmp_path / "fit"
+    assert main(["terrain", "fit", str(path), "--elevation-unit", "mm", "--out", str(out)]) == 0
+    terrain = tr.load_terrain(out / "course.toml")
+    ref = tr.fit_profile(s[:20000], h[:20000])
+    np.testing.assert_allclose(np.asarray(terrain.c), np.asarray(ref.terrain.c), rtol=1e-12)
+    assert (out / "course_psd_fit.png").stat().st_size > 0
+    assert main(["rms", "--terrain", str(out / "course.toml"), "--speeds", "5"]) == 0
+
+
+@pytest.mark.parametrize("s, h, match", [
+    (np.arange(100.0), np.zeros(100), "at least 256"),
+    (np.r_[np.arange(300.0), 400.0], np.zeros(301), "uniform spacing"),
+    (np.arange(300.0), np.r_[np.zeros(299), np.nan], "finite"),
+])
+def test_bad_profiles_are_refused(s, h, match):
+    with pytest.raises(tr.InvalidParameterError, match=match):
+        tr.fit_profile(s, h)
+
+
+def test_bad_profile_file_names_the_line(tmp_path):
+    path = tmp_path / "p.csv"
+    path.write_text("distance,elevation\n0.0,0.1\n0.1,abc\n")
+    assert main(["terrain", "fit", str(path), "--out", str(tmp_path / "o")]) == 2
+    with pytest.raises(tr.InvalidParameterError, match="line 3"):
+        tr.io.load_profile(path)

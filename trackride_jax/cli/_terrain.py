@@ -1,0 +1,53 @@
+"""``trackride terrain fit``: a terrain file fitted to a measured profile (terrain.toml, psd_fit.png)."""
+
+from __future__ import annotations
+
+from .. import io as tio
+from .._errors import InvalidParameterError
+
+UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "ft": 0.3048}
+
+
+def _pair(text, option):
+    try:
+        lo, hi = (float(p) for p in text.split(","))
+    except ValueError:
+        raise InvalidParameterError(f"{option} must be 'n1,n2' [cycles/m], got {text!r}") from None
+    return lo, hi
+
+
+def cmd_terrain(args) -> int:
+    """Run ``trackride terrain fit``: read, fit, write the terrain file and the plot."""
+    from pathlib import Path
+
+    from ..model._profile_fit import fit_profile
+
+    distance, elevation = tio.load_profile(args.profile, distance_unit=UNITS[args.distance_unit],
+                                           elevation_unit=UNITS[args.elevation_unit])
+    band = _pair(args.band, "--band") if args.band else None
+    fit = fit_profile(distance, elevation, band=band, segment_length=args.segment)
+    out = Path(args.out)
+    name = Path(args.profile).stem
+    tio.save_terrain(out / f"{name}.toml", fit.terrain, name=f"fitted to {Path(args.profile).name}")
+    tio.save_figure(fit.plot(), out / f"{name}_psd_fit.png")
+    print(f"# {args.profile}: {fit.length:g} m at {fit.spacing:g} m spacing; fitted over "
+          f"{fit.band[0]:.4g}-{fit.band[1]:.4g} cycles/m with {len(fit.terrain.a)} components")
+    print(f"# G(n0 = 0.1 cycles/m) = {fit.gd_n0:.4g} m^3 (ISO 8608 class {fit.iso_class}); rms relative fit error "
+          f"{fit.fit_error:.3g} against a Welch scatter of {fit.scatter:.3g}")
+    print(f"# written to {out}/{name}.toml and {name}_psd_fit.png")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``trackride terrain`` (action ``fit``) on an argparse ``subparsers`` object."""
+    p = subparsers.add_parser("terrain", help="fit a terrain file to a measured profile (TOML + PSD plot)")
+    p.add_argument("action", choices=("fit",), help="fit: fit a terrain model to a profile CSV")
+    p.add_argument("profile", help="CSV with a header and two columns: distance, elevation")
+    p.add_argument("--distance-unit", default="m", choices=tuple(UNITS), help="unit of the distance column (default m)")
+    p.add_argument("--elevation-unit", default="m", choices=tuple(UNITS),
+                   help="unit of the elevation column (default m)")
+    p.add_argument("--band", help="spatial-frequency band 'n1,n2' [cycles/m] to fit (default: the measured range)")
+    p.add_argument("--segment", type=float, help="Welch segment length [m] (default 1/8 of the profile)")
+    p.add_argument("--out", default="terrain", help="output directory (default terrain)")
+    p.set_defaults(func=cmd_terrain)
+    return p
