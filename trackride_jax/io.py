@@ -226,11 +226,95 @@ def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+class OutputPathError(InvalidParameterError):
+    """An output path that cannot be written (named with the option it came from)."""
+
+
+def _is_special(path: Path) -> bool:
+    """True for an existing non-regular, non-directory target (FIFO, character device, or a
+    symlink to one, e.g. /dev/stdout): written in place, never replaced."""
+    try:
+        return path.exists() and not path.is_file() and not path.is_dir()
+    except OSError:
+        return False
+
+
+def _probe_directory(directory: Path, option: str, shown) -> None:
+    """Create ``directory`` (and parents) if needed and check a file can be created in it."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputPathError(f"{option}: {shown} is not a directory") from None
+    except OSError as exc:
+        raise OutputPathError(f"{option}: cannot create directory {directory} ({exc.strerror})") from None
+    if not directory.is_dir():
+        raise OutputPathError(f"{option}: {shown} is not a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".trackride-probe-")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OutputPathError(f"{option}: cannot write into {directory} ({exc.strerror})") from None
+
+
+def check_output_file(path, option: str = "--out"):
+    """Check, before any work, that a single output file can be written; returns the target.
+
+    ``"-"`` is standard output (returned as ``"-"``); an existing FIFO or character device (or a
+    symlink to one) is written in place; otherwise the file is written atomically and its folder
+    must exist or be creatable and be writable. Raises :class:`OutputPathError` naming ``option``.
+    """
+    if str(path) == "-":
+        return "-"
+    target = Path(path)
+    if _is_special(target):
+        if not os.access(target, os.W_OK):
+            raise OutputPathError(f"{option}: {target} is not writable")
+        return target
+    if target.is_dir():
+        raise OutputPathError(f"{option}: {target} is a directory; give a file name (or - for standard output)")
+    _probe_directory(target.parent, option, target.parent)
+    return target
+
+
+def check_output_dir(path, option: str = "--out") -> Path:
+    """Check, before any work, that an output directory exists or can be created and is writable.
+
+    Raises :class:`OutputPathError` naming ``option`` (e.g. an existing file, ``-``, /proc).
+    """
+    if str(path) == "-":
+        raise OutputPathError(f"{option}: this command writes several files, so {option} must be a directory "
+                              "('-', standard output, is for the single-file outputs of `trackride rms`)")
+    target = Path(path)
+    _probe_directory(target, option, target)
+    return target
+
+
 def atomic_write_bytes(path, data: bytes) -> None:
-    """Bytes version of :func:`atomic_write_text`."""
+    """Bytes version of :func:`atomic_write_text`.
+
+    ``"-"`` writes to standard output; an existing FIFO or character device (or a symlink to
+    one, e.g. /dev/stdout) is written in place and never replaced.
+    """
+    if str(path) == "-":
+        import sys
+
+        sys.stdout.flush()
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+        return
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    if _is_special(path):
+        with open(path, "wb") as fh:
+            fh.write(data)
+        return
+    if path.is_dir():
+        raise OutputPathError(f"cannot write {path}: it is a directory")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise OutputPathError(f"cannot write {path} ({exc.strerror})") from None
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
         with os.fdopen(fd, "wb") as fh:

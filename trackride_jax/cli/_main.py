@@ -35,10 +35,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out(args) -> None:
+    """Check ``--out`` as the command's parser declared it (``out_kind``: "file" or "dir")."""
+    from .. import io as tio
+
+    kind = getattr(args, "out_kind", None)
+    if kind is None or getattr(args, "out", None) is None:
+        return
+    (tio.check_output_file if kind == "file" else tio.check_output_dir)(args.out)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
         return args.func(args)
     except (InvalidParameterError, ValueError) as exc:
         print(f"trackride: error: {exc}", file=sys.stderr)

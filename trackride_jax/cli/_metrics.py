@@ -97,5 +97,5 @@ def add_parser(subparsers):
     p.add_argument("--travel-limit", type=float, default=0.25, help="suspension travel limit [m] (default 0.25)")
     p.add_argument("--power-limit", type=float, default=6.0, help="absorbed-power ride limit [W] (default 6)")
     p.add_argument("--out", help="directory for metrics.csv and PNG plots")
-    p.set_defaults(func=cmd_metrics)
+    p.set_defaults(func=cmd_metrics, out_kind="dir")
     return p

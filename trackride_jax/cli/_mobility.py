@@ -96,5 +96,5 @@ def add_parser(subparsers):
     p.add_argument("--gradient", action="store_true",
                    help="also write d speed / d k_s and d c_s per wheel of the first design")
     p.add_argument("--out", default="mobility", help="output directory (default mobility)")
-    p.set_defaults(func=cmd_mobility)
+    p.set_defaults(func=cmd_mobility, out_kind="dir")
     return p

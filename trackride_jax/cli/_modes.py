@@ -37,5 +37,5 @@ def add_parser(subparsers):
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
     p.add_argument("--out", help="directory for modes.csv and modes.png")
-    p.set_defaults(func=cmd_modes)
+    p.set_defaults(func=cmd_modes, out_kind="dir")
     return p

@@ -52,5 +52,5 @@ def add_parser(subparsers):
     p.add_argument("--fmax", type=float, default=30.0, help="highest frequency [Hz] (default 30)")
     p.add_argument("--points", type=int, default=3001, help="frequency points (default 3001)")
     p.add_argument("--out", default="psd", help="output directory (default psd)")
-    p.set_defaults(func=cmd_psd)
+    p.set_defaults(func=cmd_psd, out_kind="dir")
     return p

@@ -87,5 +87,5 @@ def add_parser(subparsers):
     p.add_argument("--out", default="paper_study", help="output directory (default: paper_study)")
     p.add_argument("--quick", action="store_true", help="reduced grid and Monte-Carlo (for tests)")
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo simulations (default 0)")
-    p.set_defaults(func=cmd_reproduce)
+    p.set_defaults(func=cmd_reproduce, out_kind="dir")
     return p

@@ -19,6 +19,8 @@ def cmd_rms(args) -> int:
     rows = list(zip(speeds, bounce, pitch))
     if args.out:
         tio.write_csv(args.out, header, rows)
+        if args.out == "-":  # the CSV is the output
+            return 0
     print(f"# rms hull accelerations, {args.formulation} formulation, {terrain_words(args, terrain)}")
     print(f"{'speed [m/s]':>12} {'bounce [m/s^2]':>15} {'pitch [rad/s^2]':>16}")
     for v, b, p in rows:
@@ -33,6 +35,6 @@ def add_parser(subparsers):
     p = subparsers.add_parser("rms", help="rms hull bounce and pitch accelerations over a speed range")
     add_common(p)
     p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
-    p.add_argument("--out", help="write the table as CSV to this file")
-    p.set_defaults(func=cmd_rms)
+    p.add_argument("--out", help="write the table as CSV to this file (- for standard output)")
+    p.set_defaults(func=cmd_rms, out_kind="file")
     return p

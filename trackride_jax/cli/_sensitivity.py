@@ -144,5 +144,5 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
                    help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--out", default="sensitivity", help="output directory (default: sensitivity)")
-    p.set_defaults(func=cmd_sensitivity)
+    p.set_defaults(func=cmd_sensitivity, out_kind="dir")
     return p

@@ -49,5 +49,5 @@ def add_parser(subparsers):
     p.add_argument("--band", help="spatial-frequency band 'n1,n2' [cycles/m] to fit (default: the measured range)")
     p.add_argument("--segment", type=float, help="Welch segment length [m] (default 1/8 of the profile)")
     p.add_argument("--out", default="terrain", help="output directory (default terrain)")
-    p.set_defaults(func=cmd_terrain)
+    p.set_defaults(func=cmd_terrain, out_kind="dir")
     return p

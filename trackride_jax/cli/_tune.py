@@ -78,7 +78,7 @@ def add_parser(subparsers):
     p = subparsers.add_parser("tune", help="tune per-wheel suspension stiffness and damping (optax)",
                               description=__doc__.splitlines()[0])
     add_arguments(p)
-    p.set_defaults(func=cmd_tune)
+    p.set_defaults(func=cmd_tune, out_kind="dir")
     return p
 
 
@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     """A standalone parser for ``tune`` (used by ``studies/tune_paper_vehicle.py``)."""
     p = argparse.ArgumentParser(prog="trackride tune", description=__doc__.splitlines()[0])
     add_arguments(p)
-    p.set_defaults(func=cmd_tune)
+    p.set_defaults(func=cmd_tune, out_kind="dir")
     return p
 
 
