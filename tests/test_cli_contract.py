@@ -76,3 +76,38 @@ def test_metrics_at_one_speed(capsys):
     assert main(["metrics", "--speeds", "10"]) == 0
     out = capsys.readouterr().out
     assert "speed_range" not in out and "not searched" in out
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["rms", "--speeds", "-5:10:1"], r"--speeds must be positive and finite \[m/s\], got -5"),
+    (["rms", "--speeds", "3:1:1"], "--speeds gives no speed"),
+    (["mobility", "--power-limit", "0"], "--power-limit must be positive"),
+    (["tune", "--speed-weights", "1,2", "--steps", "0"], r"--speed-weights must have one share per speed of --speeds \(18\)"),
+])
+def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
+    import re
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+
+
+def test_version_and_choices_in_help(capsys):
+    from trackride_jax import __version__
+    from trackride_jax.cli import build_parser
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and __version__ in capsys.readouterr().out
+    text = build_parser()._subparsers._group_actions[0].choices["rms"].format_help()
+    assert "{exact,paper}" in text
+
+
+def test_tune_does_not_overwrite_a_checkpoint_without_resume(tmp_path, capsys):
+    out = tmp_path / "t"
+    out.mkdir()
+    (out / "checkpoint.json").write_text("{}")
+    assert main(["tune", "--steps", "0", "--out", str(out)]) == 2
+    assert "holds a tuning checkpoint" in capsys.readouterr().err
+    assert (out / "checkpoint.json").read_text() == "{}"

@@ -184,7 +184,7 @@ def load_vehicle(path) -> Vehicle:
     unknown = sorted(set(data) - set(VEHICLE_FIELDS))
     if unknown:
         raise VehicleFileError(
-            f"vehicle file {path}: unknown field(s) {unknown}; valid fields are {list(VEHICLE_FIELDS)}")
+            f"vehicle file {path}: unknown field(s) {unknown}; valid fields are {['name', *VEHICLE_FIELDS]}")
     missing = [f for f in _REQUIRED if f not in data]
     if missing:
         raise VehicleFileError(f"vehicle file {path}: missing field(s) {missing}")

@@ -16,11 +16,22 @@ def parse_speeds(text: str) -> np.ndarray:
             start, stop, step = (float(p) for p in text.split(":"))
             if not step > 0:
                 raise ValueError
-            return np.arange(start, stop + 0.5 * step, step)
-        return np.array([float(p) for p in text.split(",")])
+            speeds = np.arange(start, stop + 0.5 * step, step)
+        else:
+            speeds = np.array([float(p) for p in text.split(",")])
     except ValueError:
         raise InvalidParameterError(
             f"--speeds must be 'start:stop:step' (step > 0) or a comma list of speeds in m/s, got {text!r}") from None
+    _check_speed_values(speeds, text)
+    return speeds
+
+
+def _check_speed_values(speeds, text):
+    bad = speeds[~(np.isfinite(speeds) & (speeds > 0))]
+    if speeds.size == 0:
+        raise InvalidParameterError(f"--speeds gives no speed: {text!r}")
+    if bad.size:
+        raise InvalidParameterError(f"--speeds must be positive and finite [m/s], got {bad[0]:g} (in {text!r})")
 
 
 def vehicle_from_args(args):
@@ -66,7 +77,8 @@ def add_common(p, solver=True, terrain_file=True):
     if terrain_file:
         p.add_argument("--terrain", metavar="FILE",
                        help="terrain TOML file (first_order, iso8608 or exponential; replaces --sigma2/--alpha)")
-    p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
+    p.add_argument("--formulation", default="exact", choices=("exact", "paper"),
+                   help="exact (default) or paper (eq. 12 as printed)")
     if solver:
         p.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,
                        help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")

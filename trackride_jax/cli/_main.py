@@ -28,7 +28,10 @@ COMMANDS = (_rms, _reproduce, _metrics, _mobility, _psd, _modes, _sensitivity, _
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``trackride`` argument parser with every command of :data:`COMMANDS`."""
+    from .. import __version__
+
     parser = argparse.ArgumentParser(prog="trackride", description="Stationary ride response of tracked vehicles.")
+    parser.add_argument("--version", action="version", version=f"trackride_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub)
@@ -45,9 +48,26 @@ def _check_out(args) -> None:
     (tio.check_output_file if kind == "file" else tio.check_output_dir)(args.out)
 
 
+def _negative_values(argv):
+    """``--speeds -5:10:1`` as ``--speeds=-5:10:1``: argparse takes a value that starts with '-'
+    and is not a plain number for an option, and stops with 'expected one argument'."""
+    import re
+
+    out, argv = [], list(argv)
+    i = 0
+    while i < len(argv):
+        if argv[i].startswith("--") and "=" not in argv[i] and i + 1 < len(argv) and re.match(r"^-[\d.]", argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
         return args.func(args)

@@ -39,6 +39,9 @@ def cmd_mobility(args) -> int:
     roughness = np.geomspace(lo_in, hi_in, int(args.points)) * INCH
     speed_range = _pair(args.speed_range, "--speed-range", "m/s")
     station = parse_station(args.station)
+    for option, value in (("--power-limit", args.power_limit), ("--wk-limit", args.wk_limit)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise InvalidParameterError(f"{option} must be positive and finite, got {value!r}")
     if args.wk_limit is not None:
         output, threshold, what = "wk_vertical", args.wk_limit, f"Wk-weighted rms {args.wk_limit:g} m/s^2"
     else:

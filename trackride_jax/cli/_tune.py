@@ -69,6 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")
     p.add_argument("--out", default="tuning", help="output directory (default: tuning)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh in an --out that holds a checkpoint (replacing it)")
     p.add_argument("--checkpoint-every", type=int, default=50, help="write the checkpoint every N steps (default 50)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -76,7 +78,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def add_parser(subparsers):
     """Register the ``tune`` subcommand on an ``argparse`` subparsers object; returns its parser."""
     p = subparsers.add_parser("tune", help="tune per-wheel suspension stiffness and damping (optax)",
-                              description=__doc__.splitlines()[0])
+                              description="Tune per-wheel suspension stiffness k_s and damping c_s (optax) over a "
+                                          "mission profile, subject to travel and wheel-load limits.")
     add_arguments(p)
     p.set_defaults(func=cmd_tune, out_kind="dir")
     return p
@@ -84,7 +87,8 @@ def add_parser(subparsers):
 
 def build_parser() -> argparse.ArgumentParser:
     """A standalone parser for ``tune`` (used by ``studies/tune_paper_vehicle.py``)."""
-    p = argparse.ArgumentParser(prog="trackride tune", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="trackride tune", description="Tune per-wheel suspension stiffness k_s and "
+                                "damping c_s (optax) over a mission profile, subject to travel and wheel-load limits.")
     add_arguments(p)
     p.set_defaults(func=cmd_tune, out_kind="dir")
     return p
@@ -150,7 +154,11 @@ def problem_from_args(args):
     if len(alphas) == 1:
         alphas = alphas * len(sigma2s)
     terrains = [Terrain(s, a) for s, a in zip(sigma2s, alphas)]
-    mission = MissionProfile(parse_speeds(args.speeds), _floats("--speed-weights", args.speed_weights))
+    speeds, weights = parse_speeds(args.speeds), _floats("--speed-weights", args.speed_weights)
+    if weights is not None and len(weights) != speeds.size:
+        raise InvalidParameterError(f"--speed-weights must have one share per speed of --speeds ({speeds.size}), "
+                                    f"got {len(weights)}")
+    mission = MissionProfile(speeds, weights)
     groups = None
     if args.groups is not None:
         groups = [_ints("--groups", g) for g in args.groups.split(";")]
@@ -399,6 +407,9 @@ def cmd_tune(args) -> int:
     if args.resume and not (out / "checkpoint.json").is_file():
         raise InvalidParameterError(f"--resume: no checkpoint to resume from in {str(out)!r} "
                                     "(expected checkpoint.json)")
+    if not args.resume and (out / "checkpoint.json").is_file() and not args.overwrite:
+        raise InvalidParameterError(f"--out: {str(out)!r} holds a tuning checkpoint; pass --resume to continue it, "
+                                    "--overwrite to start afresh there, or another --out")
     problem = problem_from_args(args)
     start, offset, previous = None, 0, None
     if args.resume:
