@@ -2,6 +2,8 @@
 Ctrl-C, single-speed metrics (issue 15 items 1, 3, 4, 5)."""
 
 import os
+
+import numpy as np
 import stat
 import threading
 
@@ -111,3 +113,26 @@ def test_tune_does_not_overwrite_a_checkpoint_without_resume(tmp_path, capsys):
     assert main(["tune", "--steps", "0", "--out", str(out)]) == 2
     assert "holds a tuning checkpoint" in capsys.readouterr().err
     assert (out / "checkpoint.json").read_text() == "{}"
+
+
+def test_physics_warnings_lift_off_and_light_damping(capsys):
+    from scipy.stats import norm
+
+    import trackride_jax as tr
+    from trackride_jax.analysis._diagnostics import ride_warnings
+
+    v = tr.paper_vehicle()
+    load = tr.wheel_load(v, tr.Terrain(0.01, 1.5), [4.0, 12.0])
+    np.testing.assert_allclose(load.lift_off_probability, norm.sf(1.0 / np.asarray(load.ratio)), rtol=1e-12)
+    assert "wheel lift-off" in ride_warnings(v, [4.0, 12.0], load.ratio)[0]
+    quiet = ride_warnings(v, [4.0], np.full((1, 7), 0.2))  # r = 0.2: P = 2.9e-7
+    assert quiet == []
+    light = v.replace(c_s=[22520.0, 0, 0, 0, 0, 0, 22520.0])
+    assert any("lightly damped modes" in s for s in ride_warnings(light))
+    assert main(["metrics", "--speeds", "4,12"]) == 0
+    assert "# warning: wheel lift-off" in capsys.readouterr().out
+
+
+def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
+    assert main(["tune", "--steps", "2", "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
+    assert "violates" in capsys.readouterr().err

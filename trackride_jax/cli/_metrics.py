@@ -63,6 +63,10 @@ def cmd_metrics(args) -> int:
               f"{v_['deflection'][j].max():12.4f} {exceed[j].max():10.3g} {v_['wheel_load_ratio'][j].max():14.3f}"
               f"  {comfort[j]}")
     print(f"# ride-limiting speed ({power_limit:g} W): {limit_message}")
+    from ..analysis._diagnostics import ride_warnings
+
+    for sentence in ride_warnings(vehicle, speeds, values["wheel_load_ratio"]):
+        print(f"# warning: {sentence}")
     if args.out:
         out = Path(args.out)
         tio.write_csv(out / "metrics.csv", header, rows)

@@ -35,6 +35,7 @@ CHECKPOINT_VERSION = 1
 FILES = ("tuned_vehicle.toml", "history.csv", "metrics.csv", "summary.txt", "cost_history.png",
          "rms_vs_speed.png", "wheel_parameters.png", "checkpoint.json", "checkpoint_vehicle.toml")
 EXIT_INTERRUPTED = 130
+EXIT_INFEASIBLE = 3  # the tuned design violates a constraint
 
 
 # -- parser -------------------------------------------------------------------------------------
@@ -438,4 +439,11 @@ def cmd_tune(args) -> int:
     print("# written:")
     for path in paths.values():
         print(f"  {path}")
-    return EXIT_INTERRUPTED if result.stopped_by == "interrupted" else 0
+    if result.stopped_by == "interrupted":
+        return EXIT_INTERRUPTED
+    if not result.constraints.all_met:
+        n = sum(not it.met for it in result.constraints.items)
+        print(f"trackride tune: the tuned design violates {n} constraint(s) (listed as VIOLATED above): the "
+              f"constraints cannot all be met within the bounds; relax them or widen the bounds", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    return 0

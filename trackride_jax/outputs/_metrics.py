@@ -273,6 +273,15 @@ class WheelLoad(NamedTuple):
     static: jax.Array
     ratio: jax.Array
 
+    @property
+    def lift_off_probability(self):
+        """Share of time the (Gaussian) dynamic load exceeds the static one, per speed and wheel:
+        erfc(1 / (sqrt(2) ratio)) / 2; above ~0.1 % the linear model (wheels always in contact) is
+        out of its range (see ``trackride_jax.analysis._diagnostics``)."""
+        from ..analysis._diagnostics import lift_off_probability
+
+        return lift_off_probability(self.ratio)
+
 
 def wheel_load(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """rms dynamic wheel load through k_w per wheel and its ratio to the static load.
