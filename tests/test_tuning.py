@@ -44,7 +44,7 @@ def problem():
 
 @pytest.fixture(scope="module")
 def tuned(problem):
-    return tu.tune(problem, max_steps=150)
+    return tu.tune(problem, "adam", max_steps=150)
 
 
 # -- the cost is the documented function of the core's metrics -------------------------------------
@@ -176,7 +176,7 @@ def test_tuned_design_beats_baseline_through_core_api(problem, tuned):
 
 
 def test_tuning_is_deterministic(problem, tuned):
-    again = tu.tune(problem, max_steps=150)
+    again = tu.tune(problem, "adam", max_steps=150)
     np.testing.assert_array_equal(again.history.cost, tuned.history.cost)
     np.testing.assert_array_equal(again.values, tuned.values)
 
@@ -195,7 +195,7 @@ def test_scipy_lbfgsb_reaches_the_same_optimum():
     ref = minimize(fun, np.log(p.initial_values), jac=True, method="L-BFGS-B",
                    bounds=list(zip(np.log(p.lower), np.log(p.upper))), options=dict(ftol=1e-13, gtol=1e-10))
     ref_values = np.exp(ref.x)
-    adam = tu.tune(p, max_steps=600)
+    adam = tu.tune(p, "adam", max_steps=600)
     np.testing.assert_allclose(adam.values, ref_values, rtol=1e-4)
     assert adam.cost == pytest.approx(ref.fun, rel=1e-6)
     lbfgs = tu.tune(p, "lbfgs", max_steps=80)
@@ -209,18 +209,18 @@ def test_keyboard_interrupt_keeps_best_and_resume_continues(problem):
         if info.step == 10:
             raise KeyboardInterrupt
 
-    part = tu.tune(problem, max_steps=60, callback=stop_at_10)
+    part = tu.tune(problem, "adam", max_steps=60, callback=stop_at_10)
     assert part.stopped_by == "interrupted" and part.steps == 10
     assert part.history.step.tolist() == list(range(11))
     i = int(np.argmin(part.history.cost))
     assert part.best_step == i and part.cost == pytest.approx(part.history.cost[i], rel=1e-12)
     np.testing.assert_allclose(part.values, part.history.values[i], rtol=1e-14)
-    rest = tu.tune(problem, max_steps=60, start=part.position, step_offset=part.steps)
+    rest = tu.tune(problem, "adam", max_steps=60, start=part.position, step_offset=part.steps)
     assert rest.history.step[0] == 10 and rest.history.step[-1] == 60
     assert rest.history.cost[0] == pytest.approx(part.cost, rel=1e-12)  # continues from the best so far
     assert rest.cost < part.cost
     # a callback returning True stops as well; a Vehicle is a valid start
-    early = tu.tune(problem, max_steps=60, start=part.vehicle, callback=lambda info: info.step >= 3)
+    early = tu.tune(problem, "adam", max_steps=60, start=part.vehicle, callback=lambda info: info.step >= 3)
     assert early.stopped_by == "callback" and early.steps == 3
 
 
@@ -354,3 +354,30 @@ def test_cli_rejects_bad_options(tmp_path):
     with pytest.raises(ValueError, match="--resume"):
         _run(["tune", "--speeds", "3,8", "--out", str(tmp_path / "empty"), "--resume", "--quiet"])
     assert ct.main(["--optimizer", "nope", "--speeds", "3", "--out", str(tmp_path / "y"), "--quiet"]) == 2
+
+
+def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrain_problem():
+    """5 wheels, two terrains, active travel and wheel-load constraints, one k_s on its bound:
+    the default stops on its stationarity test within 0.1 % (here 1e-9) of scipy's L-BFGS-B
+    optimum from the same start, its result inside the bounds exactly and restartable."""
+    v = tr.Vehicle(hull_mass=15000.0, hull_pitch_inertia=40000.0, wheel_mass=300.0,
+                   wheel_x=[-2.0, -1.0, 0.0, 1.0, 2.0], k_s=1.2e5, c_s=1.5e4, k_w=8e5, k_tt=3e4)
+    p = tu.TuningProblem(v, [tr.Terrain(0.001, 1.0), tr.Terrain(0.002, 0.5)],
+                         tu.MissionProfile(np.array([3.0, 6.0, 10.0, 15.0])), measure="hull",
+                         travel_limit=0.12, load_fraction=0.55)
+
+    def fun(log_values):
+        value, grad = p.objective_log_and_grad(log_values)
+        return float(value), np.asarray(grad, dtype=float)
+
+    ref = minimize(fun, np.log(p.initial_values), jac=True, method="L-BFGS-B",
+                   bounds=list(zip(np.log(p.lower), np.log(p.upper))), options=dict(ftol=1e-15, gtol=1e-12,
+                                                                                    maxiter=2000))
+    res = tu.tune(p)
+    assert res.optimizer == "lbfgs" and res.converged and res.stopped_by in ("gtol", "ftol")
+    assert res.cost <= ref.fun * (1 + 1e-3)
+    assert res.cost == pytest.approx(ref.fun, rel=1e-9)
+    assert np.all((res.values >= p.lower) & (res.values <= p.upper))
+    assert np.any(np.isclose(res.values, p.lower, rtol=1e-9))  # the optimum holds k_s[0] on its bound
+    again = tu.tune(p, start=res.vehicle, max_steps=5)  # a result on a bound restarts (1e-12 inside it)
+    assert again.cost == pytest.approx(res.cost, rel=1e-9)

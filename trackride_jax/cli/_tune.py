@@ -2,7 +2,7 @@
 
     trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]]
                    [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
-                   [--groups "0,1;2,3,4;5,6"] [--steps 300] [--optimizer adam|lbfgs]
+                   [--groups "0,1;2,3,4;5,6"] [--steps 500] [--optimizer lbfgs|adam]
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
 Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
@@ -65,8 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--load-fraction", type=float, help="rms dynamic wheel load <= fraction * static load")
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
                    help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
-    p.add_argument("--steps", type=int, default=300, help="total optimiser steps (default 300)")
-    p.add_argument("--optimizer", default="adam", help="adam (default) or lbfgs")
+    p.add_argument("--steps", type=int, default=500, help="most optimiser steps (default 500; lbfgs stops earlier when stationary)")
+    p.add_argument("--optimizer", default="lbfgs", help="lbfgs (default: stops when stationary) or adam")
     p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")
     p.add_argument("--out", default="tuning", help="output directory (default: tuning)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")

@@ -140,18 +140,27 @@ def _strong(tree):
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x).astype(jnp.asarray(x).dtype), tree)
 
 
-def tune(problem: TuningProblem, optimizer="adam", *, max_steps: int = 300, learning_rate: float = 0.1,
-         final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 0.0, ftol_patience: int = 10,
+def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, learning_rate: float = 0.1,
+         final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 1e-13, ftol_patience: int = 10,
          lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
     """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
 
+    The default stops on stationarity: the gradient in the unconstrained position u, which is
+    d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
+    projected gradient - it vanishes at an interior optimum and at a bound the cost pushes
+    against, as the KKT conditions require - at most ``gtol``; or the relative cost change
+    at most ``ftol`` for ``ftol_patience`` steps in a row. Measured on a 5-wheel problem with
+    two terrains and active travel and load constraints (benchmarks/RESULTS.md): L-BFGS
+    stops on ``gtol`` after 211 steps at scipy L-BFGS-B's optimum to 1e-14, while Adam with
+    300 steps stopped 0.13 % above it; hence L-BFGS is the default.
+
     Args:
         problem: a :class:`TuningProblem`.
-        optimizer: ``"adam"`` (default; b1 = 0.9, b2 = ``ADAM_B2`` = 0.9, learning rate
-            ``learning_rate`` in the unconstrained coordinates, cosine-decayed to
-            ``final_lr_fraction`` of it at ``max_steps``),
-            ``"lbfgs"`` (``optax.lbfgs`` with its zoom line search; ``learning_rate`` unused)
-            or an ``optax.GradientTransformation`` (called as ``update(grad, state, params)``).
+        optimizer: ``"lbfgs"`` (default; ``optax.lbfgs`` with its zoom line search;
+            ``learning_rate`` unused), ``"adam"`` (b1 = 0.9, b2 = ``ADAM_B2`` = 0.9, learning
+            rate ``learning_rate`` in the unconstrained coordinates, cosine-decayed to
+            ``final_lr_fraction`` of it at ``max_steps``) or an
+            ``optax.GradientTransformation`` (called as ``update(grad, state, params)``).
         max_steps: total steps (counted from 0, including ``step_offset``), >= 0.
         learning_rate: Adam step size (> 0) in u: 0.05 changes a mid-range parameter by about
             5 % per step.
@@ -169,7 +178,8 @@ def tune(problem: TuningProblem, optimizer="adam", *, max_steps: int = 300, lear
             (``stopped_by="interrupted"``).
 
     Returns:
-        :class:`TuningResult`; the tuned design is the best iterate by cost.
+        :class:`TuningResult`; the tuned design is the best iterate by cost, its values
+        inside the bounds exactly (so ``start=result.vehicle`` restarts).
 
     Raises:
         InvalidParameterError: unknown optimizer or invalid settings.
@@ -256,7 +266,8 @@ def tune(problem: TuningProblem, optimizer="adam", *, max_steps: int = 300, lear
                             *(np.asarray(c, dtype=float) for c in columns[1:7]),
                             np.asarray(columns[7], dtype=float).reshape(-1, problem.n_params))
     position = np.asarray(best[2])
-    values = np.asarray(problem.values_from_position(position))
+    # exactly inside the bounds: exp(log lo + span sigmoid(u)) can round one unit past a bound
+    values = np.clip(np.asarray(problem.values_from_position(position)), problem.lower, problem.upper)
     vehicle = jax.device_get(problem.vehicle_from_values(values))
     vehicle = problem.vehicle.replace(k_s=np.asarray(vehicle.k_s), c_s=np.asarray(vehicle.c_s))
     metrics = problem.evaluate(vehicle)

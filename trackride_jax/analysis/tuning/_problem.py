@@ -81,6 +81,9 @@ class ConstraintStatus(NamedTuple):
     terrain: int
 
 
+_EDGE = 1e-12  # closest approach of a restart position to a bound, as a fraction of the log box
+
+
 class ConstraintReport(NamedTuple):
     """Met/violated constraints of a design.
 
@@ -397,15 +400,22 @@ class TuningProblem:
         return self._data
 
     def position_from_values(self, values) -> np.ndarray:
-        """Unconstrained position u from parameter values (inside the bounds) [N/m, N s/m]."""
+        """Unconstrained position u from parameter values (within the bounds) [N/m, N s/m].
+
+        A value on a bound (or within a few rounding units of it, as an optimiser's result may
+        be) maps to the finite position x = 1e-12 from that end of the box (|u| = 27.6), so any
+        result, a bound-hugging one included, restarts.
+        """
         values = np.asarray(values, dtype=float).reshape(-1)
         if values.shape != (self.n_params,):
             raise InvalidParameterError(f"values must have {self.n_params} entries {list(self.parameter_names)}, "
                                         f"got shape {values.shape}")
-        if not np.all((values > self.lower) & (values < self.upper)):
-            raise InvalidParameterError(f"values must lie strictly inside the bounds, got {format_value(values)} "
+        slack = 1e-12
+        if not np.all(np.isfinite(values) & (values >= self.lower * (1 - slack)) & (values <= self.upper * (1 + slack))):
+            raise InvalidParameterError(f"values must lie within the bounds, got {format_value(values)} "
                                         f"(lower {format_value(self.lower)}, upper {format_value(self.upper)})")
         x = (np.log(values) - np.log(self.lower)) / (np.log(self.upper) - np.log(self.lower))
+        x = np.clip(x, _EDGE, 1.0 - _EDGE)
         return np.log(x) - np.log1p(-x)
 
     def position_from_vehicle(self, vehicle: Vehicle) -> np.ndarray:
