@@ -99,16 +99,16 @@ def test_parametrisations_and_undamped_wheels():
     v = vehicle_n3()  # wheel 1 has no damper: c stays 0 there, with no parameter
     p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS), parametrisation="grouped", groups=[[0], [1, 2]])
     assert p.undamped_wheels == (1,)
-    assert p.parameter_names == ("k_s[0]", "k_s[1,2]", "c_s[0]", "c_s[2]")
+    assert p.parameter_names == ("k_s[1]", "k_s[2,3]", "c_s[1]", "c_s[3]")  # labels: wheel 1 = leading
     design = p.vehicle_from_values([6e4, 8e4, 1e4, 2e4])
     np.testing.assert_array_equal(design.k_s, [6e4, 8e4, 8e4])
     np.testing.assert_array_equal(design.c_s, [1e4, 0.0, 2e4])
     np.testing.assert_allclose(p.initial_values, [9e4, np.sqrt(7e4 * 1.1e5), 12000.0, 9000.0], rtol=1e-12)
     shared = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS), parametrisation="shared",
                               undamped_wheels=[1, 2])
-    assert shared.parameter_names == ("k_s", "c_s[0]")
+    assert shared.parameter_names == ("k_s", "c_s[1]")
     indep = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS))
-    assert indep.parameter_names == ("k_s[0]", "k_s[1]", "k_s[2]", "c_s[0]", "c_s[2]")
+    assert indep.parameter_names == ("k_s[1]", "k_s[2]", "k_s[3]", "c_s[1]", "c_s[3]")
     # the box map keeps every position inside the bounds
     for u in (-50.0, 0.0, 50.0):
         values = np.asarray(indep.values_from_position(np.full(indep.n_params, u)))
@@ -378,6 +378,6 @@ def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrai
     assert res.cost <= ref.fun * (1 + 1e-3)
     assert res.cost == pytest.approx(ref.fun, rel=1e-9)
     assert np.all((res.values >= p.lower) & (res.values <= p.upper))
-    assert np.any(np.isclose(res.values, p.lower, rtol=1e-9))  # the optimum holds k_s[0] on its bound
+    assert np.any(np.isclose(res.values, p.lower, rtol=1e-9))  # the optimum holds k_s[1] on its bound
     again = tu.tune(p, start=res.vehicle, max_steps=5)  # a result on a bound restarts (1e-12 inside it)
     assert again.cost == pytest.approx(res.cost, rel=1e-9)

@@ -2,7 +2,7 @@
 
     trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]]
                    [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
-                   [--groups "0,1;2,3,4;5,6"] [--steps 500] [--optimizer lbfgs|adam]
+                   [--groups "1,2;3,4,5;6,7"] [--steps 500] [--optimizer lbfgs|adam]
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
 Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
@@ -57,8 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pitch-length", type=float, help="r [m] of the hull measure (default sqrt(I_h/m_h))")
     p.add_argument("--iso-pitch-factor", type=float, help="add We pitch to the iso measure with this factor [m/rad]")
     p.add_argument("--parametrisation", default="independent", help="independent (default), shared or grouped")
-    p.add_argument("--groups", help="wheel groups for grouped, e.g. '0,1;2,3,4;5,6' (0 = leading wheel)")
-    p.add_argument("--undamped", help="wheels without a damper, comma list (default: those with c_s = 0)")
+    p.add_argument("--groups", help="wheel groups for grouped, e.g. '1,2;3,4,5;6,7' (wheel 1 = leading wheel)")
+    p.add_argument("--undamped", help="wheels without a damper, comma list, wheel 1 = leading "
+                                      "(default: those with c_s = 0)")
     p.add_argument("--k-bounds", help="'lower,upper' suspension stiffness [N/m] (default 5e4,5e5)")
     p.add_argument("--c-bounds", help="'lower,upper' suspension damping [N s/m] (default 2e3,1e5)")
     p.add_argument("--travel-limit", type=float, help="suspension travel [m]: 3-sigma deflection <= limit")
@@ -116,6 +117,14 @@ def _floats(name, text):
         raise InvalidParameterError(f"{name} must be a comma list of numbers, got {text!r}") from None
 
 
+def _wheels(name, text):
+    """0-based wheel indices from the CLI's 1-based wheel numbers (wheel 1 = leading wheel)."""
+    numbers = _ints(name, text)
+    if any(i < 1 for i in numbers):
+        raise InvalidParameterError(f"{name} lists wheel numbers from 1 (the leading wheel), got {text!r}")
+    return [i - 1 for i in numbers]
+
+
 def _ints(name, text):
     try:
         return [int(x) for x in str(text).split(",") if x.strip() != ""]
@@ -162,8 +171,8 @@ def problem_from_args(args):
     mission = MissionProfile(speeds, weights)
     groups = None
     if args.groups is not None:
-        groups = [_ints("--groups", g) for g in args.groups.split(";")]
-    undamped = None if args.undamped is None else _ints("--undamped", args.undamped)
+        groups = [_wheels("--groups", g) for g in args.groups.split(";")]
+    undamped = None if args.undamped is None else _wheels("--undamped", args.undamped)
     return TuningProblem(
         vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
         measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),

@@ -64,7 +64,7 @@ class ConstraintStatus(NamedTuple):
     Attributes:
         kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]) or ``"wheel_load"``
             (rms dynamic / static load vs the fraction, dimensionless).
-        wheel: wheel index (0 = leading wheel).
+        wheel: wheel index (Python, 0-based: 0 = leading wheel; printed as wheel index + 1).
         value, limit: worst value and its limit (units as ``kind``).
         margin: 1 - value / limit (positive: met, with that relative room; negative: violated).
         met: value <= limit.
@@ -104,7 +104,7 @@ class ConstraintReport(NamedTuple):
         for it in self.items:
             what = "3-sigma travel" if it.kind == "travel" else "rms dynamic / static load"
             unit = units[it.kind]
-            out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel}: {what} {it.value:.4g}{unit} "
+            out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}{unit} "
                        f"<= {it.limit:.4g}{unit}, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
                        f"terrain {it.terrain})")
         if not self.items:
@@ -146,7 +146,8 @@ class TuningProblem:
             ``DEFAULT_C_BOUNDS`` = 2-100 kN s/m).
         parametrisation: ``"independent"``, ``"shared"`` or ``"grouped"``.
         groups: for ``"grouped"``: a sequence of non-empty sequences of wheel indices
-            (0 = leading wheel) covering every wheel exactly once.
+            (Python, 0-based: 0 = leading wheel) covering every wheel exactly once. Reports,
+            parameter labels and the CLI number wheels from 1 (``k_s[1]`` = leading wheel).
         undamped_wheels: wheel indices with no damper (c fixed at 0); default: the wheels whose
             baseline c_s is 0.
         penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
@@ -336,7 +337,7 @@ class TuningProblem:
     def _name(field, group, n):
         if len(group) == n and n > 1:
             return field
-        return f"{field}[{','.join(str(i) for i in group)}]"
+        return f"{field}[{','.join(str(i + 1) for i in group)}]"  # labels: wheel 1 = leading wheel
 
     def _project(self, vehicle):
         """Values of the parameters that represent ``vehicle`` (geometric mean over each group)."""
