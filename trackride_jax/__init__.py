@@ -47,6 +47,10 @@ from .io import load_vehicle as load_vehicle
 from .io import save_terrain as save_terrain
 from .model._profile_fit import ProfileFit as ProfileFit
 from .model._profile_fit import fit_profile as fit_profile
+from .model._static import ModeProperties as ModeProperties
+from .model._static import StaticEquilibrium as StaticEquilibrium
+from .model._static import mode_properties as mode_properties
+from .model._static import static_equilibrium as static_equilibrium
 from .model._iso8608 import ISO_CLASSES as ISO_CLASSES
 from .model._iso8608 import ISO8608Terrain as ISO8608Terrain
 from .model._iso8608 import iso_class_of as iso_class_of

@@ -64,6 +64,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--c-bounds", help="'lower,upper' suspension damping [N s/m] (default 2e3,1e5)")
     p.add_argument("--travel-limit", type=float, help="suspension travel [m]: 3-sigma deflection <= limit")
     p.add_argument("--load-fraction", type=float, help="rms dynamic wheel load <= fraction * static load")
+    p.add_argument("--min-hull-frequency", type=float, default=0.5,
+                   help="lowest hull-mode natural frequency >= this [Hz] (default 0.5: out of the motion-sickness "
+                        "band 0.1-0.5 Hz of ISO 2631-1 Annex D; 0 = no limit)")
+    p.add_argument("--min-wheel-damping", type=float,
+                   help="lowest wheel-mode damping ratio >= this (0-1; default: no limit)")
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
                    help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--steps", type=int, default=500, help="most optimiser steps (default 500; lbfgs stops earlier when stationary)")
@@ -177,6 +182,7 @@ def problem_from_args(args):
         vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
         measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),
         iso_pitch_factor=args.iso_pitch_factor, travel_limit=args.travel_limit, load_fraction=args.load_fraction,
+        min_hull_frequency=args.min_hull_frequency or None, min_wheel_damping=args.min_wheel_damping,
         k_bounds=_pair("--k-bounds", args.k_bounds) or DEFAULT_K_BOUNDS,
         c_bounds=_pair("--c-bounds", args.c_bounds) or DEFAULT_C_BOUNDS,
         parametrisation=args.parametrisation, groups=groups, undamped_wheels=undamped, solver=args.solver)

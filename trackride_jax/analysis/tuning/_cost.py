@@ -8,6 +8,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from ...model._static import mode_properties
 from ...model._system import filtered_system, hull_acceleration_rows, static_wheel_loads, vehicle_state_space
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
 from ...solvers._covariance import output_variance_of_blocks
@@ -29,6 +30,7 @@ class _Static(NamedTuple):
     solver: Any  # carries max_squarings, sized for every design within the bounds
     spec: Any = None  # the registry output of a registry measure (None for hull / iso / absorbed_power)
     one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
+    modal: bool = False  # a modal constraint is set: the modes are computed (an eigen-decomposition per design)
 
 
 def _output_blocks(static, vehicle, stations):
@@ -103,10 +105,21 @@ def _evaluate_vehicle(static, data, vehicle):
     load_g = ratio / data["load_fraction"]
     penalty = (jnp.sum(jnp.maximum(travel_g - 1.0 + data["margin"], 0.0) ** 2)
                + jnp.sum(jnp.maximum(load_g - 1.0 + data["margin"], 0.0) ** 2))
+    if static.modal:  # lowest hull-mode frequency >= limit, lowest wheel-mode damping ratio >= limit
+        modes = mode_properties(vehicle)
+        hull_f = jnp.min(jnp.where(modes.is_hull, modes.natural_frequency_hz, jnp.inf))
+        wheel_z = jnp.min(jnp.where(modes.is_hull, jnp.inf, modes.damping_ratio))
+        freq_g = data["min_hull_frequency"] / hull_f  # 0 when the limit is absent (0)
+        damp_g = data["min_wheel_damping"] / wheel_z
+        penalty = penalty + (jnp.maximum(freq_g - 1.0 + data["margin"], 0.0) ** 2
+                             + jnp.maximum(damp_g - 1.0 + data["margin"], 0.0) ** 2)
+    else:
+        hull_f = wheel_z = jnp.asarray(jnp.nan)
     penalty = data["penalty_weight"] * penalty
     return dict(ms=ms, mission=mission, comfort=comfort, penalty=penalty, cost=comfort + penalty,
                 bounce=jnp.sqrt(bounce_v), pitch=jnp.sqrt(pitch_v), deflection=defl, load_ratio=ratio,
-                static_load=static_load, travel_g=jnp.max(travel_g), load_g=jnp.max(load_g))
+                static_load=static_load, travel_g=jnp.max(travel_g), load_g=jnp.max(load_g),
+                hull_frequency=hull_f, wheel_damping=wheel_z)
 
 
 def _objective_values(static, data, values):

@@ -43,6 +43,8 @@ class TuningMetrics(NamedTuple):
         deflection: rms suspension deflection [m], shape (T, S, N).
         load_ratio: rms dynamic wheel load / static load (dimensionless), shape (T, S, N).
         static_load: static wheel loads of the design [N], shape (N,).
+        hull_frequency: lowest natural frequency of the hull modes [Hz] and wheel_damping: lowest
+            damping ratio of the wheel modes, when a modal constraint is set (else NaN).
     """
 
     speeds: np.ndarray
@@ -56,15 +58,20 @@ class TuningMetrics(NamedTuple):
     deflection: np.ndarray
     load_ratio: np.ndarray
     static_load: np.ndarray
+    hull_frequency: float = math.nan
+    wheel_damping: float = math.nan
 
 
 class ConstraintStatus(NamedTuple):
     """One constraint at its worst speed and terrain.
 
     Attributes:
-        kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]) or ``"wheel_load"``
-            (rms dynamic / static load vs the fraction, dimensionless).
-        wheel: wheel index (Python, 0-based: 0 = leading wheel; printed as wheel index + 1).
+        kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]), ``"wheel_load"``
+            (rms dynamic / static load vs the fraction, dimensionless), ``"hull_frequency"``
+            (lowest hull-mode natural frequency [Hz], a lower limit) or ``"wheel_damping"``
+            (lowest wheel-mode damping ratio, a lower limit).
+        wheel: wheel index (Python, 0-based: 0 = leading wheel; printed as wheel index + 1);
+            -1 for the modal constraints (speed NaN, terrain -1: they hold at every speed).
         value, limit: worst value and its limit (units as ``kind``).
         margin: 1 - value / limit (positive: met, with that relative room; negative: violated).
         met: value <= limit.
@@ -82,6 +89,13 @@ class ConstraintStatus(NamedTuple):
 
 
 _EDGE = 1e-12  # closest approach of a restart position to a bound, as a fraction of the log box
+
+
+BINDING_MARGIN = 0.02  # a met constraint with less relative room than this is reported as binding
+
+
+def _binding(item) -> str:
+    return " (binding)" if item.met and item.margin < BINDING_MARGIN else ""
 
 
 class ConstraintReport(NamedTuple):
@@ -102,11 +116,17 @@ class ConstraintReport(NamedTuple):
         units = {"travel": "m", "wheel_load": ""}
         out = []
         for it in self.items:
+            if it.kind in ("hull_frequency", "wheel_damping"):
+                what = ("lowest hull-mode frequency", " Hz") if it.kind == "hull_frequency" else (
+                    "lowest wheel-mode damping ratio", "")
+                out.append(f"{'met     ' if it.met else 'VIOLATED'} {what[0]} {it.value:.4g}{what[1]} >= "
+                           f"{it.limit:.4g}{what[1]}, margin {100 * it.margin:+.2f} %{_binding(it)}")
+                continue
             what = "3-sigma travel" if it.kind == "travel" else "rms dynamic / static load"
             unit = units[it.kind]
             out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}{unit} "
                        f"<= {it.limit:.4g}{unit}, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
-                       f"terrain {it.terrain})")
+                       f"terrain {it.terrain}){_binding(it)}")
         if not self.items:
             out.append("no constraints")
         for name in self.at_bounds:
@@ -150,6 +170,11 @@ class TuningProblem:
             parameter labels and the CLI number wheels from 1 (``k_s[1]`` = leading wheel).
         undamped_wheels: wheel indices with no damper (c fixed at 0); default: the wheels whose
             baseline c_s is 0.
+        min_hull_frequency: lower limit of the lowest hull-mode natural frequency [Hz] (None:
+            none). 0.5 Hz keeps the hull modes out of the motion-sickness band of ISO 2631-1
+            Annex D (0.1-0.5 Hz), the limit ``trackride tune`` sets by default.
+        min_wheel_damping: lower limit of the lowest wheel-mode damping ratio (0 < zeta < 1;
+            None: none).
         penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
         constraint_margin: m, the relative safety margin of the penalty target (0 <= m < 1;
             default 0.01).
@@ -173,7 +198,8 @@ class TuningProblem:
     def __init__(self, vehicle: Vehicle, terrains=None, mission=None, *, terrain_weights=None, measure="hull",
                  pitch_length=None, station=0.0, iso_pitch_factor=None, travel_limit=None, load_fraction=None,
                  k_bounds=DEFAULT_K_BOUNDS, c_bounds=DEFAULT_C_BOUNDS, parametrisation="independent", groups=None,
-                 undamped_wheels=None, penalty_weight=1.0e3, constraint_margin=1.0e-2, solver="auto"):
+                 undamped_wheels=None, penalty_weight=1.0e3, constraint_margin=1.0e-2, solver="auto",
+                 min_hull_frequency=None, min_wheel_damping=None):
         require_x64()
         if not isinstance(vehicle, Vehicle) or not is_concrete(vehicle):
             raise InvalidParameterError(
@@ -219,6 +245,12 @@ class TuningProblem:
         self.travel_limit = None if travel is None else np.broadcast_to(travel, (n,)).astype(float)
         fraction = _positive("load_fraction", load_fraction, "dimensionless")
         self.load_fraction = None if fraction is None else float(fraction)
+        f_min = _positive("min_hull_frequency", min_hull_frequency, "Hz")
+        self.min_hull_frequency = None if f_min is None else float(f_min)
+        z_min = _positive("min_wheel_damping", min_wheel_damping, "dimensionless")
+        if z_min is not None and not float(z_min) < 1:
+            raise InvalidParameterError(f"min_wheel_damping must lie in (0, 1), got {min_wheel_damping!r}")
+        self.min_wheel_damping = None if z_min is None else float(z_min)
         self.penalty_weight = float(_positive("penalty_weight", penalty_weight, "dimensionless", allow_none=False))
         margin = float(constraint_margin) if np.ndim(constraint_margin) == 0 else math.nan
         if not (math.isfinite(margin) and 0 <= margin < 1):
@@ -267,6 +299,7 @@ class TuningProblem:
             stations=f64(stations), pitch_length=f64(self.pitch_length), iso_pitch_factor=f64(iso_pitch_factor or 0.0),
             travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
             load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
+            min_hull_frequency=f64(self.min_hull_frequency or 0.0), min_wheel_damping=f64(self.min_wheel_damping or 0.0),
             penalty_weight=f64(self.penalty_weight),
             baseline_comfort=f64(1.0), k_map=f64(k_map), c_map=f64(c_map), log_lo=f64(np.log(lo)),
             log_span=f64(np.log(hi) - np.log(lo)), balance=np.ones(1))
@@ -274,7 +307,8 @@ class TuningProblem:
         data["baseline"] = vehicle
         self._data = data
         self._static = _Static(self.measure, n, len(stations), iso_pitch_factor is not None and self.measure == "iso",
-                               self.solver, self.measure_spec, one_component)
+                               self.solver, self.measure_spec, one_component,
+                               self.min_hull_frequency is not None or self.min_wheel_damping is not None)
         # starting point: the baseline projected on the parametrisation (checked in bounds)
         self.initial_values = self._project(vehicle)
         base_design = self.vehicle_from_values(self.initial_values)
@@ -467,7 +501,8 @@ class TuningProblem:
                              math.sqrt(mission) if rms else mission, float(out["comfort"]), float(out["penalty"]),
                              float(out["cost"]), np.asarray(out["bounce"]), np.asarray(out["pitch"]),
                              np.asarray(out["deflection"]), np.asarray(out["load_ratio"]),
-                             np.asarray(out["static_load"]))
+                             np.asarray(out["static_load"]), float(out["hull_frequency"]),
+                             float(out["wheel_damping"]))
 
     def constraint_report(self, metrics: TuningMetrics, values=None) -> ConstraintReport:
         """Each constraint's worst value over speeds and terrains, met/violated, with its margin."""
@@ -489,6 +524,10 @@ class TuningProblem:
                 v, sp, t = worst(metrics.load_ratio, i)
                 lim = self.load_fraction
                 items.append(ConstraintStatus("wheel_load", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
+        for kind, lim, v in (("hull_frequency", self.min_hull_frequency, metrics.hull_frequency),
+                             ("wheel_damping", self.min_wheel_damping, metrics.wheel_damping)):
+            if lim is not None:
+                items.append(ConstraintStatus(kind, -1, float(v), float(lim), 1.0 - lim / v, v >= lim, math.nan, -1))
         at_bounds = ()
         if values is not None:
             x = (np.log(values) - np.log(self.lower)) / (np.log(self.upper) - np.log(self.lower))
@@ -497,7 +536,7 @@ class TuningProblem:
 
     def settings(self) -> dict:
         """The settings as plain Python values (for checkpoints: a resume must use the same)."""
-        return dict(measure=self.measure, parametrisation=self.parametrisation,
+        out = dict(measure=self.measure, parametrisation=self.parametrisation,
                     k_groups=[list(g) for g in self.k_groups], c_groups=[list(g) for g in self.c_groups],
                     k_bounds=list(self.k_bounds), c_bounds=list(self.c_bounds),
                     speeds=[float(v) for v in self.mission.speeds],
@@ -511,3 +550,7 @@ class TuningProblem:
                     stations=[float(x) for x in np.asarray(self._data["stations"])],
                     iso_pitch_factor=self.iso_pitch_factor, penalty_weight=self.penalty_weight,
                     constraint_margin=self.constraint_margin, parameter_names=list(self.parameter_names))
+        for key in ("min_hull_frequency", "min_wheel_damping"):  # listed when set (older checkpoints lack them)
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        return out

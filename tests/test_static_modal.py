@@ -1,0 +1,87 @@
+"""Static equilibrium and modal properties against independent computations, and the modal
+tuning constraints (issue 13 item 1, modal part)."""
+
+import jax
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+import trackride_jax as tr
+from helpers import vehicle_n3
+
+G = 9.80665
+
+
+def test_static_equilibrium_balances_forces_and_moments():
+    v = tr.paper_vehicle()
+    st = tr.static_equilibrium(v)
+    x = np.asarray(v.wheel_x)
+    weight = (float(v.hull_mass) + float(np.sum(np.asarray(v.wheel_mass)))) * G
+    # the ground carries the weight; the springs carry the hull: force and moment about the C.G.
+    assert np.sum(st.wheel_loads) == pytest.approx(weight, rel=1e-12)
+    spring = np.asarray(st.suspension_force)
+    k_tt = float(v.k_tt)
+    assert np.sum(spring) == pytest.approx(float(v.hull_mass) * G, rel=1e-10)
+    assert np.sum(spring * x) == pytest.approx(0.0, abs=1e-8 * float(v.hull_mass) * G)
+    # each wheel: contact load = spring force + its weight + the track-tension coupling
+    y = -np.asarray(st.wheel_loads) / np.asarray(v.k_w)  # static wheel positions
+    chain = np.diag(np.r_[1, 2 * np.ones(5), 1]) - np.eye(7, k=1) - np.eye(7, k=-1)
+    np.testing.assert_allclose(np.asarray(st.wheel_loads), spring + np.asarray(v.wheel_mass) * G + k_tt * chain @ y,
+                               rtol=1e-10)
+    # the paper vehicle's figures quoted in issue 13: 0.43 m at the C.G., 99 mrad
+    assert float(st.hull_sag) == pytest.approx(0.4265, abs=5e-4)
+    assert float(st.pitch_trim) == pytest.approx(0.0993, abs=5e-4)
+    # compression from the geometry: sag + x trim - wheel sag (all positive down)
+    np.testing.assert_allclose(np.asarray(st.suspension_compression),
+                               float(st.hull_sag) - x * float(st.pitch_trim) + y, rtol=1e-10)
+
+
+def test_mode_properties_against_scipy_and_the_modal_table():
+    v = vehicle_n3()
+    m = tr.mode_properties(v)
+    lam = sl.eigvals(np.asarray(tr.vehicle_state_space(v).F_X))
+    np.testing.assert_allclose(np.sort(np.asarray(m.natural_frequency_hz)), np.sort(np.abs(lam)) / (2 * np.pi),
+                               rtol=1e-10)
+    table = tr.modal_analysis(v)
+    hull = np.sort(np.unique(np.round(np.asarray(m.natural_frequency_hz)[np.asarray(m.is_hull)], 9)))
+    expected = np.sort([f for f, k in zip(table.natural_frequency_hz, table.kind) if k.startswith("hull")])
+    np.testing.assert_allclose(hull, expected, rtol=1e-8)
+    # the derivative of the lowest hull frequency w.r.t. k_s against central differences of scipy's eigenvalues
+    def lowest(k):
+        return float(np.min(np.abs(sl.eigvals(np.asarray(tr.vehicle_state_space(v.replace(k_s=k)).F_X))))) / (2 * np.pi)
+
+    def lowest_jax(k):
+        p = tr.mode_properties(v.replace(k_s=k))
+        return jax.numpy.min(jax.numpy.where(p.is_hull, p.natural_frequency_hz, jax.numpy.inf))
+
+    grad = np.asarray(jax.grad(lowest_jax)(v.k_s))
+    k = np.asarray(v.k_s, dtype=float)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 10.0
+        assert grad[i] == pytest.approx((lowest(k + e) - lowest(k - e)) / 20.0, rel=1e-6)
+
+
+def _lowest_hull_frequency(vehicle):
+    """From numpy's eigen-decomposition in modal_analysis (not the tuning's jax one)."""
+    table = tr.modal_analysis(vehicle)
+    return min(f for f, k in zip(table.natural_frequency_hz, table.kind) if k.startswith("hull"))
+
+
+def test_modal_constraints_in_tuning_hold_and_are_reported():
+    v = vehicle_n3().replace(c_s=[12000.0, 9000.0, 9000.0])
+    mission = tr.MissionProfile([4.0, 12.0])
+    free = tr.tune(tr.TuningProblem(v, tr.Terrain(0.01, 1.5), mission))
+    f_free = _lowest_hull_frequency(free.vehicle)
+    limit = 1.15 * f_free  # above the unconstrained optimum's: the constraint must bind
+    p = tr.TuningProblem(v, tr.Terrain(0.01, 1.5), mission, min_hull_frequency=limit, min_wheel_damping=0.2)
+    res = tr.tune(p)
+    items = {it.kind: it for it in res.constraints.items}
+    assert items["hull_frequency"].met and items["wheel_damping"].met
+    assert _lowest_hull_frequency(res.vehicle) >= limit
+    assert items["hull_frequency"].value == pytest.approx(_lowest_hull_frequency(res.vehicle), rel=1e-10)
+    table = tr.modal_analysis(res.vehicle)
+    wheel_zeta = min(z for z, k in zip(table.damping_ratio, table.kind) if k == "wheel hop")
+    assert items["wheel_damping"].value == pytest.approx(wheel_zeta, rel=1e-10)
+    assert any("lowest hull-mode frequency" in line and "(binding)" in line for line in res.constraints.lines())
+    assert res.metrics.comfort_cost > free.metrics.comfort_cost  # the limit costs comfort

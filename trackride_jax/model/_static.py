@@ -1,0 +1,88 @@
+"""Static equilibrium and modal properties of a design, exact and differentiable.
+
+Static equilibrium (the model's linear springs under gravity, y positive up, x positive
+rearwards): K q_s = -[m_h g, 0, m_w g]. From q_s = [y_h, theta_h, y_1..y_N]:
+
+* hull sag at the C.G. = -y_h [m] (positive down: the ride height lost under load),
+* pitch trim = theta_h [rad] (positive when the rear, x > 0, rises: nose-down for a
+  rearwards-positive x... see the sign note below),
+* suspension compression per wheel delta_i = -(y_h + x_i theta_h - y_i) [m] (positive when the
+  spring is compressed), its force k_s,i delta_i [N], and the wheel loads -k_w,i y_i [N].
+
+Sign note: the hull moves y_h + x theta_h at station x, so theta_h > 0 lifts the stations behind
+the C.G. and lowers those ahead of it, i.e. nose-down when the leading wheels are at x < 0.
+
+Modes: the eigenvalues lambda of F_X, one per complex pair (Im > 0) and each real one; natural
+frequency |lambda| / 2 pi [Hz], damping ratio -Re lambda / |lambda|; a mode is a hull mode when
+most of its kinetic energy is in the hull (bounce + pitch), else a wheel mode. Eigenvalues are
+differentiable where they are distinct (``jnp.linalg.eig``'s JVP); the hull / wheel split is a
+decision and carries no derivative.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._system import GRAVITY, deflection_matrix, mass_damping_stiffness, vehicle_state_space
+
+
+class StaticEquilibrium(NamedTuple):
+    """The design at rest under gravity (see the module docstring for signs).
+
+    Attributes:
+        hull_sag: drop of the C.G. from the unloaded springs [m] (positive down).
+        pitch_trim: hull pitch angle at rest [rad] (positive: stations behind the C.G. rise).
+        suspension_compression: static compression of each suspension spring [m], shape (N,).
+        suspension_force: k_s,i times it [N], shape (N,).
+        wheel_loads: static contact load of each road wheel [N], shape (N,) (sum = weight).
+    """
+
+    hull_sag: jax.Array
+    pitch_trim: jax.Array
+    suspension_compression: jax.Array
+    suspension_force: jax.Array
+    wheel_loads: jax.Array
+
+
+def static_equilibrium(vehicle, g: float = GRAVITY) -> StaticEquilibrium:
+    """The static equilibrium of ``vehicle`` under gravity g [m/s^2] (jittable, differentiable)."""
+    _, _, stiffness, _ = mass_damping_stiffness(vehicle)
+    weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
+    q = jnp.linalg.solve(stiffness, -weight)
+    compression = -(deflection_matrix(vehicle) @ q)
+    return StaticEquilibrium(-q[0], q[1], compression, vehicle.k_s * compression, -vehicle.k_w * q[2:])
+
+
+class ModeProperties(NamedTuple):
+    """Natural frequencies and damping of the modes, hull and wheel modes apart.
+
+    Attributes:
+        natural_frequency_hz: |lambda| / 2 pi [Hz] per mode (complex pairs once, Im > 0 first,
+            then real modes), shape (M,).
+        damping_ratio: -Re lambda / |lambda|, shape (M,).
+        is_hull: True for the hull (bounce / pitch) modes, shape (M,) (no derivative).
+    """
+
+    natural_frequency_hz: jax.Array
+    damping_ratio: jax.Array
+    is_hull: jax.Array
+
+
+def mode_properties(vehicle) -> ModeProperties:
+    """Modes of ``vehicle`` (jittable, differentiable in the frequencies and damping ratios).
+
+    Every eigenvalue of F_X (2N + 4 of them) is returned; a complex pair appears twice with the
+    same frequency and damping, so minima and maxima over modes are those over the pairs.
+    """
+    fx = vehicle_state_space(vehicle).F_X
+    lam = jnp.linalg.eigvals(fx)  # differentiable (distinct eigenvalues)
+    lam_fixed, vec = jnp.linalg.eig(jax.lax.stop_gradient(fx))  # same LAPACK call: the same order
+    mass = jax.lax.stop_gradient(mass_damping_stiffness(vehicle)[0])
+    shapes = vec[0::2, :]  # position rows of the interleaved state
+    energy = mass[:, None] * jnp.abs(shapes) ** 2
+    hull_share = jnp.sum(energy[:2], axis=0) / jnp.sum(energy, axis=0)
+    mag = jnp.abs(lam)
+    return ModeProperties(mag / (2 * jnp.pi), -jnp.real(lam) / mag, hull_share > 0.5)
