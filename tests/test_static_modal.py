@@ -85,3 +85,36 @@ def test_modal_constraints_in_tuning_hold_and_are_reported():
     assert items["wheel_damping"].value == pytest.approx(wheel_zeta, rel=1e-10)
     assert any("lowest hull-mode frequency" in line and "(binding)" in line for line in res.constraints.lines())
     assert res.metrics.comfort_cost > free.metrics.comfort_cost  # the limit costs comfort
+
+
+def test_static_travel_sag_and_trim_constraints_against_the_core_api():
+    v = vehicle_n3()
+    speeds = np.array([4.0, 12.0])
+    terrain = tr.Terrain(0.004, 1.5)
+    preload = np.array([3000.0, 0.0, 2000.0])
+    p = tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), total_travel=0.35, preload=preload,
+                         max_hull_sag=0.05, max_pitch_trim=0.01)
+    report = p.constraint_report(p.baseline_metrics)
+    sigma3 = 3 * np.asarray(tr.rms_suspension_deflection(v, terrain, speeds))  # (S, N), the core API
+    st = tr.static_equilibrium(v)
+    s_pos = np.asarray(st.suspension_compression) - preload / np.asarray(v.k_s)
+    items = {(it.kind, it.wheel): it for it in report.items}
+    for i in range(3):
+        assert items[("bump", i)].value == pytest.approx(np.max(sigma3[:, i]) + s_pos[i], rel=1e-10)
+        assert items[("rebound", i)].value == pytest.approx(np.max(sigma3[:, i]), rel=1e-10)
+        assert items[("rebound", i)].limit == pytest.approx(s_pos[i], rel=1e-12)
+        assert items[("rebound", i)].met == (np.max(sigma3[:, i]) <= s_pos[i])
+    assert items[("hull_sag", -1)].value == pytest.approx(float(st.hull_sag), rel=1e-12)
+    assert items[("pitch_trim", -1)].value == pytest.approx(abs(float(st.pitch_trim)), rel=1e-12)
+    # the penalised cost is differentiable through the static equilibrium: gradient against central differences
+    values = p.initial_values
+    grad = np.asarray(jax.grad(p.objective_from_values)(values))
+    for j in (0, 4):
+        h = 1e-4 * values[j]
+        e = np.zeros_like(values)
+        e[j] = h
+        fd = (float(p.objective_from_values(values + e)) - float(p.objective_from_values(values - e))) / (2 * h)
+        assert grad[j] == pytest.approx(fd, rel=1e-6, abs=1e-12)
+    assert p.baseline_metrics.penalty > 0  # some static limit is active at the baseline (the test is not vacuous)
+    with pytest.raises(tr.InvalidParameterError, match="preload needs total_travel"):
+        tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), preload=1000.0)

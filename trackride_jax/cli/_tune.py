@@ -69,6 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "band 0.1-0.5 Hz of ISO 2631-1 Annex D; 0 = no limit)")
     p.add_argument("--min-wheel-damping", type=float,
                    help="lowest wheel-mode damping ratio >= this (0-1; default: no limit)")
+    p.add_argument("--total-travel", type=float,
+                   help="wheel travel rebound stop to bump stop [m]: 3-sigma travel measured from the static position "
+                        "on both sides (soft springs sag into the bump travel)")
+    p.add_argument("--preload", type=float, help="torsion-bar preload per wheel [N] (with --total-travel; default 0)")
+    p.add_argument("--max-hull-sag", type=float, help="largest static drop of the C.G. [m]")
+    p.add_argument("--max-pitch-trim", type=float, help="largest static |pitch trim| [rad]")
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
                    help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--steps", type=int, default=500, help="most optimiser steps (default 500; lbfgs stops earlier when stationary)")
@@ -183,6 +189,8 @@ def problem_from_args(args):
         measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),
         iso_pitch_factor=args.iso_pitch_factor, travel_limit=args.travel_limit, load_fraction=args.load_fraction,
         min_hull_frequency=args.min_hull_frequency or None, min_wheel_damping=args.min_wheel_damping,
+        total_travel=args.total_travel, preload=args.preload, max_hull_sag=args.max_hull_sag,
+        max_pitch_trim=args.max_pitch_trim,
         k_bounds=_pair("--k-bounds", args.k_bounds) or DEFAULT_K_BOUNDS,
         c_bounds=_pair("--c-bounds", args.c_bounds) or DEFAULT_C_BOUNDS,
         parametrisation=args.parametrisation, groups=groups, undamped_wheels=undamped, solver=args.solver)

@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from ...model._static import mode_properties
+from ...model._static import mode_properties, static_equilibrium
 from ...model._system import filtered_system, hull_acceleration_rows, static_wheel_loads, vehicle_state_space
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
 from ...solvers._covariance import output_variance_of_blocks
@@ -31,6 +31,7 @@ class _Static(NamedTuple):
     spec: Any = None  # the registry output of a registry measure (None for hull / iso / absorbed_power)
     one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
     modal: bool = False  # a modal constraint is set: the modes are computed (an eigen-decomposition per design)
+    static_limits: bool = False  # a travel-from-static-position, sag or trim limit is set
 
 
 def _output_blocks(static, vehicle, stations):
@@ -115,11 +116,28 @@ def _evaluate_vehicle(static, data, vehicle):
                              + jnp.maximum(damp_g - 1.0 + data["margin"], 0.0) ** 2)
     else:
         hull_f = wheel_z = jnp.asarray(jnp.nan)
+    if static.static_limits:
+        # the wheel's static position above its rebound stop, s = compression - preload / k_s [m]; with
+        # total travel T (rebound to bump stop) the bump side needs 3 sigma + s <= T, the rebound side
+        # 3 sigma <= s, both written as g <= 1 without a division by s
+        st = static_equilibrium(vehicle)
+        s_pos = st.suspension_compression - data["preload"] / vehicle.k_s
+        t_tot = data["total_travel"]
+        bump_g = (3.0 * defl + s_pos) / t_tot
+        rebound_g = jnp.where(jnp.isfinite(t_tot), 1.0 + (3.0 * defl - s_pos) / t_tot, 0.0)  # inf: no limit
+        sag_g = st.hull_sag / data["max_hull_sag"]
+        trim_g = jnp.abs(st.pitch_trim) / data["max_pitch_trim"]
+        hinge = lambda g: jnp.sum(jnp.maximum(g - 1.0 + data["margin"], 0.0) ** 2)  # noqa: E731
+        penalty = penalty + hinge(bump_g) + hinge(rebound_g) + hinge(sag_g) + hinge(trim_g)
+        static_out = dict(static_position=s_pos, hull_sag=st.hull_sag, pitch_trim=st.pitch_trim)
+    else:
+        nan = jnp.full(n, jnp.nan)
+        static_out = dict(static_position=nan, hull_sag=jnp.asarray(jnp.nan), pitch_trim=jnp.asarray(jnp.nan))
     penalty = data["penalty_weight"] * penalty
     return dict(ms=ms, mission=mission, comfort=comfort, penalty=penalty, cost=comfort + penalty,
                 bounce=jnp.sqrt(bounce_v), pitch=jnp.sqrt(pitch_v), deflection=defl, load_ratio=ratio,
                 static_load=static_load, travel_g=jnp.max(travel_g), load_g=jnp.max(load_g),
-                hull_frequency=hull_f, wheel_damping=wheel_z)
+                hull_frequency=hull_f, wheel_damping=wheel_z, **static_out)
 
 
 def _objective_values(static, data, values):

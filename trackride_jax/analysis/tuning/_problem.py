@@ -45,6 +45,9 @@ class TuningMetrics(NamedTuple):
         static_load: static wheel loads of the design [N], shape (N,).
         hull_frequency: lowest natural frequency of the hull modes [Hz] and wheel_damping: lowest
             damping ratio of the wheel modes, when a modal constraint is set (else NaN).
+        static_position: each wheel's static position above its rebound stop [m], shape (N,);
+            hull_sag [m] and pitch_trim [rad] at rest, when a static limit is set (else NaN;
+            :func:`~trackride_jax.static_equilibrium` gives them for any design).
     """
 
     speeds: np.ndarray
@@ -60,13 +63,19 @@ class TuningMetrics(NamedTuple):
     static_load: np.ndarray
     hull_frequency: float = math.nan
     wheel_damping: float = math.nan
+    static_position: np.ndarray | None = None
+    hull_sag: float = math.nan
+    pitch_trim: float = math.nan
 
 
 class ConstraintStatus(NamedTuple):
     """One constraint at its worst speed and terrain.
 
     Attributes:
-        kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]), ``"wheel_load"``
+        kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]), ``"bump"`` (3 sigma +
+            static position above the rebound stop vs total travel [m]), ``"rebound"`` (3 sigma
+            vs the static position [m]; margin relative to the total travel), ``"hull_sag"`` [m],
+            ``"pitch_trim"`` (|trim| [rad]), ``"wheel_load"``
             (rms dynamic / static load vs the fraction, dimensionless), ``"hull_frequency"``
             (lowest hull-mode natural frequency [Hz], a lower limit) or ``"wheel_damping"``
             (lowest wheel-mode damping ratio, a lower limit).
@@ -116,6 +125,18 @@ class ConstraintReport(NamedTuple):
         units = {"travel": "m", "wheel_load": ""}
         out = []
         for it in self.items:
+            if it.kind in ("hull_sag", "pitch_trim"):
+                what = ("static hull sag at the C.G.", " m") if it.kind == "hull_sag" else ("static pitch trim", " rad")
+                out.append(f"{'met     ' if it.met else 'VIOLATED'} {what[0]} {it.value:.4g}{what[1]} <= "
+                           f"{it.limit:.4g}{what[1]}, margin {100 * it.margin:+.2f} %{_binding(it)}")
+                continue
+            if it.kind in ("bump", "rebound"):
+                what = ("3-sigma + static position (bump stop)" if it.kind == "bump"
+                        else "3-sigma travel to the rebound stop (static position)")
+                out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}m <= "
+                           f"{it.limit:.4g}m, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
+                           f"terrain {it.terrain}){_binding(it)}")
+                continue
             if it.kind in ("hull_frequency", "wheel_damping"):
                 what = ("lowest hull-mode frequency", " Hz") if it.kind == "hull_frequency" else (
                     "lowest wheel-mode damping ratio", "")
@@ -175,6 +196,15 @@ class TuningProblem:
             Annex D (0.1-0.5 Hz), the limit ``trackride tune`` sets by default.
         min_wheel_damping: lower limit of the lowest wheel-mode damping ratio (0 < zeta < 1;
             None: none).
+        total_travel: wheel travel from the rebound stop to the bump stop [m] (scalar or one per
+            wheel; None: none). With it the static position s_i = compression - preload_i / k_s,i
+            (:func:`~trackride_jax.static_equilibrium`) uses travel: the bump side needs
+            3 sigma_d + s_i <= T_i, the rebound side 3 sigma_d <= s_i, so soft springs that sag
+            into the bump travel are penalised.
+        preload: torsion-bar preload per wheel [N] (scalar or (N,); default 0: the unloaded wheel
+            rests on its rebound stop with the spring relaxed); needs ``total_travel``.
+        max_hull_sag: largest static drop of the C.G. [m] (ride height; None: none).
+        max_pitch_trim: largest |static pitch trim| [rad] (None: none).
         penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
         constraint_margin: m, the relative safety margin of the penalty target (0 <= m < 1;
             default 0.01).
@@ -199,7 +229,8 @@ class TuningProblem:
                  pitch_length=None, station=0.0, iso_pitch_factor=None, travel_limit=None, load_fraction=None,
                  k_bounds=DEFAULT_K_BOUNDS, c_bounds=DEFAULT_C_BOUNDS, parametrisation="independent", groups=None,
                  undamped_wheels=None, penalty_weight=1.0e3, constraint_margin=1.0e-2, solver="auto",
-                 min_hull_frequency=None, min_wheel_damping=None):
+                 min_hull_frequency=None, min_wheel_damping=None, total_travel=None, preload=None,
+                 max_hull_sag=None, max_pitch_trim=None):
         require_x64()
         if not isinstance(vehicle, Vehicle) or not is_concrete(vehicle):
             raise InvalidParameterError(
@@ -251,6 +282,19 @@ class TuningProblem:
         if z_min is not None and not float(z_min) < 1:
             raise InvalidParameterError(f"min_wheel_damping must lie in (0, 1), got {min_wheel_damping!r}")
         self.min_wheel_damping = None if z_min is None else float(z_min)
+        t_tot = _positive("total_travel", total_travel, "m", shape=(n,))
+        self.total_travel = None if t_tot is None else np.broadcast_to(t_tot, (n,)).astype(float)
+        if preload is not None and total_travel is None:
+            raise InvalidParameterError("preload needs total_travel (the wheel travel from the rebound to the bump stop)")
+        pre = np.zeros(n) if preload is None else np.broadcast_to(np.asarray(preload, dtype=float), (n,)).astype(float)
+        if not np.all(np.isfinite(pre) & (pre >= 0)):
+            raise InvalidParameterError(f"preload must be non-negative and finite [N], got {format_value(pre)}")
+        self.preload = None if preload is None else pre
+        sag = _positive("max_hull_sag", max_hull_sag, "m")
+        self.max_hull_sag = None if sag is None else float(sag)
+        trim = _positive("max_pitch_trim", max_pitch_trim, "rad")
+        self.max_pitch_trim = None if trim is None else float(trim)
+        static_limits = any(x is not None for x in (self.total_travel, self.max_hull_sag, self.max_pitch_trim))
         self.penalty_weight = float(_positive("penalty_weight", penalty_weight, "dimensionless", allow_none=False))
         margin = float(constraint_margin) if np.ndim(constraint_margin) == 0 else math.nan
         if not (math.isfinite(margin) and 0 <= margin < 1):
@@ -300,6 +344,9 @@ class TuningProblem:
             travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
             load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
             min_hull_frequency=f64(self.min_hull_frequency or 0.0), min_wheel_damping=f64(self.min_wheel_damping or 0.0),
+            total_travel=f64(self.total_travel if self.total_travel is not None else np.full(n, np.inf)),
+            preload=f64(pre), max_hull_sag=f64(self.max_hull_sag or np.inf),
+            max_pitch_trim=f64(self.max_pitch_trim or np.inf),
             penalty_weight=f64(self.penalty_weight),
             baseline_comfort=f64(1.0), k_map=f64(k_map), c_map=f64(c_map), log_lo=f64(np.log(lo)),
             log_span=f64(np.log(hi) - np.log(lo)), balance=np.ones(1))
@@ -308,7 +355,8 @@ class TuningProblem:
         self._data = data
         self._static = _Static(self.measure, n, len(stations), iso_pitch_factor is not None and self.measure == "iso",
                                self.solver, self.measure_spec, one_component,
-                               self.min_hull_frequency is not None or self.min_wheel_damping is not None)
+                               self.min_hull_frequency is not None or self.min_wheel_damping is not None,
+                               static_limits)
         # starting point: the baseline projected on the parametrisation (checked in bounds)
         self.initial_values = self._project(vehicle)
         base_design = self.vehicle_from_values(self.initial_values)
@@ -502,7 +550,8 @@ class TuningProblem:
                              float(out["cost"]), np.asarray(out["bounce"]), np.asarray(out["pitch"]),
                              np.asarray(out["deflection"]), np.asarray(out["load_ratio"]),
                              np.asarray(out["static_load"]), float(out["hull_frequency"]),
-                             float(out["wheel_damping"]))
+                             float(out["wheel_damping"]), np.asarray(out["static_position"]), float(out["hull_sag"]),
+                             float(out["pitch_trim"]))
 
     def constraint_report(self, metrics: TuningMetrics, values=None) -> ConstraintReport:
         """Each constraint's worst value over speeds and terrains, met/violated, with its margin."""
@@ -524,6 +573,19 @@ class TuningProblem:
                 v, sp, t = worst(metrics.load_ratio, i)
                 lim = self.load_fraction
                 items.append(ConstraintStatus("wheel_load", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
+        if self.total_travel is not None:
+            s_pos = np.asarray(metrics.static_position)
+            for i in range(self.vehicle.n_wheels):
+                tt = float(self.total_travel[i])
+                v, sp, t = worst(3.0 * metrics.deflection + s_pos, i)  # bump side: 3 sigma + s <= T
+                items.append(ConstraintStatus("bump", i, v, tt, 1.0 - v / tt, v <= tt, sp, t))
+                v, sp, t = worst(3.0 * metrics.deflection, i)  # rebound side: 3 sigma <= s
+                lim = float(s_pos[i])
+                items.append(ConstraintStatus("rebound", i, v, lim, (lim - v) / tt, v <= lim, sp, t))
+        for kind, lim, v in (("hull_sag", self.max_hull_sag, metrics.hull_sag),
+                             ("pitch_trim", self.max_pitch_trim, abs(metrics.pitch_trim))):
+            if lim is not None:
+                items.append(ConstraintStatus(kind, -1, float(v), float(lim), 1.0 - v / lim, v <= lim, math.nan, -1))
         for kind, lim, v in (("hull_frequency", self.min_hull_frequency, metrics.hull_frequency),
                              ("wheel_damping", self.min_wheel_damping, metrics.wheel_damping)):
             if lim is not None:
@@ -550,7 +612,9 @@ class TuningProblem:
                     stations=[float(x) for x in np.asarray(self._data["stations"])],
                     iso_pitch_factor=self.iso_pitch_factor, penalty_weight=self.penalty_weight,
                     constraint_margin=self.constraint_margin, parameter_names=list(self.parameter_names))
-        for key in ("min_hull_frequency", "min_wheel_damping"):  # listed when set (older checkpoints lack them)
-            if getattr(self, key) is not None:
-                out[key] = getattr(self, key)
+        for key in ("min_hull_frequency", "min_wheel_damping", "total_travel", "preload", "max_hull_sag",
+                    "max_pitch_trim"):  # listed when set (older checkpoints lack them)
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value if np.ndim(value) == 0 else [float(x) for x in np.asarray(value)]
         return out
