@@ -81,6 +81,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--optimizer", default="lbfgs", help="lbfgs (default: stops when stationary) or adam")
     p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")
     p.add_argument("--out", default="tuning", help="output directory (default: tuning)")
+    p.add_argument("--pareto", choices=("travel", "load"),
+                   help="instead of one tuning: the trade-off curve of optimal comfort against the travel limit or "
+                        "the wheel-load fraction (pareto_<kind>.csv and .png in --out)")
+    p.add_argument("--pareto-limits", default=None,
+                   help="'low,high,count' of the limits (default travel 0.2,0.45,12 m; load 0.3,1.0,12)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     p.add_argument("--overwrite", action="store_true",
                    help="start afresh in an --out that holds a checkpoint (replacing it)")
@@ -417,10 +422,42 @@ def _merge_history(previous_rows, history):
 
 # -- command --------------------------------------------------------------------------------------------
 
+def cmd_pareto(args) -> int:
+    """``tune --pareto travel|load``: one batched tuning over a range of limits; CSV, plot, table."""
+    from ..analysis.tuning import pareto_curve
+
+    out = Path(args.out)
+    default = "0.2,0.45,12" if args.pareto == "travel" else "0.3,1.0,12"
+    parts = (args.pareto_limits or default).split(",")
+    try:
+        lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except (ValueError, IndexError):
+        raise InvalidParameterError(f"--pareto-limits must be 'low,high,count', got {args.pareto_limits!r}") from None
+    if not (0 < lo < hi and count >= 2):
+        raise InvalidParameterError(f"--pareto-limits needs 0 < low < high and count >= 2, got {args.pareto_limits!r}")
+    problem = problem_from_args(args)
+    curve = pareto_curve(problem, args.pareto, np.linspace(lo, hi, count), max_steps=max(int(args.steps), 1))
+    rows = curve.rows()
+    header = list(rows[0])
+    tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows])
+    tio.save_figure(curve.plot(), out / f"pareto_{args.pareto}.png")
+    unit = "m" if args.pareto == "travel" else ""
+    print(f"# optimal comfort against the {'3-sigma travel limit' if args.pareto == 'travel' else 'wheel-load fraction'}"
+          f" ({len(rows)} optima, one batched L-BFGS run, {curve.steps} steps)")
+    print(f"{'limit':>9} {'C/C0':>8} {'worst':>9}  met")
+    for r in range(curve.limits.size):
+        print(f"{curve.limits[r]:9.4g}{unit} {curve.comfort_cost[r]:8.4f} {curve.worst[r]:9.4g}{unit}  "
+              f"{'yes' if curve.feasible[r] else 'NO (not reachable within the bounds)'}")
+    print(f"# written to {out}/pareto_{args.pareto}.csv and .png")
+    return 0
+
+
 def cmd_tune(args) -> int:
     """Tune, print baseline vs tuned, write the files; 130 when interrupted (best so far written)."""
     from ..analysis.tuning import OPTIMIZERS, tune
 
+    if args.pareto:
+        return cmd_pareto(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InvalidParameterError(f"--out must be a directory, but {str(out)!r} is a file")

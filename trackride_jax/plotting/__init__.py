@@ -11,5 +11,6 @@ from ._figures import plot_time_history as plot_time_history
 from ._sensitivity import plot_elasticity_heatmap as plot_elasticity_heatmap
 from ._sensitivity import plot_elasticity_heatmaps as plot_elasticity_heatmaps
 from ._tuning import plot_cost_history as plot_cost_history
+from ._tuning import plot_pareto_curve as plot_pareto_curve
 from ._tuning import plot_rms_before_after as plot_rms_before_after
 from ._tuning import plot_wheel_parameters as plot_wheel_parameters

@@ -122,3 +122,26 @@ def plot_wheel_parameters(baseline_vehicle, vehicle) -> Figure:
     fig.suptitle("suspension parameters per wheel")
     fig.tight_layout()
     return fig
+
+
+def plot_pareto_curve(curve, title: str = "") -> Figure:
+    """Optimal comfort (C / C_baseline) against the limit of a :class:`~trackride_jax.ParetoCurve`.
+
+    Infeasible points (the optimum exceeds its limit) are drawn hollow.
+    """
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    limits, cost, ok = np.asarray(curve.limits), np.asarray(curve.comfort_cost), np.asarray(curve.feasible)
+    ax.plot(limits, cost, color="tab:blue", linewidth=1.5)
+    ax.plot(limits[ok], cost[ok], "o", color="tab:blue", markersize=5, label="optimum (limit met)")
+    if not ok.all():
+        ax.plot(limits[~ok], cost[~ok], "o", markerfacecolor="none", color="tab:red", markersize=6,
+                label="limit not met")
+    what = "3-sigma suspension travel limit [m]" if curve.kind == "travel" else \
+        "allowed rms dynamic / static wheel load"
+    ax.set_xlabel(what)
+    ax.set_ylabel("optimal comfort cost C / C$_{baseline}$")
+    ax.set_title(title or ("Comfort against travel" if curve.kind == "travel" else "Comfort against road holding"))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig

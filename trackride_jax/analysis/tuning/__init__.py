@@ -77,6 +77,9 @@ Everything here is pure (no files, no printing); :func:`tune` runs the optimiser
 
 from ._cost import _Static as _Static  # noqa: F401  (the jit static structure; benchmarks time the kernels)
 from ._optimiser import StepInfo as StepInfo
+from ._pareto import PARETO_KINDS as PARETO_KINDS
+from ._pareto import ParetoCurve as ParetoCurve
+from ._pareto import pareto_curve as pareto_curve
 from ._optimiser import TuningHistory as TuningHistory
 from ._optimiser import TuningResult as TuningResult
 from ._optimiser import tune as tune
