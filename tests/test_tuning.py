@@ -291,7 +291,7 @@ def test_cli_tune_writes_files_that_read_back(tmp_path, capsys):
     tio.save_vehicle(vfile, damped_n3(), name="three wheels")
     out = tmp_path / "run"
     rc = _run(["tune", "--vehicle", str(vfile), "--speeds", "3,8,14", "--travel-limit", str(TRAVEL),
-               "--steps", "30", "--out", str(out), "--quiet"])
+               "--min-hull-frequency", "0", "--steps", "30", "--out", str(out), "--quiet"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "cost:    baseline" in text and "tuned" in text and "constraints at the tuned design" in text
