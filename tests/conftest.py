@@ -1,14 +1,26 @@
-"""Test session settings: float64 for every test.
+"""Test session settings: float64 for every test, and compiled programs released per module.
 
-A persistent JAX compilation cache shared by the session (tried in the issue-12 session to
-save recompilations of identical programs) segfaulted inside jax's cache write
-(``compilation_cache.put_executable_and_time``) during a full CI run with jax/jaxlib 0.10.2, so
-the tests compile without it: a red CI costs more than the minutes it saved. Set
-``JAX_COMPILATION_CACHE_DIR`` yourself to try it again.
+Each XLA CPU executable holds memory mappings for its code; a full run compiles thousands of
+programs, and two full CI runs segfaulted inside XLA (one in the persistent cache write, one in
+``backend_compile_and_load``) at ~85 % of the suite - consistent with the process reaching the
+kernel's limit of memory mappings (``vm.max_map_count`` = 65530 here; two test modules alone
+reach ~9000 mappings). So jit caches are cleared after every test module (``jax.clear_caches``,
+then a garbage collection), and no persistent compilation cache is used. Numbers are unchanged:
+only recompilation of programs a later module needs again.
 """
 
+import gc
+
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
 
 import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    yield
+    jax.clear_caches()
+    gc.collect()
