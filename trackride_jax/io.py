@@ -49,6 +49,18 @@ from .model._vehicle import VEHICLE_FIELDS, Vehicle
 _REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
 
 
+def _read_toml(path: Path, what: str, error) -> dict:
+    """The TOML table of a vehicle or terrain file, its optional ``name`` dropped; errors name the file."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise error(f"{what} {path}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {path}: not valid TOML ({exc})") from None
+    data.pop("name", None)
+    return data
+
+
 class VehicleFileError(InvalidParameterError):
     """A vehicle file that cannot be read or describes an invalid vehicle."""
 
@@ -77,13 +89,7 @@ def load_terrain(path):
     from .model._terrain import Terrain
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise TerrainFileError(f"terrain file {path}: cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise TerrainFileError(f"terrain file {path}: not valid TOML ({exc})") from None
-    data.pop("name", None)
+    data = _read_toml(path, "terrain file", TerrainFileError)
     model = data.pop("model", None)
     if model not in TERRAIN_FILE_MODELS:
         raise TerrainFileError(f"terrain file {path}: model must be one of {list(TERRAIN_FILE_MODELS)}, got {model!r}")
@@ -174,13 +180,7 @@ def load_vehicle(path) -> Vehicle:
             with an invalid value; the message names the file and the field.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise VehicleFileError(f"vehicle file {path}: cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleFileError(f"vehicle file {path}: not valid TOML ({exc})") from None
-    data.pop("name", None)
+    data = _read_toml(path, "vehicle file", VehicleFileError)
     unknown = sorted(set(data) - set(VEHICLE_FIELDS))
     if unknown:
         raise VehicleFileError(

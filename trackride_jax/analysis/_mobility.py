@@ -136,8 +136,7 @@ def sweep_grid(vehicle, speed_range, n_grid=60):
     lags = np.asarray(vehicle.lag_distances, dtype=float)
     span = float(np.max(lags) - np.min(lags)) if lags.size else 0.0
     phase = omega_max * max(span, 1e-3) * (1.0 / lo - 1.0 / hi)
-    n = int(min(MAX_GRID, max(int(n_grid), math.ceil(phase / _PHASE_STEP) + 1)))
-    n = max(n, int(n_grid))
+    n = max(int(n_grid), min(MAX_GRID, math.ceil(phase / _PHASE_STEP) + 1))
     inv = np.linspace(1.0 / lo, 1.0 / hi, n)
     grid = 1.0 / inv
     grid[0], grid[-1] = lo, hi

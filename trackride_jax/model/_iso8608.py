@@ -61,9 +61,9 @@ MAX_WAVINESS = 2.0
 def iso_class_of(gd_n0) -> str:
     """The ISO 8608 class (A-H) whose limits contain G_d(n0) [m^3] (class mean / 2 <= G < mean x 2)."""
     g = float(gd_n0)
-    for name, mean in ISO_CLASSES.items():
+    for name, mean in ISO_CLASSES.items():  # ascending: the first upper limit above g is its class
         if g < 2 * mean:
-            return name if g >= mean / 2 or name == "A" else "A"
+            return name
     return "H"
 
 
