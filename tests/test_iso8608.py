@@ -60,6 +60,84 @@ def test_iso_terrain_everywhere_against_independent_references():
     assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
 
 
+@pytest.mark.parametrize("w", [2.5, 3.0, 3.5])
+def test_steep_fit_follows_the_power_law_with_a_non_negative_spectrum(w):
+    t = tr.ISO8608Terrain(400e-6, w, band=(0.02, 2.0))
+    assert t.fit_error <= 5e-3
+    c, a = (np.asarray(x) for x in t.exponential_components())
+    q = np.asarray(t.noise_intensity())
+    assert np.any(c < 0)  # a positive sum of exponentials cannot be steeper than n^-2
+    # the PSD through the base-class formula from the signed components (what every method uses)
+    n = np.geomspace(0.02, 2.0, 997)
+    speed = 7.0
+    g = 4 * np.pi * speed * np.asarray(t.psd(2 * np.pi * n * speed, speed))
+    assert np.max(np.abs(g / (400e-6 * (n / 0.1) ** (-w)) - 1)) <= 1e-2
+    # the same PSD from the correlated-noise form, a complex transfer function per frequency:
+    # G(n) = 2 v^H Q v with v_k = 1 / (i Omega + a_k) (one-sided, OU components driven by Q)
+    om = 2 * np.pi * n
+    v = 1.0 / (1j * om[:, None] + a[None, :])
+    g_q = 2 * np.real(np.einsum("nk,kl,nl->n", v.conj(), q, v))
+    np.testing.assert_allclose(g_q, g, rtol=1e-9)
+    # non-negative everywhere, far outside the band too: Q is positive semi-definite
+    lam = np.linalg.eigvalsh(q)
+    assert lam.min() >= -1e-12 * lam.max()
+    wide = np.geomspace(1e-7, 1e4, 4001)
+    assert np.all(np.asarray(t.psd(2 * np.pi * wide * speed, speed)) >= -1e-12 * np.max(np.abs(g)))
+
+
+def test_steep_terrain_everywhere_against_independent_references():
+    v = vehicle_n3()
+    terrain = tr.ISO8608Terrain("D", 3.0, band=(0.05, 3.0))
+    rows = np.asarray(tr.hull_acceleration_rows(v))
+    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
+    # scipy, one first-order component at a time with the signed weights: var = sum_k c_k var_k(c = 1)
+    c, a = (np.asarray(x) for x in terrain.exponential_components())
+    unit = [np.stack([scipy_output_rms(v, tr.Terrain(1.0, ak), s, rows) for s in SPEEDS]) ** 2 for ak in a]
+    ref = np.sqrt(sum(ck * u for ck, u in zip(c, unit)))
+    assert rel_err(value, ref) < 1e-9
+    freq = np.sqrt(tr.frequency_domain_variance(v, terrain, 12.0, rows, rtol=1e-9))
+    np.testing.assert_allclose(value[1], freq, rtol=1e-6)
+    # gradient in G_d(n0) with G traced inside jit (noise intensity traced too)
+    gd = float(terrain.gd_n0)
+    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
+        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
+    # sweeps, a tuning mission and the sensitivity report take it as any terrain model
+    sweep = tr.sweep_hull_accelerations(tr.stack_vehicles([v]), terrain, SPEEDS)
+    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=1e-12)
+    problem = tr.TuningProblem(v, [terrain], tr.MissionProfile(SPEEDS), measure="hull")
+    np.testing.assert_allclose(problem.baseline_metrics.bounce[0], value[:, 0], rtol=1e-10)
+    sens = tr.sensitivities(v, terrain, [12.0])
+    k = sens.parameter_index("gd_n0")  # rms is proportional to sqrt(G_d(n0)): elasticity 1/2
+    np.testing.assert_allclose(sens.values[sens.output_index("bounce")], value[1, :1], rtol=1e-10)
+    np.testing.assert_allclose(sens.elasticities[:, :, k], 0.5, rtol=1e-8)
+    # Monte-Carlo with correlated components drawn from the noise-intensity matrix
+    mc = tr.monte_carlo_rms(v, terrain, 12.0, runs=8, duration=30.0, dt=1e-3, seed=3)
+    exact = np.asarray(tr.rms_outputs(v.replace(lags=mc.lags_used), terrain, 12.0, rows))
+    assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
+
+
+def test_two_slope_steep_spectrum_reports_its_kink_error():
+    with pytest.raises(ValueError, match="tolerance"):
+        tr.ISO8608Terrain("C", (1.5, 3.0))
+    t = tr.ISO8608Terrain("C", (1.5, 3.0), tolerance=0.15)
+    assert t.waviness == (1.5, 3.0) and 0.05 < t.fit_error <= 0.15
+    n = np.geomspace(0.01, 3.0, 400)
+    assert np.all(np.abs(t.spatial_psd(n) / t.target_psd(n) - 1) <= t.fit_error + 1e-12)
+
+
+@pytest.mark.parametrize("c, q, match", [
+    ([1.0, -0.5], None, "signed components need noise_intensity"),
+    (None, [[1.0, 2.0], [2.0, 1.0]], "positive semi-definite"),
+    (None, [[1.0, 0.5], [0.0, 1.0]], "symmetric"),
+    ([1.0, 1.0], [[1.0, 0.0], [0.0, 1.0]], "do not match"),
+])
+def test_signed_components_need_a_valid_noise_intensity(c, q, match):
+    with pytest.raises(tr.InvalidParameterError, match=match):
+        tr.ExponentialTerrain(c, [1.0, 2.0], q)
+
+
 def test_roughness_over_a_band_and_mobility_on_an_iso_shape():
     t = tr.ISO8608Terrain("C", 2.0, band=(0.01, 3.0))
     # band rms of the power law itself, integrated by hand: int G_d dn = G0 n0^2 (1/n1 - 1/n2) for w = 2
@@ -71,7 +149,8 @@ def test_roughness_over_a_band_and_mobility_on_an_iso_shape():
 @pytest.mark.parametrize("kwargs, match", [
     (dict(gd_n0="J"), "unknown ISO 8608 class 'J'"),
     (dict(gd_n0=-1e-6), "gd_n0 must be positive"),
-    (dict(waviness=3.0), "waviness must lie in"),
+    (dict(waviness=3.6), "waviness must lie in"),
+    (dict(waviness=(1.5, 0.0)), "waviness must lie in"),
     (dict(band=(2.0, 1.0)), "band must be"),
     (dict(waviness=(1.6, 2.0), tolerance=1e-3), "tolerance"),
 ])

@@ -25,6 +25,30 @@ def simulated_profile(terrain, dx=0.05, n=2**17, seed=0):
     return np.arange(n) * dx, h
 
 
+def simulated_correlated_profile(terrain, dx=0.05, n=2**17, seed=0):
+    """Exact sampling of correlated OU components from the noise-intensity matrix Q (numpy): the
+    AR(1) vector recursion with the discretised noise covariance Q_kl (1 - e^{-(a_k + a_l) dx}) / (a_k + a_l)."""
+    a = np.asarray(terrain.exponential_components()[1])
+    q = np.asarray(terrain.noise_intensity())
+    s = a[:, None] + a[None, :]
+
+    def factor(m):
+        lam, v = np.linalg.eigh(m)
+        return v * np.sqrt(np.clip(lam, 0.0, None))
+
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((n, a.size))
+    noise = z @ factor(q * -np.expm1(-s * dx) / s).T
+    x = factor(q / s) @ z[0]
+    rho = np.exp(-a * dx)
+    h = np.empty(n)
+    h[0] = x.sum()
+    for i in range(1, n):
+        x = rho * x + noise[i]
+        h[i] = x.sum()
+    return np.arange(n) * dx, h
+
+
 @pytest.fixture(scope="module")
 def profile():
     return simulated_profile(TRUE)
@@ -43,6 +67,27 @@ def test_fit_recovers_the_known_spectrum(profile):
     # and the band variance (what the vehicle feels) within a few per cent
     band = (fit.band[0] * 2, fit.band[1])
     assert tr.terrain_roughness(fit.terrain, band) == pytest.approx(tr.terrain_roughness(TRUE, band), rel=0.05)
+
+
+def test_fit_follows_a_spectrum_steeper_than_n2():
+    # ISO 8608 waviness w = 3 (smoother at short wavelengths): first-order components alone
+    # cannot follow it; the default fit switches to signed, correlated ones
+    true = tr.ISO8608Terrain(1e-4, 3.0, band=(0.01, 3.0))
+    s, h = simulated_correlated_profile(true)
+    assert np.std(h) == pytest.approx(np.sqrt(float(true.variance)), rel=0.1)
+    fit = tr.fit_profile(s, h)
+    assert fit.terrain.noise_intensity() is not None
+    nb = np.geomspace(fit.band[0] * 4, fit.band[1], 60)
+    assert np.max(np.abs(fit.terrain.spatial_psd(nb) / true.spatial_psd(nb) - 1)) < 0.15
+    assert fit.fit_error < 1.5 * fit.scatter
+    independent = tr.fit_profile(s, h, steep=False)
+    assert independent.terrain.noise_intensity() is None and independent.fit_error > 10 * fit.scatter
+
+
+def test_default_fit_keeps_independent_components_for_an_n2_spectrum(profile):
+    fit = tr.fit_profile(*profile)
+    assert fit.terrain.noise_intensity() is None
+    assert np.all(np.asarray(fit.terrain.c) > 0)
 
 
 def test_cli_terrain_fit_writes_a_readable_terrain_file(tmp_path, profile):

@@ -12,7 +12,9 @@ from trackride_jax.cli import main
 
 @pytest.mark.parametrize("terrain", [tr.Terrain(0.004, 0.9), tr.ISO8608Terrain("E", (1.7, 1.9), band=(0.05, 3.0),
                                                                                tolerance=0.02),
-                                     tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5])])
+                                     tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5]),
+                                     tr.ISO8608Terrain("D", 3.0, band=(0.05, 3.0)),
+                                     tr.ExponentialTerrain(None, [0.3, 0.9], [[0.5, -0.5], [-0.5, 0.5]])])
 def test_terrain_file_round_trip(tmp_path, terrain):
     path = tmp_path / "t.toml"
     tr.save_terrain(path, terrain, name="course")
@@ -20,6 +22,10 @@ def test_terrain_file_round_trip(tmp_path, terrain):
     assert type(back) is type(terrain)
     for x, y in zip(terrain.exponential_components(), back.exponential_components()):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    q, q_back = terrain.noise_intensity(), back.noise_intensity()
+    assert (q is None) == (q_back is None)
+    if q is not None:
+        np.testing.assert_array_equal(np.asarray(q), np.asarray(q_back))
 
 
 @pytest.mark.parametrize("text, match", [
@@ -27,7 +33,8 @@ def test_terrain_file_round_trip(tmp_path, terrain):
     ('model = "first_order"\nsigma2 = 0.01\n', r"missing field\(s\) \['alpha'\]"),
     ('model = "iso8608"\nclas = "E"\n', r"unknown field\(s\) \['clas'\]"),
     ('model = "iso8608"\nclass = "E"\ngd_n0 = 1e-3\n', "class or gd_n0"),
-    ('model = "iso8608"\nclass = "E"\nwaviness = 3.0\n', "waviness must lie in"),
+    ('model = "iso8608"\nclass = "E"\nwaviness = 4.0\n', "waviness must lie in"),
+    ('model = "exponential"\nc = [0.1]\na = [1.0]\nnoise_intensity = [0.1]\n', "list of rows"),
     ('model = "exponential"\nc = [0.1]\na = [-1.0]\n', "a must be positive"),
     ('model = "first_order"\nsigma2 = \n', "not valid TOML"),
 ])

@@ -29,6 +29,7 @@ optional ``name``)::
     model = "exponential"          # ExponentialTerrain: c [m^2], a [rad/m], one value per component
     c = [0.004, 0.0005]
     a = [0.3, 2.5]
+    # noise_intensity = [[...], ...]  # m^2 rad/m, (K, K), optional: correlated (signed) components
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class TerrainFileError(InvalidParameterError):
 TERRAIN_FILE_MODELS = {
     "first_order": {"sigma2": "m^2", "alpha": "rad/m"},
     "iso8608": {"class": "A-H", "gd_n0": "m^3", "waviness": "1", "band": "cycles/m", "tolerance": "1"},
-    "exponential": {"c": "m^2", "a": "rad/m"},
+    "exponential": {"c": "m^2", "a": "rad/m", "noise_intensity": "m^2 rad/m"},
 }
 """Terrain-file ``model`` -> its fields and units."""
 
@@ -104,11 +105,15 @@ def load_terrain(path):
         missing.append("class or gd_n0 (exactly one)")
     if missing:
         raise TerrainFileError(f"terrain file {path}: missing field(s) {missing} for model {model!r}")
+    q = data.get("noise_intensity")
+    if q is not None and not (isinstance(q, list) and all(isinstance(r, list) for r in q)):
+        raise TerrainFileError(f"terrain file {path}: field 'noise_intensity' must be a list of rows (a K x K "
+                               f"matrix) [m^2 rad/m], got {q!r}")
     try:
         if model == "first_order":
             return Terrain(data["sigma2"], data["alpha"])
         if model == "exponential":
-            return ExponentialTerrain(data["c"], data["a"])
+            return ExponentialTerrain(data["c"], data["a"], q)
         kw = {k: data[k] for k in ("waviness", "band", "tolerance") if k in data}
         return ISO8608Terrain(data["class"] if "class" in data else data["gd_n0"], **kw)
     except (InvalidParameterError, TypeError, ValueError) as exc:
@@ -164,6 +169,10 @@ def terrain_to_toml(terrain, name: str | None = None) -> str:
         c, a = terrain.exponential_components()
         lines += ['model = "exponential"', f"c = {_toml_value(np.atleast_1d(c))}  # m^2",
                   f"a = {_toml_value(np.atleast_1d(a))}  # rad/m"]
+        q = terrain.noise_intensity()
+        if q is not None:
+            rows = ",\n    ".join(_toml_value(row) for row in np.asarray(q))
+            lines.append(f"noise_intensity = [\n    {rows},\n]  # m^2 rad/m: correlated components")
     return "\n".join(lines) + "\n"
 
 

@@ -31,7 +31,8 @@ def cmd_terrain(args) -> int:
     tio.save_terrain(out / f"{name}.toml", fit.terrain, name=f"fitted to {Path(args.profile).name}")
     tio.save_figure(fit.plot(), out / f"{name}_psd_fit.png")
     print(f"# {args.profile}: {fit.length:g} m at {fit.spacing:g} m spacing; fitted over "
-          f"{fit.band[0]:.4g}-{fit.band[1]:.4g} cycles/m with {len(fit.terrain.a)} components")
+          f"{fit.band[0]:.4g}-{fit.band[1]:.4g} cycles/m with {len(fit.terrain.a)} "
+          f"{'correlated (steeper than n^-2)' if fit.terrain.noise_intensity() is not None else 'independent'} components")
     print(f"# G(n0 = 0.1 cycles/m) = {fit.gd_n0:.4g} m^3 (ISO 8608 class {fit.iso_class}); rms relative fit error "
           f"{fit.fit_error:.3g} against a Welch scatter of {fit.scatter:.3g}")
     print(f"# written to {out}/{name}.toml and {name}_psd_fit.png")

@@ -7,35 +7,56 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InvalidParameterError, format_value, is_concrete
-from ._terrain import TerrainModel
+from ._terrain import TerrainModel, check_noise_intensity
 
 
 @jax.tree_util.register_pytree_node_class
 class ExponentialTerrain(TerrainModel):
-    """Autocorrelation sum_k c_k exp(-a_k |ds|): variances ``c`` [m^2] >= 0, wave-numbers ``a`` [rad/m] > 0.
+    """Autocorrelation sum_k c_k exp(-a_k |ds|): variances ``c`` [m^2], wave-numbers ``a`` [rad/m] > 0.
 
     One-sided spatial PSD in n [cycles/m]: G(n) = sum_k 4 c_k a_k / (a_k^2 + (2 pi n)^2) [m^3].
-    Both arrays are PyTree leaves (differentiable, may be traced); K = len(a) is static.
+    Independent components need every c_k >= 0. Signed components (spectra steeper than n^-2)
+    come with the white-noise intensity matrix Q of their correlated OU processes
+    (``model._terrain``): Q symmetric positive semi-definite, c_k = sum_l Q_kl / (a_k + a_l).
+    The arrays are PyTree leaves (differentiable, may be traced); K = len(a) is static.
 
     Args:
-        c: component variances [m^2], shape (K,).
+        c: component variances [m^2], shape (K,); may be None when ``noise_intensity`` is
+            given (then computed from it).
         a: component wave-numbers [rad/m], shape (K,).
+        noise_intensity: optional Q [m^2 rad/m], shape (K, K), for correlated components.
+
+    Raises:
+        InvalidParameterError: for non-positive wave-numbers, negative variances without Q, a Q
+            that is not symmetric positive semi-definite or does not give ``c`` (concrete values).
     """
 
     parameters = {"c": "m^2", "a": "rad/m"}
 
-    def __init__(self, c, a):
-        c = jnp.atleast_1d(jnp.asarray(c, dtype=jnp.float64))
+    def __init__(self, c, a, noise_intensity=None):
         a = jnp.atleast_1d(jnp.asarray(a, dtype=jnp.float64))
+        q = None if noise_intensity is None else jnp.asarray(noise_intensity, dtype=jnp.float64)
+        if q is not None and q.shape != (a.shape[0],) * 2:
+            raise InvalidParameterError(f"noise_intensity must have shape (K, K) = {(a.shape[0],) * 2} [m^2 rad/m], "
+                                        f"got {q.shape}")
+        if c is None:
+            if q is None:
+                raise InvalidParameterError("c: give the component variances [m^2] or a noise_intensity matrix")
+            c = jnp.sum(q / (a[:, None] + a[None, :]), axis=1)
+        c = jnp.atleast_1d(jnp.asarray(c, dtype=jnp.float64))
         if c.ndim != 1 or c.shape != a.shape:
             raise InvalidParameterError(f"c and a must be 1-D of the same length, got shapes {c.shape} and {a.shape}")
-        if is_concrete(c, a):
-            if not np.all(np.isfinite(np.asarray(c)) & (np.asarray(c) >= 0)):
-                raise InvalidParameterError(f"c must be non-negative and finite [m^2], got {format_value(c)}")
+        if is_concrete(c, a) and (q is None or is_concrete(q)):
             if not np.all(np.isfinite(np.asarray(a)) & (np.asarray(a) > 0)):
                 raise InvalidParameterError(f"a must be positive and finite [rad/m], got {format_value(a)}")
+            if q is None and not np.all(np.isfinite(np.asarray(c)) & (np.asarray(c) >= 0)):
+                raise InvalidParameterError(f"c must be non-negative and finite [m^2], got {format_value(c)} "
+                                            f"(signed components need noise_intensity)")
+            if q is not None:
+                check_noise_intensity(np.asarray(c), np.asarray(a), np.asarray(q), "ExponentialTerrain")
         object.__setattr__(self, "c", c)
         object.__setattr__(self, "a", a)
+        object.__setattr__(self, "_q", q)
 
     def __setattr__(self, name, value):
         raise AttributeError("ExponentialTerrain is immutable; build a new one")
@@ -44,6 +65,10 @@ class ExponentialTerrain(TerrainModel):
         """(c [m^2], a [rad/m])."""
         return self.c, self.a
 
+    def noise_intensity(self):
+        """Q [m^2 rad/m] of correlated components, or None (independent)."""
+        return self._q
+
     def spatial_psd(self, n):
         """One-sided G(n) [m^3] at spatial frequency n [cycles/m]."""
         om = 2 * np.pi * np.atleast_1d(np.asarray(n, dtype=float))[:, None]
@@ -51,13 +76,14 @@ class ExponentialTerrain(TerrainModel):
         return (4 * a / (a**2 + om**2)) @ c
 
     def tree_flatten(self):
-        return (self.c, self.a), None
+        return (self.c, self.a, self._q), None
 
     @classmethod
     def tree_unflatten(cls, aux, children):
         obj = object.__new__(cls)
         object.__setattr__(obj, "c", children[0])
         object.__setattr__(obj, "a", children[1])
+        object.__setattr__(obj, "_q", children[2])
         return obj
 
     def __repr__(self):

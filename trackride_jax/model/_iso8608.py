@@ -12,27 +12,33 @@ profiles have w between about 1.5 and 3.5, and the standard also reports two-slo
 (w1 below n0, w2 above it).
 
 A power law has infinite variance, so a model is only defined over a stated band
-[n1, n2] cycles/m. :class:`ISO8608Terrain` fits, over that band, a sum of K first-order
-components (the package's terrain-model form, ``model._terrain``): one-sided in n,
+[n1, n2] cycles/m. :class:`ISO8608Terrain` fits, over that band, a non-negative combination of
+spectral atoms on log-spaced poles (``model._spectral_fit``): for slopes w <= 2 first-order
+components alone (Lorentzians),
 
     G_fit(n) = sum_k c_k 4 a_k / (a_k^2 + (2 pi n)^2),    c_k >= 0 [m^2], a_k > 0 [rad/m]
 
 (the component with autocorrelation c exp(-a |ds|) has the two-sided PSD
-c a / (pi (a^2 + Omega^2)) in Omega [rad/m]; G_d(n) = 2 pi x 2 x that at Omega = 2 pi n). The
-a_k are log-spaced from 1.5 decades below the band to half a decade above it, the c_k are
-found by non-negative least squares on the relative error at log-spaced n in the band
-(scipy.optimize.nnls), and the density of the a_k is raised until the largest relative PSD
-error over the band, checked on a 4x finer grid, is at most ``tolerance`` (default 0.5 %;
-the issue's floor is 1 %). The model reports it (``fit_error``). Every covariance method,
-sweep, gradient, tuning mission, sensitivity, the Monte-Carlo simulator and the
-frequency-domain check then handle it exactly, as any terrain model (the response is linear
-in the components).
+c a / (pi (a^2 + Omega^2)) in Omega [rad/m]; G_d(n) = 2 pi x 2 x that at Omega = 2 pi n); for
+a slope w > 2 also second-order atoms on adjacent poles (a non-negative PSD falling as n^-4,
+whose exponential components have opposite signs), so the sum can follow 2 < w <= 3.5. The
+same formula then holds with signed c_k, and the model carries the white-noise intensity matrix
+of its correlated components (:meth:`ISO8608Terrain.noise_intensity`), which proves the
+spectrum non-negative and drives the Monte-Carlo simulator. The a_k are log-spaced from 1.5
+decades below the band to half a decade above it, the atom weights are found by non-negative
+least squares on the relative error at log-spaced n in the band (scipy.optimize.nnls), and the
+density of the a_k is raised until the largest relative PSD error over the band, checked on a
+4x finer grid (and at n0) from the signed c_k the covariance methods use, is at most ``tolerance``
+(default 0.5 %; the issue's floor is 1 %). The model reports it (``fit_error``). Every
+covariance method, sweep, gradient, tuning mission, sensitivity, the Monte-Carlo simulator and
+the frequency-domain check then handle it exactly, as any terrain model (the response is
+linear in the components).
 
-Range: with non-negative c_k each component falls as n^-2 above its a_k, so the sum can
-follow slopes 0 < w <= 2 (and two-slope spectra with both slopes in that range); w > 2 (profiles
-smoother at short wavelengths) needs components of both signs or a higher-order shaping filter,
-which this model refuses by name. Outside the band the fit is not a power law: below n1 it
-flattens (the long-wavelength cut-off that keeps the variance finite), above n2 it falls as n^-2.
+Range: 0 < w <= 3.5 (ISO 8608: measured w lies between about 1.5 and 3.5), single or two-slope.
+A two-slope spectrum's kink at n0 cannot be followed closer than ~8-13 % by smooth atoms; the
+constructor refuses it unless ``tolerance`` is raised. Outside the band the fit is not a power
+law: below n1 it flattens (the long-wavelength cut-off that keeps the variance finite), above
+n2 it falls as n^-2 (w <= 2) or n^-4.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InvalidParameterError, format_value, is_concrete
+from ._spectral_fit import atom_psd, component_psd, components_from_atoms, pole_grid
 from ._terrain import TerrainModel
 
 N0 = 0.1  # cycles/m, ISO 8608 reference spatial frequency
@@ -55,7 +62,9 @@ DEFAULT_BAND = (0.01, 3.0)
 ISO 8608 notes for on-road measurement (0.01 cycles/m; 0.05 off-road); the upper one lies above
 the ride-relevant range of a tracked vehicle (at 30 m/s, 3 cycles/m is 90 Hz)."""
 DEFAULT_TOLERANCE = 5e-3
-MAX_WAVINESS = 2.0
+MAX_WAVINESS = 3.5
+STEEP_WAVINESS = 2.0
+"""Above this slope the fit needs second-order atoms (signed exponential components)."""
 
 
 def iso_class_of(gd_n0) -> str:
@@ -74,21 +83,24 @@ def _target(n, gd_n0, w1, w2):
 
 def _component_psd(n, a):
     """One-sided G(n) [m^3] of unit components (c = 1 m^2) with wave-numbers a [rad/m]: (len(n), K)."""
-    om = 2 * np.pi * n[:, None]
-    return 4 * a[None, :] / (a[None, :] ** 2 + om**2)
+    return atom_psd(n, a, pairs=False)
 
 
-def fit_exponential_components(n_band, target, tolerance=DEFAULT_TOLERANCE, max_per_decade=8):
-    """Fit c_k >= 0 on log-spaced a_k to a one-sided PSD over a band (module docstring).
+def fit_exponential_components(n_band, target, tolerance=DEFAULT_TOLERANCE, max_per_decade=8, steep=False):
+    """Fit non-negative spectral atoms on log-spaced a_k to a one-sided PSD over a band (module docstring).
 
     Args:
         n_band: (n1, n2) cycles/m.
         target: callable G(n) [m^3] on an array of n, positive over the band.
         tolerance: largest relative PSD error accepted over the band.
+        max_per_decade: the densest pole grid tried (poles per decade).
+        steep: also use second-order atoms (needed for slopes steeper than n^-2).
 
     Returns:
-        (c [m^2], a [rad/m], error): the kept components (c_k > 0) and the largest relative
-        error over the band on a grid 4x finer than the fit's.
+        (c [m^2], a [rad/m], Q [m^2 rad/m] or None, error): the kept components (signed when
+        ``steep``), their noise-intensity matrix (None for independent components) and the
+        largest relative error of sum_k c_k 4 a_k / (a_k^2 + Omega^2) over the band on a grid
+        4x finer than the fit's.
 
     Raises:
         InvalidParameterError: when no density up to ``max_per_decade`` reaches ``tolerance``.
@@ -99,22 +111,22 @@ def fit_exponential_components(n_band, target, tolerance=DEFAULT_TOLERANCE, max_
     decades = math.log10(n2 / n1)
     best = None
     for per_decade in range(2, max_per_decade + 1):
-        a = 2 * np.pi * np.geomspace(n1 / 30.0, n2 * math.sqrt(10.0), int(math.ceil((decades + 2.5) * per_decade)) + 1)
+        a = pole_grid(n1, n2, int(math.ceil((decades + 2.5) * per_decade)) + 1)
         n_fit = np.geomspace(n1, n2, int(math.ceil(decades * 60)) + 2)
         g = target(n_fit)
-        m = _component_psd(n_fit, a) / g[:, None]
+        m = atom_psd(n_fit, a, steep) / g[:, None]
         scale = np.max(m, axis=0)
-        c, _ = nnls(m / scale, np.ones(n_fit.size), maxiter=50 * a.size)
-        c = c / scale
-        keep = c > 0
-        c, a = c[keep], a[keep]
+        x, _ = nnls(m / scale, np.ones(n_fit.size), maxiter=50 * m.shape[1])
+        c, a_kept, q = components_from_atoms(x / scale, a, steep)
         n_check = np.geomspace(n1, n2, 4 * n_fit.size)
-        err = float(np.max(np.abs(_component_psd(n_check, a) @ c / target(n_check) - 1.0)))
-        if best is None or err < best[2]:
-            best = (c, a, err)
+        if n1 < N0 < n2:  # a two-slope spectrum's largest error sits at its kink
+            n_check = np.sort(np.append(n_check, N0))
+        err = float(np.max(np.abs(component_psd(n_check, c, a_kept) / target(n_check) - 1.0)))
+        if best is None or err < best[3]:
+            best = (c, a_kept, q, err)
         if err <= tolerance:
             return best
-    raise InvalidParameterError(f"tolerance: the sum-of-exponentials fit reaches a relative PSD error of {best[2]:.3g} "
+    raise InvalidParameterError(f"tolerance: the sum-of-exponentials fit reaches a relative PSD error of {best[3]:.3g} "
                                 f"over {n1:g}-{n2:g} cycles/m, above the tolerance {tolerance:g} (a two-slope "
                                 f"spectrum's kink at n0 cannot be followed closer by smooth components: pass a "
                                 f"larger tolerance)")
@@ -126,13 +138,14 @@ class ISO8608Terrain(TerrainModel):
 
     ``gd_n0`` [m^3] is the PyTree leaf (differentiable, may be traced: the components scale
     with it); the shape (waviness, band) is fitted once on the host when the model is built.
-    See the module docstring for the fit, its error and its range (0 < w <= 2).
+    See the module docstring for the fit, its error and its range (0 < w <= 3.5).
 
     Args:
         gd_n0: G_d(n0) [m^3] at n0 = 0.1 cycles/m, or an ISO class name "A"-"H" (the class's
             geometric mean, e.g. "C" = 256e-6 m^3).
-        waviness: w (dimensionless, 0 < w <= 2; ISO classification w = 2), or (w1, w2) for
-            a two-slope spectrum (w1 below n0, w2 above it).
+        waviness: w (dimensionless, 0 < w <= 3.5; ISO classification w = 2), or (w1, w2) for
+            a two-slope spectrum (w1 below n0, w2 above it). Above 2 the components are
+            signed and correlated (module docstring).
         band: (n1, n2) [cycles/m] over which the spectrum is followed (default
             :data:`DEFAULT_BAND`, wavelengths 0.33-100 m).
         tolerance: largest relative PSD error accepted over the band (default 0.5 %).
@@ -161,8 +174,8 @@ class ISO8608Terrain(TerrainModel):
             raise InvalidParameterError(f"waviness must be w or (w1, w2), got {waviness!r}")
         if np.any(w <= 0) or np.any(w > MAX_WAVINESS):
             raise InvalidParameterError(
-                f"waviness must lie in (0, {MAX_WAVINESS:g}] for a sum of positive exponential components, got "
-                f"{waviness!r}; steeper spectra (w > 2) need a higher-order shaping filter (not yet available)")
+                f"waviness must lie in (0, {MAX_WAVINESS:g}] (ISO 8608: measured w lies between about 1.5 and "
+                f"3.5), got {waviness!r}")
         try:
             n1, n2 = (float(b) for b in band)
         except (TypeError, ValueError):
@@ -173,12 +186,9 @@ class ISO8608Terrain(TerrainModel):
         if not (0 < tol < 1):
             raise InvalidParameterError(f"tolerance must lie in (0, 1), got {tolerance!r}")
         w1, w2 = (float(w[0]), float(w[-1]))
-        c, a, err = _fit_cached(w1, w2, n1, n2, tol)
-        self._set(gd, (w1, w2), (n1, n2), tol, c, a, err)
-
-    def _set(self, gd, waviness, band, tol, c, a, err):
+        c, a, q, err = _fit_cached(w1, w2, n1, n2, tol)
         object.__setattr__(self, "gd_n0", gd)
-        object.__setattr__(self, "_shape", (waviness, band, tol, c, a, err))
+        object.__setattr__(self, "_shape", ((w1, w2), (n1, n2), tol, c, a, err, q))
 
     def __setattr__(self, name, value):
         raise AttributeError("ISO8608Terrain is immutable; build a new one")
@@ -209,6 +219,11 @@ class ISO8608Terrain(TerrainModel):
         c_unit, a = self._shape[3], self._shape[4]
         return self.gd_n0 * jnp.asarray(c_unit), jnp.asarray(a)
 
+    def noise_intensity(self):
+        """gd_n0 x Q_unit [m^2 rad/m] (K, K) for w > 2 (correlated components), None for w <= 2 (independent)."""
+        q = self._shape[6]
+        return None if q is None else self.gd_n0 * jnp.asarray(q)
+
     def target_psd(self, n):
         """The ISO spectrum G_d(n) [m^3] the model follows over its band (n in cycles/m)."""
         w1, w2 = self._shape[0]
@@ -217,7 +232,7 @@ class ISO8608Terrain(TerrainModel):
     def spatial_psd(self, n):
         """The model's one-sided G(n) [m^3] at spatial frequency n [cycles/m] (the fit)."""
         c, a = (np.asarray(x) for x in self.exponential_components())
-        return _component_psd(np.atleast_1d(np.asarray(n, dtype=float)), a) @ c
+        return component_psd(n, c, a)
 
     def tree_flatten(self):
         return (self.gd_n0,), self._shape
@@ -241,6 +256,8 @@ _FITS = {}
 def _fit_cached(w1, w2, n1, n2, tol):
     key = (w1, w2, n1, n2, tol)
     if key not in _FITS:
-        c, a, err = fit_exponential_components((n1, n2), lambda n: _target(n, 1.0, w1, w2), tol)
-        _FITS[key] = (tuple(float(x) for x in c), tuple(float(x) for x in a), err)
+        steep = max(w1, w2) > STEEP_WAVINESS
+        c, a, q, err = fit_exponential_components((n1, n2), lambda n: _target(n, 1.0, w1, w2), tol, steep=steep)
+        q = None if q is None else tuple(tuple(float(x) for x in row) for row in q)  # hashable: PyTree aux data
+        _FITS[key] = (tuple(float(x) for x in c), tuple(float(x) for x in a), q, err)
     return _FITS[key]

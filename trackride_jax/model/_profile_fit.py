@@ -10,12 +10,16 @@ Steps (each stated in the result):
    leak in). The segment length sets the longest wavelength resolved; the default uses 8
    segments' worth of the profile (about 15 averaged with the overlap), so the PSD's relative
    scatter is about 1 / sqrt(15 * 0.9) ~ 27 % per bin.
-3. The fit: a non-negative sum of first-order components (``ExponentialTerrain``) on
-   log-spaced wave-numbers, by non-negative least squares on the relative error (relative
-   to the previous iterate's fit, four passes, so that the measured PSD's scatter does not
-   bias the fit low), each bin weighted so that every decade of n counts the same (bins are uniform in n, so the short
-   wavelengths would dominate otherwise). Only slopes 0 <= w <= 2 can be followed by such a
-   sum (see ``model._iso8608``); a steeper measured spectrum shows as a large fit error.
+3. The fit: a non-negative combination of spectral atoms (``model._spectral_fit``) on
+   log-spaced wave-numbers, as an ``ExponentialTerrain``, by non-negative least squares on
+   the relative error (relative to the previous iterate's fit, four passes, so that the
+   measured PSD's scatter does not bias the fit low), each bin weighted so that every decade
+   of n counts the same (bins are uniform in n, so the short wavelengths would dominate
+   otherwise). First-order atoms alone (independent components, c_k >= 0) follow slopes
+   0 <= w <= 2; with second-order atoms (signed, correlated components with a noise-intensity
+   matrix) slopes up to 4. By default (``steep=None``) both are fitted and the second is kept
+   only when it lowers the fit error by more than 10 %: a spectrum that is n^-2 or flatter
+   keeps the simpler, independent model.
 4. The fit error reported is the rms relative difference between the fit and the measured
    PSD over the band, next to the scatter Welch's estimate has by itself: a fit error close
    to the scatter means the fit is as good as the data allow.
@@ -31,6 +35,7 @@ import numpy as np
 from .._errors import InvalidParameterError
 from ._exponential import ExponentialTerrain
 from ._iso8608 import ISO_CLASSES, N0, iso_class_of
+from ._spectral_fit import atom_psd, component_psd, components_from_atoms, pole_grid
 
 
 class ProfileFit(NamedTuple):
@@ -82,7 +87,29 @@ def _uniform(distance, elevation):
     return s, h, dx
 
 
-def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=4) -> ProfileFit:
+def _fit_atoms(nb, gb, weight, a, pairs):
+    """(c, a, Q, rms relative error) of the reweighted NNLS fit of atoms on poles a to the bins (nb, gb)."""
+    from scipy.optimize import nnls
+
+    basis = atom_psd(nb, a, pairs)
+    # relative least squares, reweighted by the previous fit: dividing by the noisy measured
+    # PSD itself biases the fit low (E[1 / G_measured] > 1 / E[G_measured]); dividing by the
+    # fit does not
+    ref = gb
+    for _ in range(4):
+        m = basis / ref[:, None] * weight[:, None]
+        scale = np.max(m, axis=0)
+        x, _ = nnls(m / scale, gb / ref * weight, maxiter=100 * basis.shape[1])
+        x = x / scale
+        if not np.any(x > 0):
+            break
+        ref = basis @ x
+    c, a_kept, q = components_from_atoms(x, a, pairs)
+    fitted = component_psd(nb, c, a_kept)
+    return c, a_kept, q, float(np.sqrt(np.mean((fitted / gb - 1.0) ** 2)))
+
+
+def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=4, steep=None) -> ProfileFit:
     """Fit a terrain model to a measured elevation profile (module docstring).
 
     Args:
@@ -96,11 +123,13 @@ def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=
         segment_length: Welch segment length [m]; default 1/8 of the profile (a power of two
             of samples).
         per_decade: wave-numbers per decade of the fitted components.
+        steep: True to allow slopes steeper than n^-2 (signed, correlated components), False
+            for independent first-order components only, None (default) to choose by the fit
+            error (module docstring).
 
     Returns:
         :class:`ProfileFit`.
     """
-    from scipy.optimize import nnls
     from scipy.signal import welch
 
     s, h, dx = _uniform(distance, elevation)
@@ -122,28 +151,17 @@ def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=
     if np.count_nonzero(sel) < 8:
         raise InvalidParameterError(f"band {band!r} holds fewer than 8 Welch bins; widen it or shorten the segments")
     nb, gb = n[sel], g[sel]
-    a = 2 * np.pi * np.geomspace(n1 / 30.0, n2 * math.sqrt(10.0),
-                                 int(math.ceil((math.log10(n2 / n1) + 2.0) * per_decade)) + 1)
+    a = pole_grid(n1, n2, int(math.ceil((math.log10(n2 / n1) + 2.0) * per_decade)) + 1)
     weight = 1.0 / np.sqrt(nb)  # every decade counts the same (bins are uniform in n)
-    basis = 4 * a[None, :] / (a[None, :] ** 2 + (2 * np.pi * nb[:, None]) ** 2)
-    # relative least squares, reweighted by the previous fit: dividing by the noisy measured
-    # PSD itself biases the fit low (E[1 / G_measured] > 1 / E[G_measured]); dividing by the
-    # fit does not
-    ref = gb
-    for _ in range(4):
-        m = basis / ref[:, None] * weight[:, None]
-        scale = np.max(m, axis=0)
-        c, _ = nnls(m / scale, gb / ref * weight, maxiter=100 * a.size)
-        c = c / scale
-        if not np.any(c > 0):
-            break
-        ref = basis @ c
-    keep = c > 0
-    if not np.any(keep):
+    if steep is None:
+        fits = [_fit_atoms(nb, gb, weight, a, False), _fit_atoms(nb, gb, weight, a, True)]
+        best = fits[1] if fits[1][3] < 0.9 * fits[0][3] else fits[0]
+    else:
+        best = _fit_atoms(nb, gb, weight, a, bool(steep))
+    c, a_kept, q, fit_error = best
+    if c.size == 0:
         raise InvalidParameterError("the profile's spectrum could not be fitted (no positive component)")
-    terrain = ExponentialTerrain(c[keep], a[keep])
-    fitted = basis[:, keep] @ c[keep]
-    fit_error = float(np.sqrt(np.mean((fitted / gb - 1.0) ** 2)))
+    terrain = ExponentialTerrain(c, a_kept, q)
     segments = 1 + 2 * (s.size - nperseg) // nperseg  # with 50 % overlap
     scatter = 1.0 / math.sqrt(max(1.0, 0.9 * segments))  # Hann, 50 % overlap: ~0.9 effective per segment
     gd = float(terrain.spatial_psd(N0)[0])

@@ -4,14 +4,20 @@ A terrain model describes a homogeneous, zero-mean Gaussian elevation profile h(
 the track (s [m], distance). Every method of the package needs exactly one thing from it: the
 profile's autocorrelation as a sum of exponentials in distance,
 
-    R(ds) = E[h(s) h(s + ds)] = sum_k c_k exp(-a_k |ds|),     c_k >= 0 [m^2], a_k > 0 [rad/m],
+    R(ds) = E[h(s) h(s + ds)] = sum_k c_k exp(-a_k |ds|),     a_k > 0 [rad/m], c_k [m^2],
 
-i.e. the profile is the sum of K independent first-order (Ornstein-Uhlenbeck) profiles, one per
-component. That form is what keeps every result exact with the wheels' delays: the stationary
-response is linear in R, so each covariance method solves the K unit components
+i.e. the profile is the sum of K first-order (Ornstein-Uhlenbeck) profiles, one per component.
+That form is what keeps every result exact with the wheels' delays: the stationary response is
+linear in R, so each covariance method solves the K unit components
 (:meth:`TerrainModel.exponential_components`) and adds them with the weights c_k; the
-Monte-Carlo simulator sums K independent profiles; the frequency-domain check integrates the
-PSD :meth:`TerrainModel.psd`. Driven at speed V [m/s], component k is the time process
+frequency-domain check integrates the PSD :meth:`TerrainModel.psd`. Usually the components are
+independent and every c_k >= 0. A spectrum steeper than n^-2 (ISO 8608 waviness w > 2) needs
+components of both signs: they are then OU processes driven by *correlated* white noises,
+dh_k/ds = -a_k h_k + W_k with E[W W^T] = Q delta, and the model gives the positive
+semi-definite intensity matrix Q (:meth:`TerrainModel.noise_intensity`), with
+c_k = sum_l Q_kl / (a_k + a_l); Q >= 0 is what proves the spectrum non-negative, and the
+Monte-Carlo simulator draws the correlated components from it (independent ones: one profile
+per component). Driven at speed V [m/s], component k is the time process
 dh_k/dt = -a_k V h_k + W_k with two-sided PSD c_k / pi * a_k V / (omega^2 + (a_k V)^2)
 [m^2 s/rad] (paper eqs. 5-6 for K = 1).
 
@@ -51,6 +57,15 @@ class TerrainModel(abc.ABC):
         The profile's autocorrelation is sum_k c_k exp(-a_k |ds|) (module docstring).
         """
 
+    def noise_intensity(self):
+        """Q [m^2 rad/m], (K, K): white-noise intensities of correlated components, or None.
+
+        None (the default) means independent components, Q = diag(2 a_k c_k), which needs every
+        c_k >= 0. A model with signed components returns a symmetric positive semi-definite Q
+        with c_k = sum_l Q_kl / (a_k + a_l) (module docstring).
+        """
+        return None
+
     @property
     def variance(self) -> jax.Array:
         """var(h) = R(0) = sum_k c_k [m^2]: the profile's mean square over all wavelengths."""
@@ -81,8 +96,10 @@ class TerrainModel(abc.ABC):
 def check_terrain_model(terrain, name: str = "terrain") -> None:
     """Raise :class:`InvalidParameterError` unless ``terrain`` is a terrain model with valid components.
 
-    Types and shapes are always checked; values when concrete: every c_k >= 0 and finite
-    [m^2], every a_k > 0 and finite [rad/m], K >= 1.
+    Types and shapes are always checked; values when concrete: every a_k > 0 and finite
+    [rad/m], K >= 1, and either every c_k >= 0 and finite [m^2] (independent components) or,
+    for a model with a noise-intensity matrix Q, Q symmetric positive semi-definite and the c_k
+    equal to sum_l Q_kl / (a_k + a_l) (to 1e-8 of the largest).
     """
     if not isinstance(terrain, TerrainModel):
         raise InvalidParameterError(
@@ -95,14 +112,51 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
         raise InvalidParameterError(
             f"{name}: {type(terrain).__name__}.exponential_components() must return two 1-D arrays of the same "
             f"length K >= 1 (variances [m^2], wave-numbers [rad/m]), got shapes {jnp.shape(c)} and {jnp.shape(a)}")
-    if is_concrete(c, a):
+    q = terrain.noise_intensity()
+    if q is not None and jnp.shape(q) != (jnp.shape(a)[0],) * 2:
+        raise InvalidParameterError(f"{name}: {type(terrain).__name__}.noise_intensity() must be a (K, K) matrix "
+                                    f"with K = {jnp.shape(a)[0]}, got shape {jnp.shape(q)}")
+    if is_concrete(c, a) and (q is None or is_concrete(q)):
         c, a = np.asarray(c), np.asarray(a)
-        if not np.all(np.isfinite(c) & (c >= 0)):
-            raise InvalidParameterError(f"{name}: component variances must be non-negative and finite [m^2], "
-                                        f"got {format_value(c)}")
         if not np.all(np.isfinite(a) & (a > 0)):
             raise InvalidParameterError(f"{name}: component wave-numbers must be positive and finite [rad/m], "
                                         f"got {format_value(a)}")
+        if q is None:
+            if not np.all(np.isfinite(c) & (c >= 0)):
+                raise InvalidParameterError(f"{name}: component variances must be non-negative and finite [m^2], "
+                                            f"got {format_value(c)} (signed components need a noise-intensity "
+                                            f"matrix: TerrainModel.noise_intensity)")
+        else:
+            check_noise_intensity(c, a, np.asarray(q), name)
+
+
+def check_noise_intensity(c, a, q, name="terrain"):
+    """Raise unless Q [m^2 rad/m] is finite, symmetric positive semi-definite and gives the variances c [m^2]."""
+    from ._spectral_fit import variances_from_intensity
+
+    if not np.all(np.isfinite(q)) or not np.all(np.isfinite(c)):
+        raise InvalidParameterError(f"{name}: component variances and noise intensities must be finite, "
+                                    f"got c = {format_value(c)}")
+    scale = float(np.max(np.abs(q))) if q.size else 0.0
+    if np.max(np.abs(q - q.T), initial=0.0) > 1e-12 * scale:
+        raise InvalidParameterError(f"{name}: the noise-intensity matrix must be symmetric")
+    eig = np.linalg.eigvalsh(0.5 * (q + q.T))
+    if eig.size and eig.min() < -1e-10 * max(scale, 1e-300):
+        raise InvalidParameterError(f"{name}: the noise-intensity matrix must be positive semi-definite (its "
+                                    f"spectrum would be negative somewhere), smallest eigenvalue {eig.min():.3g}")
+    expected = variances_from_intensity(a, q)
+    if np.max(np.abs(c - expected)) > 1e-8 * max(float(np.max(np.abs(expected))), 1e-300):
+        raise InvalidParameterError(f"{name}: component variances {format_value(c)} [m^2] do not match the noise "
+                                    f"intensities (c_k = sum_l Q_kl / (a_k + a_l) = {format_value(expected)})")
+
+
+def noise_intensity_matrix(terrain) -> np.ndarray:
+    """Q [m^2 rad/m] (K, K) of a concrete terrain: the model's, or diag(2 a_k c_k) for independent components."""
+    q = terrain.noise_intensity()
+    if q is not None:
+        return np.asarray(q, dtype=np.float64)
+    c, a = (np.asarray(x, dtype=np.float64) for x in terrain.exponential_components())
+    return np.diag(2 * a * c)
 
 
 def host_wavenumbers(terrain) -> np.ndarray:

@@ -3,7 +3,11 @@
 One terrain realisation per run is drawn in *space*: each exponential component c_k e^{-a_k |ds|}
 of the terrain model's correlation is an Ornstein-Uhlenbeck process in distance, sampled exactly
 on a grid of step ds = V dt (h_{k+1} = rho h_k + sqrt(1 - rho^2) sigma xi, rho = e^{-a_k ds},
-sigma^2 = c_k), and the profile is the sum of the K independent components. Every
+sigma^2 = c_k), and the profile is the sum of the K independent components. Correlated
+components (a terrain with a noise-intensity matrix Q, spectra steeper than n^-2) are one
+K-dimensional OU process sampled exactly the same way: h_{n+1} = diag(rho) h_n + xi_n with
+cov(xi)_kl = Q_kl (1 - e^{-(a_k + a_l) ds}) / (a_k + a_l), started from the stationary
+covariance P_kl = Q_kl / (a_k + a_l), both factored by a symmetric eigen-decomposition. Every
 wheel reads the same profile at its own offset behind the leading wheel; offsets are rounded
 to the grid (``lags_used`` reports them, and an exact comparison should use those lags). The
 vehicle block is integrated with its exact first-order-hold (FOH) discretisation
@@ -70,8 +74,25 @@ def _terrain_profile(key, n_points, sigma, rho):
     return jnp.concatenate([first[None], rest])
 
 
-def _profile(key, n_points, sigma, rho):
-    """The terrain: the sum of one independent OU profile per exponential component (sigma, rho of shape (K,))."""
+def _correlated_profile(key, n_points, rho, step_factor, start_factor):
+    """The sum of K correlated OU components: start ~ N(0, P), steps h' = rho h + step_factor z."""
+    k = rho.shape[0]
+    z = jax.random.normal(key, (n_points, k))
+    first = start_factor @ z[0]
+
+    def step(h, zn):
+        h = rho * h + step_factor @ zn
+        return h, jnp.sum(h)
+
+    _, rest = jax.lax.scan(step, first, z[1:])
+    return jnp.concatenate([jnp.sum(first)[None], rest])
+
+
+def _profile(key, n_points, sigma, rho, factors=None):
+    """The terrain: the sum of one independent OU profile per exponential component (sigma, rho of shape (K,)),
+    or of K correlated components when ``factors`` = (step_factor, start_factor) is given."""
+    if factors is not None:
+        return _correlated_profile(key, n_points, rho, *factors)
     if sigma.shape[0] == 1:
         return _terrain_profile(key, n_points, sigma[0], rho[0])
     keys = jax.random.split(key, sigma.shape[0])
@@ -79,11 +100,11 @@ def _profile(key, n_points, sigma, rho):
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "n_burn", "max_offset", "store"))
-def _simulate(keys, phi, g0, g1, rows, offsets, sigma, rho, n_steps, n_burn, max_offset, store):
+def _simulate(keys, phi, g0, g1, rows, offsets, sigma, rho, n_steps, n_burn, max_offset, store, factors=None):
     nx = phi.shape[0]
 
     def one_run(key):
-        profile = _profile(key, n_steps + max_offset + 1, sigma, rho)
+        profile = _profile(key, n_steps + max_offset + 1, sigma, rho, factors)
         idx = jnp.arange(n_steps + 1)[:, None] + (max_offset - offsets)[None, :]
         u = profile[idx]  # (n_steps + 1, N): wheel inputs at each time step
 
@@ -131,10 +152,24 @@ def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
         raise InvalidParameterError(f"duration ({duration} s) must exceed burn_in ({burn_in} s) by many steps of dt={dt} s")
     phi, g0, g1 = foh_discretisation(fx, dx, dt)
     c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
-    sigma = jnp.asarray(np.sqrt(c_k))  # one independent profile per exponential component
     rho = jnp.asarray(np.exp(-a_k * ds))
+    q = terrain.noise_intensity()
+    if q is None:
+        sigma = jnp.asarray(np.sqrt(c_k))  # one independent profile per exponential component
+        factors = None
+    else:  # correlated components: exact step and stationary start of the K-dimensional OU process
+        q = np.asarray(q, dtype=float)
+        s = a_k[:, None] + a_k[None, :]
+        sigma = jnp.zeros_like(rho)
+        factors = (jnp.asarray(_psd_factor(q * -np.expm1(-s * ds) / s)), jnp.asarray(_psd_factor(q / s)))
     return dict(phi=phi, g0=g0, g1=g1, rows=rows, offsets=jnp.asarray(offsets), sigma=sigma, rho=rho,
-                n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max())), offsets * ds
+                n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max()), factors=factors), offsets * ds
+
+
+def _psd_factor(m):
+    """F with F F^T = M for a symmetric positive semi-definite M (eigen-decomposition; rounding negatives -> 0)."""
+    lam, v = np.linalg.eigh(0.5 * (m + m.T))
+    return v * np.sqrt(np.clip(lam, 0.0, None))[None, :]
 
 
 def monte_carlo_rms(vehicle, terrain, speed, *, rows=None, runs=8, duration=60.0, dt=1e-3,
