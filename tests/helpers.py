@@ -70,3 +70,21 @@ def critical_damping(make_vehicle, lo, hi):
         if hi - lo <= 4e-16 * hi:
             break
     return hi
+
+
+def csv_lines(path):
+    """The lines of a CSV file the package wrote, without its ``# key: value`` provenance lines."""
+    with open(path, newline="") as fh:
+        return [line for line in fh if not line.startswith("#")]
+
+
+def provenance_of(path):
+    """The provenance of a CSV file the package wrote: {key: value} from its leading ``# key: value`` lines."""
+    out = {}
+    with open(path) as fh:
+        for line in fh:
+            if not line.startswith("# "):
+                break
+            key, _, value = line[2:].rstrip("\n").partition(": ")
+            out[key] = value
+    return out

@@ -6,12 +6,11 @@ import pytest
 import trackride_jax as tr
 from trackride_jax import cli
 from trackride_jax import io as tio
-from helpers import VEHICLES
+from helpers import VEHICLES, csv_lines, provenance_of
 
 
 def _read(path):
-    with open(path) as fh:
-        rows = list(csv.reader(fh))
+    rows = list(csv.reader(csv_lines(path)))
     return rows[0], np.array(rows[1:], dtype=float)
 
 
@@ -25,6 +24,13 @@ def test_rms_command_writes_csv_equal_to_library(tmp_path, capsys):
     np.testing.assert_allclose(data[:, 1], ref.bounce, rtol=1e-14)
     np.testing.assert_allclose(data[:, 2], ref.pitch, rtol=1e-14)
     assert "10.000" in capsys.readouterr().out
+    # where the numbers came from: version, command, vehicle, terrain, station, solver, formulation
+    prov = provenance_of(out)
+    assert prov["trackride_jax"] == tr.__version__
+    assert prov["command"] == f"trackride rms --speeds 2:10:4 --sigma2 0.02 --out {out}"
+    assert prov["vehicle"].startswith("paper vehicle")
+    assert prov["terrain"] == "Terrain(sigma2=0.02, alpha=1.5)"
+    assert prov["solver"] == "auto" and prov["formulation"] == "exact" and "station" in prov and "created" in prov
 
 
 def test_vehicle_file_round_trip(tmp_path):
@@ -100,9 +106,19 @@ def test_metrics_psd_modes_commands(tmp_path, capsys):
     assert (out / "psd_wk_vertical.png").exists()
     header, data = _read(out / "psd_wk_vertical.csv")
     assert data.shape == (201, 2) and abs(data[-1, 0] - 30.0) < 1e-12
+    printed = capsys.readouterr().out
+    assert "variance up to 30 Hz (the PSD's integral): " in printed and "(m/s^2)^2/Hz" in printed
+    assert "[m/s^2]" in printed and "[rad/s^2]" in printed  # the metrics table's units
     assert cli.main(["modes", "--out", str(out)]) == 0
     header, rows = _read_mixed(out / "modes.csv")
     assert len(rows) == 9 and rows[0][1] == "hull pitch"
+    # the mode shapes promised by the help, as the ModalTable has them
+    table = tr.modal_analysis(tr.paper_vehicle())
+    re_cols = [header.index(c) for c in header if c.startswith("shape_re_")]
+    im_cols = [header.index(c) for c in header if c.startswith("shape_im_")]
+    assert len(re_cols) == len(im_cols) == 9 and header[re_cols[1]] == "shape_re_hull_pitch_rad"
+    np.testing.assert_array_equal([[float(r[c]) for c in re_cols] for r in rows], np.real(table.shapes))
+    np.testing.assert_array_equal([[float(r[c]) for c in im_cols] for r in rows], np.imag(table.shapes))
     assert cli.main(["metrics", "--station", "turret"]) == 2
     assert "unknown station name 'turret'" in capsys.readouterr().err
     assert cli.main(["psd", "--metric", "jerk"]) == 2
@@ -110,6 +126,16 @@ def test_metrics_psd_modes_commands(tmp_path, capsys):
 
 
 def _read_mixed(path):
-    with open(path) as fh:
-        rows = list(csv.reader(fh))
+    rows = list(csv.reader(csv_lines(path)))
     return rows[0], rows[1:]
+
+
+def test_metric_plots_draw_their_limit_lines():
+    from trackride_jax.plotting._figures import plot_metric_vs_speed
+
+    fig = plot_metric_vs_speed([1.0, 2.0, 3.0], [4.0, 5.0, 7.0], "absorbed power [W]", limit=6.0,
+                               limit_label="ride limit 6 W")
+    ax = fig.axes[0]
+    flat = [line for line in ax.get_lines() if np.allclose(line.get_ydata(), 6.0)]
+    assert len(flat) == 1 and flat[0].get_label() == "ride limit 6 W"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["ride limit 6 W"]

@@ -9,6 +9,8 @@ import threading
 
 import pytest
 
+import trackride_jax as tr
+
 import trackride_jax.cli._rms as cli_rms
 import trackride_jax.cli._sensitivity as cli_sensitivity
 from trackride_jax.cli import main
@@ -17,7 +19,7 @@ from trackride_jax.cli import main
 def test_out_dash_is_standard_output_and_creates_no_file(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["rms", "--speeds", "5,10", "--out", "-"]) == 0
-    out = capsys.readouterr().out.splitlines()
+    out = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("# ")]  # provenance
     assert out[0] == "speed_m_per_s,rms_bounce_m_per_s2,rms_pitch_rad_per_s2" and len(out) == 3
     assert not (tmp_path / "-").exists()
 
@@ -30,7 +32,7 @@ def test_a_fifo_is_written_in_place_never_replaced(tmp_path):
     reader.start()
     assert main(["rms", "--speeds", "5", "--out", str(fifo)]) == 0
     reader.join(timeout=60)
-    assert got and got[0].startswith("speed_m_per_s,")
+    assert got and got[0].startswith("# trackride_jax: ") and "\nspeed_m_per_s," in got[0]
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
 
 
@@ -136,3 +138,24 @@ def test_physics_warnings_lift_off_and_light_damping(capsys):
 def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
     assert main(["tune", "--steps", "2", "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
     assert "violates" in capsys.readouterr().err
+
+
+def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):
+    from helpers import provenance_of, vehicle_n3
+
+    vfile = tmp_path / "n3.toml"
+    tr.io.save_vehicle(vfile, vehicle_n3(), name="three wheels")
+    out = tmp_path / "s"
+    assert main(["sensitivity", "--vehicle", str(vfile), "--k-s", "80000", "--speeds", "20,25", "--outputs",
+                 "bounce", "--bands", "slow=20-22,fast=22-25", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("# computing 1 output(s) at 2 speed(s)")  # before the work, not after it
+    report = (out / "report.md").read_text()
+    assert "slow 20-22 m/s" in report and "fast 22-25 m/s" in report and "No band contains" not in report
+    assert "geometry" in report and "not ranked" in report
+    prov = provenance_of(out / "jacobian.csv")
+    assert prov["vehicle"].endswith("with --k-s 80000") and "--bands slow=20-22,fast=22-25" in prov["command"]
+    res = tr.sensitivities(vehicle_n3().replace(k_s=80000.0), tr.Terrain(0.01, 1.5), [20.0, 25.0], outputs=("bounce",))
+    assert res.bands == (("low", 20.0, 20.0 + 5 / 3), ("mid", 20.0 + 5 / 3, 20.0 + 10 / 3), ("high", 20.0 + 10 / 3, 25.0))
+    assert main(["sensitivity", "--bands", "6-1", "--out", str(tmp_path / "x")]) == 2
+    assert "--bands: band" in capsys.readouterr().err

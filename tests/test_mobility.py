@@ -111,7 +111,7 @@ def test_cli_mobility_writes_csv_and_plot(tmp_path):
 
     out = tmp_path / "m"
     assert main(["mobility", "--points", "4", "--roughness", "2,5", "--out", str(out)]) == 0
-    text = (out / "mobility.csv").read_text().splitlines()
+    text = [line for line in (out / "mobility.csv").read_text().splitlines() if not line.startswith("#")]
     assert text[0].startswith("roughness_m,roughness_in,speed_m_per_s_paper_vehicle")
     assert len(text) == 5 and (out / "mobility.png").stat().st_size > 0
     r_m, r_in, v, reached = (float(x) for x in text[-1].split(","))

@@ -22,8 +22,9 @@ FILES = ("figure2_bounce.png", "figure3_pitch.png", "time_history.png", "paper_s
 
 
 def _read_csv(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    from helpers import csv_lines
+
+    return list(csv.DictReader(csv_lines(path)))
 
 
 def _rel(a, b):

@@ -195,7 +195,10 @@ def test_labels_and_units(results):
 @pytest.mark.parametrize("name", list(CASES))
 def test_ranking_is_mean_abs_elasticity_over_the_band(results, name):
     _, res = results[name]
-    design = [j for j, f in enumerate(res.parameter_fields) if f not in S.TERRAIN_PARAMETERS]
+    # geometry (wheel positions, lags) is ranked only on request: it is not a tuning knob
+    design = [j for j, f in enumerate(res.parameter_fields)
+              if f not in S.TERRAIN_PARAMETERS and f not in ("wheel_x", "lags")]
+    with_geometry = [j for j, f in enumerate(res.parameter_fields) if f not in S.TERRAIN_PARAMETERS]
     for output in res.outputs:
         o = res.output_index(output)
         for band, lo, hi in res.bands:
@@ -204,20 +207,30 @@ def test_ranking_is_mean_abs_elasticity_over_the_band(results, name):
             ranked = res.rank(output, band, top=4)
             assert [r.rank for r in ranked] == [1, 2, 3, 4]
             assert [r.parameter for r in ranked] == [res.parameters[design[k]] for k in np.argsort(-key)[:4]]
+            key_g = np.mean(np.abs(res.elasticities[o][mask][:, with_geometry]), axis=0)
+            assert [r.parameter for r in res.rank(output, band, top=4, include_geometry=True)] == [
+                res.parameters[with_geometry[k]] for k in np.argsort(-key_g)[:4]]
             top = ranked[0]
             np.testing.assert_allclose(top.mean_abs_elasticity, key.max(), rtol=1e-14)
             e = res.elasticity(output, top.parameter)[mask]
             assert (top.mean_elasticity, top.min_elasticity, top.max_elasticity) == pytest.approx(
                 (e.mean(), e.min(), e.max()), rel=1e-14)
     # a custom (lo, hi) band, terrain included, and a field filter
-    ranked = res.rank(res.outputs[0], (0.0, 100.0), top=len(res.parameters), include_terrain=True)
+    ranked = res.rank(res.outputs[0], (0.0, 100.0), top=len(res.parameters), include_terrain=True,
+                      include_geometry=True)
     assert {r.parameter for r in ranked} == set(res.parameters)
     assert {r.field for r in res.rank(res.outputs[0], "high", top=50, fields=("k_s", "c_s"))} == {"k_s", "c_s"}
+    assert {r.field for r in res.rank(res.outputs[0], "high", top=50, fields=("wheel_x",))} == {"wheel_x"}
 
 
 def test_top_parameters_and_default_bands(results):
     _, res = results["paper"]
     assert res.bands == S.DEFAULT_BANDS == (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
+    # speeds outside 1-18 m/s get three equal bands over their range (each holding a speed)
+    assert S.default_bands([20.0, 25.0]) == (("low", 20.0, 20.0 + 5 / 3), ("mid", 20.0 + 5 / 3, 20.0 + 10 / 3),
+                                             ("high", 20.0 + 10 / 3, 25.0))
+    assert S.default_bands([22.0]) == (("all", 21.5, 22.5),)
+    assert S.default_bands([1.0, 18.0]) == S.DEFAULT_BANDS
     table = S.top_parameters(res, top=3)
     assert set(table) == {"bounce", "pitch"} and set(table["pitch"]) == {"low", "mid", "high"}
     assert table["pitch"]["high"] == res.rank("pitch", "high", top=3)
@@ -376,13 +389,21 @@ def test_sensitivity_command_writes_files(results, tmp_path, capsys):
     for name in names:
         assert str(out / name) in printed
     assert S.summary_sentences(res)[1] in printed
-    with open(out / "jacobian.csv") as fh:
-        rows = list(csv.reader(fh))
+    from helpers import csv_lines, provenance_of
+
+    rows = list(csv.reader(csv_lines(out / "jacobian.csv")))
     assert tuple(rows[0]) == S.JACOBIAN_HEADER
+    prov = provenance_of(out / "jacobian.csv")
+    assert prov["vehicle"].startswith(f"{toml} (sha256 ") and prov["terrain"] == "Terrain(sigma2=0.01, alpha=1.5)"
     assert len(rows) - 1 == 2 * 3 * len(res.parameters)
     data = np.array([float(r[7]) for r in rows[1:]]).reshape(2, 3, len(res.parameters))
     np.testing.assert_allclose(data, res.derivatives, rtol=1e-12)
-    assert (out / "report.md").read_text().startswith("# Ride sensitivity report")
+    report = (out / "report.md").read_text()
+    assert report.startswith("# Ride sensitivity report\n\n> - trackride_jax: ")
+    assert f"> - vehicle: {prov['vehicle']}" in report
+    n_design = sum(f not in S.TERRAIN_PARAMETERS for f in res.parameter_fields)
+    assert f"{len(res.parameters)} parameters ({n_design} design," in report  # one count in Setup and Summary
+    assert f"to {len(res.parameters)} parameters ({n_design} design," in S.summary_sentences(res)[0]
     assert heatmap_file_name("deflection[3]") == "heatmap_deflection_3.png"
 
     bad = _parser().parse_args(["sensitivity", "--outputs", "bounce,roll", "--out", str(tmp_path / "x")])

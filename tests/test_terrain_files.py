@@ -50,7 +50,9 @@ def test_cli_terrain_option_equals_the_api(tmp_path, capsys):
     path = tmp_path / "iso.toml"
     path.write_text('model = "iso8608"\nclass = "E"\nwaviness = 1.8\nband = [0.05, 3.0]\n')
     assert main(["rms", "--terrain", str(path), "--speeds", "5,10", "--out", str(tmp_path / "rms.csv")]) == 0
-    rows = np.loadtxt(tmp_path / "rms.csv", delimiter=",", skiprows=1, comments="#")
+    from helpers import csv_lines
+
+    rows = np.loadtxt(csv_lines(tmp_path / "rms.csv")[1:], delimiter=",")
     ref = tr.rms_hull_accelerations(tr.paper_vehicle(), tr.ISO8608Terrain("E", 1.8, band=(0.05, 3.0)),
                                     np.array([5.0, 10.0]))
     np.testing.assert_allclose(rows[:, 1], ref.bounce, rtol=1e-12)

@@ -281,8 +281,9 @@ def _run(argv):
 
 
 def _history(path):
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    from helpers import csv_lines
+
+    rows = list(csv.reader(csv_lines(path)))
     return rows[0], np.array(rows[1:], dtype=float)
 
 
@@ -309,8 +310,12 @@ def test_cli_tune_writes_files_that_read_back(tmp_path, capsys):
     p = tu.TuningProblem(damped_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=TRAVEL)
     assert p.evaluate(tuned).cost == pytest.approx(hist[:, 1].min(), rel=1e-10)
     assert ckpt["step"] == 30 and ckpt["best_cost"] == pytest.approx(hist[:, 1].min(), rel=1e-12)
-    header, metrics = _history(out / "metrics.csv")
+    from helpers import csv_lines
+
+    header, *rows = list(csv.reader(csv_lines(out / "metrics.csv")))
+    metrics = np.array([r[:-1] for r in rows], dtype=float)
     assert header[3] == "speed_m_per_s" and metrics[:, 3].tolist() == list(SPEEDS)
+    assert header[-1] == "terrain_model" and {r[-1] for r in rows} == {repr(TERRAIN)}
 
 
 def test_cli_interrupt_writes_checkpoint_and_resume_continues(tmp_path, monkeypatch, capsys):
@@ -354,6 +359,31 @@ def test_cli_rejects_bad_options(tmp_path):
     with pytest.raises(ValueError, match="--resume"):
         _run(["tune", "--speeds", "3,8", "--out", str(tmp_path / "empty"), "--resume", "--quiet"])
     assert ct.main(["--optimizer", "nope", "--speeds", "3", "--out", str(tmp_path / "y"), "--quiet"]) == 2
+
+
+def test_cli_tune_takes_terrain_files_and_baseline_overrides(tmp_path):
+    iso = tmp_path / "iso.toml"
+    iso.write_text('model = "iso8608"\nclass = "D"\nwaviness = 2.5\nband = [0.05, 3.0]\n')
+    first = tmp_path / "first.toml"
+    tr.save_terrain(first, tr.Terrain(0.004, 0.9))
+    args = _parser().parse_args(["tune", "--terrain", str(iso), "--terrain", str(first), "--k-s", "90000",
+                                 "--speeds", "3,8", "--out", str(tmp_path / "o")])
+    problem = ct.problem_from_args(args)
+    assert [type(t).__name__ for t in problem.terrains] == ["ISO8608Terrain", "Terrain"]
+    np.testing.assert_array_equal(np.asarray(problem.terrains[0].exponential_components()[0]),
+                                  np.asarray(tr.ISO8608Terrain("D", 2.5, band=(0.05, 3.0)).exponential_components()[0]))
+    np.testing.assert_array_equal(np.asarray(problem.vehicle.k_s), 90000.0)
+    # the metrics table writes each terrain model, first-order parameters where they exist
+    header, rows = ct._metrics_rows(problem, _FakeResult(problem))
+    assert header[-1] == "terrain_model" and rows[0][-1].startswith("ISO8608Terrain(")
+    assert np.isnan(rows[0][1]) and rows[-1][1:3] == [0.004, 0.9]
+
+
+class _FakeResult:
+    """The baseline metrics twice: what _metrics_rows reads from a TuningResult."""
+
+    def __init__(self, problem):
+        self.baseline_metrics = self.metrics = problem.baseline_metrics
 
 
 def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrain_problem():

@@ -90,6 +90,7 @@ from .analysis.tuning import MissionProfile as MissionProfile
 from .analysis.tuning import TuningProblem as TuningProblem
 from .analysis.tuning import TuningResult as TuningResult
 from .analysis.tuning import tune as tune
+from .analysis.tuning import ISO_SEAT_PITCH_FACTOR as ISO_SEAT_PITCH_FACTOR
 from .analysis.tuning import ParetoCurve as ParetoCurve
 from .analysis.tuning import pareto_curve as pareto_curve
 from .model._terrain import paper_terrain as paper_terrain

@@ -348,9 +348,12 @@ def save_vehicle(path, vehicle: Vehicle, name: str | None = None) -> None:
     atomic_write_text(path, vehicle_to_toml(vehicle, name))
 
 
-def csv_text(header, rows) -> str:
-    """CSV text from a header and rows of numbers (full float64 precision)."""
+def csv_text(header, rows, comments=()) -> str:
+    """CSV text from a header and rows of numbers (full float64 precision), after ``# comment``
+    lines (provenance: readers skip them with ``comment="#"`` in pandas, ``comments="#"`` in numpy)."""
     buf = io.StringIO()
+    for line in comments:
+        buf.write(f"# {line}\n")
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(header)
     for row in rows:
@@ -358,9 +361,9 @@ def csv_text(header, rows) -> str:
     return buf.getvalue()
 
 
-def write_csv(path, header, rows) -> None:
+def write_csv(path, header, rows, comments=()) -> None:
     """Write a CSV file atomically (see :func:`csv_text`)."""
-    atomic_write_text(path, csv_text(header, rows))
+    atomic_write_text(path, csv_text(header, rows, comments))
 
 
 def save_figure(fig, path, dpi: int = 120) -> None:

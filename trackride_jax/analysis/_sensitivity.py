@@ -65,14 +65,33 @@ from ..outputs._registry import OUTPUTS, OutputSpec, get_output, resolve_station
 from ..model._terrain import Terrain, TerrainModel, check_terrain_model
 from ..model._vehicle import VEHICLE_FIELDS, Vehicle
 
-__all__ = ["DEFAULT_OUTPUTS", "DEFAULT_BANDS", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER", "RankedParameter",
+__all__ = ["DEFAULT_OUTPUTS", "DEFAULT_BANDS", "GEOMETRY_FIELDS", "default_bands", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER", "RankedParameter",
            "Sensitivities", "sensitivities", "evaluate_outputs", "output_labels", "rank_parameters",
            "top_parameters", "jacobian_rows", "parse_bands"]
 
 
 DEFAULT_OUTPUTS = ("bounce", "pitch")
 DEFAULT_BANDS = (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
-"""Default speed bands: (name, lowest [m/s], highest [m/s]), closed intervals."""
+"""The paper's speed bands: (name, lowest [m/s], highest [m/s]), closed intervals (the default
+when every computed speed lies in 1-18 m/s; see :func:`default_bands`)."""
+
+GEOMETRY_FIELDS = ("wheel_x", "lags")
+"""Vehicle fields that are geometry, not tuning knobs: reported, but ranked only on request
+(``include_geometry=True``). Their elasticities also mislead: a wheel near the C.G. (the paper's
+wheel_x[4] = 0.01 m) has a tiny x, so a 1 % change of it moves nothing."""
+
+
+def default_bands(speeds) -> tuple:
+    """The speed bands used when none are given: :data:`DEFAULT_BANDS` when every speed lies in
+    1-18 m/s, else three equal bands (low, mid, high) over the computed range [m/s]."""
+    v = np.asarray(speeds, dtype=float).reshape(-1)
+    lo, hi = float(v.min()), float(v.max())
+    if lo >= DEFAULT_BANDS[0][1] and hi <= DEFAULT_BANDS[-1][2]:
+        return DEFAULT_BANDS
+    if hi - lo <= 1e-9 * hi:
+        return (("all", max(0.0, lo - 0.5), hi + 0.5),)
+    edges = np.linspace(lo, hi, 4)
+    return tuple((name, float(edges[i]), float(edges[i + 1])) for i, name in enumerate(("low", "mid", "high")))
 
 TERRAIN_PARAMETERS = dict(Terrain.parameters)
 """The first-order terrain's parameters (name -> unit); other terrain models list theirs in ``.parameters``."""
@@ -198,9 +217,11 @@ class Sensitivities(NamedTuple):
         _, lo, hi = _resolve_band(self, band)
         return (self.speeds >= lo) & (self.speeds <= hi)
 
-    def rank(self, output: str, band, top: int = 5, include_terrain: bool = False, fields=None):
+    def rank(self, output: str, band, top: int = 5, include_terrain: bool = False, fields=None,
+             include_geometry: bool = False):
         """Top-``top`` parameters for ``output`` in ``band``: see :func:`rank_parameters`."""
-        return rank_parameters(self, output, band, top=top, include_terrain=include_terrain, fields=fields)
+        return rank_parameters(self, output, band, top=top, include_terrain=include_terrain, fields=fields,
+                               include_geometry=include_geometry)
 
     def jacobian_rows(self):
         """The full Jacobian as CSV-ready rows: see :func:`jacobian_rows`."""
@@ -364,7 +385,7 @@ def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
 
 
 def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
-                  bands=DEFAULT_BANDS, formulation: str = "exact", solver="auto") -> Sensitivities:
+                  bands=None, formulation: str = "exact", solver="auto") -> Sensitivities:
     """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
 
     One ``jax.jacrev`` over a function that evaluates all ``outputs`` at all ``speeds`` gives
@@ -382,8 +403,9 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
         station: the station of ``station_acceleration``, ``wk_vertical`` and
             ``absorbed_power``: x [m from the C.G., rearwards +] or ``"cg"``,
             ``"leading_wheel"``, ``"trailing_wheel"`` (default 0.0, the C.G.).
-        bands: speed bands for ranking (see :func:`parse_bands`); default
-            :data:`DEFAULT_BANDS` (low 1-6, mid 6-12, high 12-18 m/s).
+        bands: speed bands for ranking (see :func:`parse_bands`); default (None)
+            :func:`default_bands`: the paper's low 1-6, mid 6-12, high 12-18 m/s when every
+            speed lies in 1-18 m/s, else three equal bands over the computed speeds.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
             (``"auto"``, the default, ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``).
@@ -408,8 +430,8 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
     if not is_concrete(vehicle, terrain, speeds):
         raise InvalidParameterError("sensitivities needs concrete vehicle, terrain and speeds (call it outside jit)")
     names = _check_outputs(outputs)
-    band_table = parse_bands(bands)
     speeds = check_speeds(speeds)
+    band_table = parse_bands(default_bands(speeds) if bands is None else bands)
     if speeds.ndim > 1:
         raise InvalidParameterError(f"speeds must be a scalar or a 1-D array [m/s], got shape {speeds.shape}")
     speeds = jnp.atleast_1d(speeds)
@@ -471,7 +493,7 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
 # -- ranking -----------------------------------------------------------------------------------
 
 def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, include_terrain: bool = False,
-                    fields=None) -> list:
+                    fields=None, include_geometry: bool = False) -> list:
     """The ``top`` parameters with the largest mean |elasticity| of ``output`` over ``band``.
 
     Args:
@@ -481,7 +503,10 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
         top: how many (>= 1); fewer are returned when fewer parameters qualify.
         include_terrain: also rank sigma2 and alpha (default False: design parameters only;
             sigma2 has elasticity exactly 0.5 for every rms output and 1 for absorbed power).
-        fields: restrict to these fields (e.g. ``("k_s", "c_s")``); default all.
+        fields: restrict to these fields (e.g. ``("k_s", "c_s")``); default all (but see the
+            next two).
+        include_geometry: also rank the geometry (:data:`GEOMETRY_FIELDS`: wheel positions and
+            lag distances; default False, or when ``fields`` names them).
 
     Returns:
         list of :class:`RankedParameter`, most influential first (ties keep parameter order).
@@ -505,7 +530,8 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
         if bad:
             raise InvalidParameterError(f"fields: unknown field(s) {bad}; this result has {sorted(valid_fields)}")
     cols = [j for j, f in enumerate(result.parameter_fields)
-            if (include_terrain or f not in result.terrain_parameters) and (fields is None or f in fields)]
+            if (include_terrain or f not in result.terrain_parameters) and (fields is None or f in fields)
+            and (include_geometry or fields is not None or f not in GEOMETRY_FIELDS)]
     e = result.elasticities[o][mask][:, cols]  # (S_band, P')
     d = result.derivatives[o][mask][:, cols]
     with warnings.catch_warnings():  # all-NaN columns (an output that is 0) give NaN quietly
@@ -533,7 +559,7 @@ def _bands_with_speeds(result, bands):
 
 
 def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terrain: bool = False,
-                   fields=None) -> dict:
+                   fields=None, include_geometry: bool = False) -> dict:
     """Rankings for every output and every band that contains computed speeds.
 
     Returns:
@@ -542,7 +568,7 @@ def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terr
     """
     used, table = _bands_with_speeds(result, bands)
     sub = result._replace(bands=table)
-    return {o: {b[0]: rank_parameters(sub, o, b[0], top, include_terrain, fields) for b in used}
+    return {o: {b[0]: rank_parameters(sub, o, b[0], top, include_terrain, fields, include_geometry) for b in used}
             for o in result.outputs}
 
 

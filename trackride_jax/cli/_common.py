@@ -64,6 +64,62 @@ def terrain_words(args, terrain) -> str:
     return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m"
 
 
+def _file_words(path) -> str:
+    """``path (sha256 0123abcd...)``: a file named with the first 16 hex digits of its content hash."""
+    import hashlib
+    from pathlib import Path
+
+    try:
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return str(path)
+    return f"{path} (sha256 {digest})"
+
+
+def provenance(args, *, terrain=None, station=None, **extra) -> list:
+    """The provenance lines of a file a command writes: package version, the command line, the
+    vehicle (file and content hash, or the built-in paper vehicle, and any --k-s/--c-s), the
+    terrain, station, solver and formulation where the command has them, the time (UTC).
+
+    Returns ``["key: value", ...]`` (written as ``# key: value`` comment lines at the top of CSV
+    files and as a block at the top of text reports).
+    """
+    import datetime
+    import shlex
+
+    from .. import __version__
+
+    lines = [f"trackride_jax: {__version__}"]
+    argv = getattr(args, "argv", None)
+    if argv is not None:
+        lines.append("command: trackride " + " ".join(shlex.quote(a) for a in argv))
+    if hasattr(args, "vehicle"):
+        words = _file_words(args.vehicle) if args.vehicle else "paper vehicle (built in, Table 1)"
+        overrides = [f"{flag} {value:g}" for flag, value in (("--k-s", getattr(args, "k_s", None)),
+                                                               ("--c-s", getattr(args, "c_s", None)))
+                     if value is not None]
+        lines.append("vehicle: " + words + (" with " + ", ".join(overrides) if overrides else ""))
+    if terrain is not None:
+        if getattr(args, "terrain", None):
+            lines.append(f"terrain: {_file_words(args.terrain)}: {terrain!r}")
+        else:
+            lines.append(f"terrain: {terrain!r}")
+    if station is not None:
+        lines.append(f"station: {station} (x [m] from the C.G., rearwards +)")
+    for key in ("solver", "formulation"):
+        if getattr(args, key, None) is not None:
+            lines.append(f"{key}: {getattr(args, key)}")
+    lines += [f"{k.replace('_', ' ')}: {v}" for k, v in extra.items()]
+    lines.append("created: " + datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    return lines
+
+
+def report_header(lines, prefix: str = "> - ") -> str:
+    """A provenance block for the top of a report: one line each, a quoted Markdown list by default
+    (``prefix="# "`` for plain-text files), then a blank line."""
+    return "".join(f"{prefix}{line}\n" for line in lines) + "\n"
+
+
 SOLVER_CHOICES = ("auto", "modal", "bartels-stewart", "kronecker")
 
 

@@ -67,7 +67,9 @@ def _negative_values(argv):
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else argv))
+    argv = _negative_values(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    args.argv = tuple(argv)  # the command line, for the provenance header of every file written
     try:
         _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
         return args.func(args)

@@ -6,7 +6,8 @@ import numpy as np
 
 from .. import io as tio
 from .._validate import check_positive
-from ._common import add_common, parse_speeds, parse_station, vehicle_from_args, terrain_from_args, terrain_words
+from ._common import (add_common, parse_speeds, parse_station, provenance, vehicle_from_args, terrain_from_args,
+                      terrain_words)
 
 
 COLUMNS = ("bounce", "pitch", "station_acceleration", "wk_vertical", "we_pitch", "absorbed_power", "deflection",
@@ -54,12 +55,18 @@ def cmd_metrics(args) -> int:
     rows = [[x if isinstance(x, str) else float(x) for x in row] for row in table]
     print(f"# ride metrics at station {args.station} (x [m] from the C.G., rearwards +), "
           f"{terrain_words(args, terrain)}, {args.formulation} formulation")
-    print(f"{'V [m/s]':>8} {'bounce':>8} {'pitch':>8} {'station':>8} {'Wk':>8} {'We':>8} {'AP [W]':>8} "
-          f"{'max defl [m]':>12} {'max P(exc)':>10} {'max load ratio':>14}  comfort (ISO 2631-1 C)")
+    print("# columns: rms hull bounce and pitch acceleration at the C.G.; rms vertical acceleration at the "
+          "station, unweighted and ISO 2631-1 Wk-weighted; We-weighted rms pitch; absorbed power at the station; "
+          "largest rms suspension deflection, probability of exceeding --travel-limit and rms dynamic / static "
+          "wheel load over the wheels")
+    print(f"{'V':>8} {'bounce':>8} {'pitch':>9} {'station':>8} {'Wk':>8} {'We':>9} {'AP':>8} "
+          f"{'max defl':>12} {'max P(exc)':>10} {'max load ratio':>14}  comfort (ISO 2631-1 C)")
+    print(f"{'[m/s]':>8} {'[m/s^2]':>8} {'[rad/s^2]':>9} {'[m/s^2]':>8} {'[m/s^2]':>8} {'[rad/s^2]':>9} {'[W]':>8} "
+          f"{'[m]':>12} {'[-]':>10} {'[-]':>14}")
     v_ = values
     for j, v in enumerate(speeds):
-        print(f"{v:8.2f} {v_['bounce'][j, 0]:8.3f} {v_['pitch'][j, 0]:8.3f} {v_['station_acceleration'][j, 0]:8.3f} "
-              f"{wk[j]:8.3f} {v_['we_pitch'][j, 0]:8.3f} {v_['absorbed_power'][j, 0]:8.3f} "
+        print(f"{v:8.2f} {v_['bounce'][j, 0]:8.3f} {v_['pitch'][j, 0]:9.3f} {v_['station_acceleration'][j, 0]:8.3f} "
+              f"{wk[j]:8.3f} {v_['we_pitch'][j, 0]:9.3f} {v_['absorbed_power'][j, 0]:8.3f} "
               f"{v_['deflection'][j].max():12.4f} {exceed[j].max():10.3g} {v_['wheel_load_ratio'][j].max():14.3f}"
               f"  {comfort[j]}")
     print(f"# ride-limiting speed ({power_limit:g} W): {limit_message}")
@@ -69,20 +76,30 @@ def cmd_metrics(args) -> int:
         print(f"# warning: {sentence}")
     if args.out:
         out = Path(args.out)
-        tio.write_csv(out / "metrics.csv", header, rows)
+        tio.write_csv(out / "metrics.csv", header, rows,
+                      comments=provenance(args, terrain=terrain, station=args.station, travel_limit=f"{limit_m:g} m",
+                                          power_limit=f"{power_limit:g} W"))
         wheels = [f"wheel {i + 1}" for i in range(n)]
 
-        def plot(name, title, labels=None):
-            return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title)
+        vehicle_words = Path(args.vehicle).name if args.vehicle else "paper vehicle"
+        context = f"\n{vehicle_words}; station {args.station}; {terrain_words(args, terrain)}"
+
+        def plot(name, title, labels=None, **limit):
+            return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title + context,
+                                        **limit)
 
         figures = {
             "weighted_acceleration.png": plot_metric_vs_speed(
                 speeds, np.concatenate([values["station_acceleration"], values["wk_vertical"]], axis=1),
                 "acceleration at station [m/s$^2$]", ["unweighted rms", "ISO 2631-1 Wk-weighted rms"],
-                "Vertical acceleration at the station"),
-            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit_message}"),
-            "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels),
-            "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels),
+                "Vertical acceleration at the station" + context),
+            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit_message}", limit=power_limit,
+                                       limit_label=f"ride limit {power_limit:g} W"),
+            "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels,
+                                              limit=limit_m / 3, limit_label=f"travel limit / 3 ({limit_m:g} m at "
+                                                                               f"3 sigma)"),
+            "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels, limit=1.0 / 3,
+                                         limit_label="1/3: the wheel lifts off at 3 sigma"),
         }
         for name, fig in figures.items():
             tio.save_figure(fig, out / name)

@@ -7,7 +7,7 @@ import numpy as np
 from .. import io as tio
 from .._errors import InvalidParameterError
 from ..model._terrain import Terrain
-from ._common import add_common, parse_station, vehicle_from_args
+from ._common import add_common, parse_station, provenance, vehicle_from_args
 
 
 def _pair(text, option, unit):
@@ -75,7 +75,9 @@ def cmd_mobility(args) -> int:
     table = np.concatenate(columns, axis=1)
     rows = [[float(x) for x in row] for row in table]
     out = Path(args.out)
-    tio.write_csv(out / "mobility.csv", header, rows)
+    compare = ", ".join(str(f) for f in (args.compare or [])) or None
+    extra = dict(limit=what, roughness_band=band_words) | ({"compared_with": compare} if compare else {})
+    tio.write_csv(out / "mobility.csv", header, rows, comments=provenance(args, terrain=shape, station=args.station, **extra))
     tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
     print(f"# written to {out}/mobility.csv and mobility.png")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import io as tio
-from ._common import vehicle_from_args
+from ._common import provenance, vehicle_from_args
 
 
 def cmd_modes(args) -> int:
@@ -16,15 +16,26 @@ def cmd_modes(args) -> int:
 
     vehicle = vehicle_from_args(args)
     table = m.modal_analysis(vehicle)
-    header = ["mode", "kind", "natural_frequency_Hz", "damped_frequency_Hz", "damping_ratio"]
+    n = vehicle.n_wheels
+    # mode shapes on [y_h, theta_h, y_1..y_N] (real and imaginary parts), scaled so that the largest
+    # mass-weighted component is 1 (ModalTable): displacements in m, pitch in rad, per unit of scale
+    names = ["hull_bounce_m", "hull_pitch_rad"] + [f"wheel_{i + 1}_m" for i in range(n)]
+    header = (["mode", "kind", "natural_frequency_Hz", "damped_frequency_Hz", "damping_ratio"]
+              + [f"shape_re_{x}" for x in names] + [f"shape_im_{x}" for x in names])
+    shapes = np.asarray(table.shapes)
     rows = [[r["mode"], r["kind"], r["natural_frequency_hz"], r["damped_frequency_hz"], r["damping_ratio"]]
-            for r in table.rows()]
+            + [float(x) for x in shapes[i].real] + [float(x) for x in shapes[i].imag]
+            for i, r in enumerate(table.rows())]
     print(f"{'mode':>4}  {'kind':<12} {'f_n [Hz]':>9} {'f_d [Hz]':>9} {'zeta':>6}")
     for r in rows:
         print(f"{r[0]:4d}  {r[1]:<12} {r[2]:9.3f} {r[3]:9.3f} {r[4]:6.3f}")
+    from ..analysis._diagnostics import ride_warnings
+
+    for sentence in ride_warnings(vehicle):
+        print(f"# warning: {sentence}")
     if args.out:
         out = Path(args.out)
-        tio.write_csv(out / "modes.csv", header, rows)
+        tio.write_csv(out / "modes.csv", header, rows, comments=provenance(args))
         tio.save_figure(plot_mode_shapes(table, np.asarray(vehicle.wheel_x)), out / "modes.png")
         print(f"# written to {out}/modes.csv and modes.png")
     return 0

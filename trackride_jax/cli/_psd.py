@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import add_common, parse_station, vehicle_from_args, terrain_from_args
+from ._common import add_common, parse_station, provenance, vehicle_from_args, terrain_from_args
 
 
 def cmd_psd(args) -> int:
@@ -23,19 +23,32 @@ def cmd_psd(args) -> int:
         raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
     omega = np.linspace(0.0, 2 * np.pi * args.fmax, int(args.points))
     psd = np.asarray(m.metric_psd(vehicle, terrain, args.speed, omega, args.metric, parse_station(args.station)))
-    unit = m.PSD_METRICS[args.metric][2]
+    from ..outputs._registry import get_output
+
+    spec = get_output(args.metric)
+    unit = m.PSD_METRICS[args.metric][2] if args.metric in m.PSD_METRICS else (spec.signal_unit or spec.unit)
+    # the PSD's unit: a mean-square output (absorbed power [W]) is the integral itself; else unit^2
+    square = unit if spec.mean_square else (f"{unit}^2" if unit.isalpha() else f"({unit})^2")
     k = psd.shape[1]
-    labels = [f"{args.metric}" if k == 1 else f"{args.metric} {i + 1}" for i in range(k)]
+    per = {"wheel": "wheel", "station": "station"}.get(spec.per)
+    labels = [args.metric if k == 1 else (f"{per} {i + 1}" if per else f"{args.metric} {i + 1}") for i in range(k)]
     header = ["frequency_Hz"] + [f"{lab.replace(' ', '_')}_one_sided_per_Hz" for lab in labels]
     one_sided = 4 * np.pi * psd
     rows = [[float(omega[i] / (2 * np.pi))] + [float(x) for x in one_sided[i]] for i in range(len(omega))]
     var = np.trapezoid(one_sided, omega / (2 * np.pi), axis=0)
-    print(f"# one-sided PSD of {args.metric} [{unit}^2/Hz] at V={args.speed} m/s; "
-          f"integral to {args.fmax:g} Hz: " + ", ".join(f"{x:.4g}" for x in var))
+    if spec.mean_square:
+        summary = f"{spec.description} up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
+            f"{x:.4g} {unit}" for x in var)
+    else:
+        summary = f"variance up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
+            f"{x:.4g} {square} (rms {np.sqrt(x):.4g} {unit})" for x in var)
+    print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
     out = Path(args.out)
-    tio.write_csv(out / f"psd_{args.metric}.csv", header, rows)
-    tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [({unit})$^2$/Hz]", labels if k > 1 else None,
-                             f"{args.metric} at V = {args.speed:g} m/s"), out / f"psd_{args.metric}.png")
+    tio.write_csv(out / f"psd_{args.metric}.csv", header, rows,
+                  comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s"))
+    where = f", station {args.station}" if spec.per == "station" or "station" in args.metric else ""
+    tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [{square}/Hz]", labels if k > 1 else None,
+                             f"{spec.description} at V = {args.speed:g} m/s{where}"), out / f"psd_{args.metric}.png")
     print(f"# written to {out}/psd_{args.metric}.csv and .png")
     return 0
 
@@ -43,7 +56,9 @@ def cmd_psd(args) -> int:
 def add_parser(subparsers):
     """Register ``trackride psd`` on an argparse ``subparsers`` object; returns its parser."""
     p = subparsers.add_parser("psd", help="power spectral density of a metric at one speed (CSV + PNG)")
-    add_common(p, solver=False)  # a PSD needs no Lyapunov solve
+    add_common(p)
+    p._option_string_actions["--solver"].help = ("accepted as by every command; a PSD needs no Lyapunov solve, so "
+                                                 "it does not change the result")
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
     p.add_argument("--metric", default="station_acceleration",
                    help="station_acceleration|wk_vertical|absorbed_power|pitch_acceleration|we_pitch|"

@@ -10,12 +10,13 @@ REPRODUCE_FILES = ("figure2_bounce.png", "figure3_pitch.png", "time_history.png"
                    "monte_carlo.csv", "report.md")
 
 
-def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
+def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0, provenance=()):
     """Run the paper study and write its files into ``out_dir`` (each atomically).
 
     Files: figure2_bounce.png, figure3_pitch.png, time_history.png, paper_study.csv (sigma2
     [m^2], k_s [N/m], speed [m/s], formulation, rms bounce [m/s^2], rms pitch [rad/s^2]),
     monte_carlo.csv and report.md. ``quick`` uses the reduced grid ``QUICK_SETTINGS``.
+    ``provenance``: "key: value" lines written at the top of the CSV files and the report.
 
     Returns:
         (PaperStudy result, dict file name -> Path).
@@ -41,7 +42,7 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
                     rows.append([float(s2), float(ks), float(v), formulation,
                                  float(res.bounce[i, k, j]), float(res.pitch[i, k, j])])
     tio.write_csv(paths["paper_study.csv"], ["sigma2_m2", "k_s_N_per_m", "speed_m_per_s", "formulation",
-                                            "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"], rows)
+                                            "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"], rows, provenance)
 
     mc = result.monte_carlo
     mc_rows = []
@@ -57,7 +58,7 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
     tio.write_csv(paths["monte_carlo.csv"],
                   ["speed_m_per_s", "sigma2_m2", "k_s_N_per_m", "quantity", "unit", "mc_rms", "ci_low", "ci_high",
                    "confidence", "runs", "duration_s", "seed", "exact_rms_at_lags_used", "paper_rms_at_lags_used",
-                   "ci_covers_exact", "ci_covers_paper", "lags_used_m"], mc_rows)
+                   "ci_covers_exact", "ci_covers_paper", "lags_used_m"], mc_rows, provenance)
 
     tio.save_figure(plot_paper_figure(result, "bounce"), paths["figure2_bounce.png"])
     tio.save_figure(plot_paper_figure(result, "pitch"), paths["figure3_pitch.png"])
@@ -65,14 +66,22 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0):
         tio.save_figure(plot_time_history(result.history, speed=result.history_speed), paths["time_history.png"])
     else:  # pragma: no cover - paper_study always simulates a history here
         del paths["time_history.png"]
-    tio.atomic_write_text(paths["report.md"], paper_study_report(result))
+    report = paper_study_report(result)
+    if provenance:
+        title, _, rest = report.partition("\n")
+        report = title + "\n" + "".join(f"> - {line}\n" for line in provenance) + rest
+    tio.atomic_write_text(paths["report.md"], report)
     return result, paths
 
 
 def cmd_reproduce(args) -> int:
     from ..report._paper_study import claims_headline
 
-    result, paths = run_reproduce(args.out, quick=args.quick, seed=args.seed)
+    from ._common import provenance
+
+    result, paths = run_reproduce(args.out, quick=args.quick, seed=args.seed,
+                                  provenance=provenance(args, vehicle="paper vehicle (Table 1)",
+                                                        formulations="exact and paper (eq. 12 as printed)"))
     print(f"# paper study{' (quick grid)' if args.quick else ''}: claims check")
     print(claims_headline(result))
     print("# written:")

@@ -1,8 +1,10 @@
 """The ``trackride sensitivity`` subcommand: gradient sensitivity report files.
 
-    trackride sensitivity [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01] [--alpha 1.5]
+    trackride sensitivity [--vehicle FILE] [--k-s N/m] [--c-s Ns/m] [--speeds 1:18:1]
+                          [--sigma2 0.01] [--alpha 1.5] [--terrain FILE]
                           [--outputs bounce,pitch,...] [--station X|cg|leading_wheel|trailing_wheel]
-                          [--formulation exact|paper] [--top 5] [--out DIR]
+                          [--bands 1-6,6-12,12-18] [--include-geometry]
+                          [--formulation exact|paper] [--solver auto|...] [--top 5] [--out DIR]
 
 Writes, each atomically (:mod:`trackride_jax.io`), into DIR (default ``sensitivity``):
 ``report.md`` (ranked tables and summary), ``jacobian.csv`` (every output x speed x parameter:
@@ -20,11 +22,12 @@ from pathlib import Path
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ..analysis._sensitivity import JACOBIAN_HEADER, OUTPUTS, jacobian_rows, sensitivities
+from ..analysis._sensitivity import JACOBIAN_HEADER, OUTPUTS, jacobian_rows, parse_bands, sensitivities
 from ..outputs._registry import STATION_NAMES
 from ..report._sensitivity import sensitivity_report_markdown, summary_sentences
 from ..model._terrain import Terrain
 from ..model._vehicle import paper_vehicle
+from ._common import add_common
 
 DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
                        "max_wheel_load_ratio")
@@ -55,8 +58,29 @@ def parse_outputs(text: str) -> tuple:
     return names
 
 
+def parse_band_list(text: str) -> tuple:
+    """Speed bands from ``"1-6,6-12,12-18"`` or ``"slow=1-6,fast=12-18"`` [m/s]: (name, lo, hi) each
+    (unnamed bands are named by their range)."""
+    bands = []
+    for part in (p.strip() for p in str(text).split(",") if p.strip()):
+        name, _, span = part.rpartition("=")
+        try:
+            lo, hi = (float(x) for x in span.split("-"))
+        except ValueError:
+            raise InvalidParameterError(f"--bands must be a comma list of lo-hi speed ranges [m/s], optionally "
+                                        f"named (slow=1-6), got {part!r}") from None
+        bands.append((name.strip() or f"{lo:g}-{hi:g} m/s", lo, hi))
+    if not bands:
+        raise InvalidParameterError(f"--bands must give at least one lo-hi speed range [m/s], got {text!r}")
+    try:
+        return parse_bands(bands)
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"--{exc}") from None
+
+
 def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=None, outputs=DEFAULT_CLI_OUTPUTS,
-                    station=0.0, formulation: str = "exact", top: int = 5, solver="auto"):
+                    station=0.0, formulation: str = "exact", top: int = 5, solver="auto", bands=None,
+                    include_geometry: bool = False, provenance=()):
     """Compute the sensitivities and write the report files into ``out_dir`` (each atomically).
 
     Args:
@@ -67,6 +91,9 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
         top: rows of each ranking table in the report.
         solver: ``"auto"`` (default; exact for every design, see :class:`~trackride_jax.Auto`),
             ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
+        bands: speed bands of the rankings (default :func:`~trackride_jax.analysis._sensitivity.default_bands`).
+        include_geometry: rank wheel positions and lags too.
+        provenance: "key: value" lines written at the top of jacobian.csv and report.md.
 
     Returns:
         (Sensitivities result, dict file name -> Path), in the order written.
@@ -82,10 +109,11 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
     terrain = Terrain(0.01, 1.5) if terrain is None else terrain
     speeds = np.arange(1.0, 19.0) if speeds is None else speeds
     result = sensitivities(vehicle, terrain, speeds, outputs=outputs, station=station, formulation=formulation,
-                           solver=solver)
-    report = sensitivity_report_markdown(result, top=top)  # validates top before anything is written
+                           solver=solver, bands=bands)
+    # validates top before anything is written
+    report = sensitivity_report_markdown(result, top=top, provenance=provenance, include_geometry=include_geometry)
     paths = {"jacobian.csv": out / "jacobian.csv", "report.md": out / "report.md"}
-    tio.write_csv(paths["jacobian.csv"], JACOBIAN_HEADER, jacobian_rows(result))
+    tio.write_csv(paths["jacobian.csv"], JACOBIAN_HEADER, jacobian_rows(result), comments=provenance)
     tio.atomic_write_text(paths["report.md"], report)
     for label in result.outputs:
         name = heatmap_file_name(label)
@@ -96,17 +124,22 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
 
 def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
-    from ._common import parse_speeds, terrain_from_args, terrain_words
+    from ._common import parse_speeds, provenance, terrain_from_args, terrain_words, vehicle_from_args
 
-    vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
+    vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
     speeds = parse_speeds(args.speeds)
     outputs = parse_outputs(args.outputs)
     station = parse_station(args.station)
+    bands = parse_band_list(args.bands) if args.bands else None
     if args.top < 1:
         raise InvalidParameterError(f"--top must be an integer >= 1, got {args.top}")
+    print(f"# computing {len(outputs)} output(s) at {speeds.size} speed(s) and their exact derivatives w.r.t. "
+          f"every vehicle and terrain parameter (one reverse-mode pass; compiling takes most of the time) ...",
+          flush=True)
     result, paths = run_sensitivity(args.out, vehicle, terrain, speeds, outputs, station, args.formulation,
-                                    args.top, args.solver)
+                                    args.top, args.solver, bands, args.include_geometry,
+                                    provenance(args, terrain=terrain, station=args.station))
     print(f"# ride sensitivities, {args.formulation} formulation, {terrain_words(args, terrain)}, "
           f"station x={result.station:g} m")
     for sentence in summary_sentences(result):
@@ -130,19 +163,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "sensitivity", help="exact gradient sensitivities: which wheel, which parameter, at which speed",
         description="Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter "
                     "at each speed; writes report.md, jacobian.csv and heat maps.")
-    p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
+    add_common(p)
     p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
-    p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
-    p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
     p.add_argument("--outputs", default=",".join(DEFAULT_CLI_OUTPUTS),
                    help=f"comma list from {', '.join(OUTPUTS)} (default: {','.join(DEFAULT_CLI_OUTPUTS)})")
     p.add_argument("--station", default="0.0",
                    help="station of station_acceleration, wk_vertical, absorbed_power: x [m from the C.G., "
                         "rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
-    p.add_argument("--formulation", default="exact", help="exact (default) or paper (eq. 12 as printed)")
+    p.add_argument("--bands", help="speed bands of the rankings, 'lo-hi,lo-hi,...' or 'name=lo-hi,...' [m/s] "
+                                   "(default: 1-6, 6-12, 12-18 when every speed lies in 1-18 m/s, else three "
+                                   "equal bands over the speeds)")
+    p.add_argument("--include-geometry", action="store_true",
+                   help="also rank wheel positions and lag distances (geometry, not tuning knobs)")
     p.add_argument("--top", type=int, default=5, help="parameters per ranking table (default 5)")
-    p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
-                   help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--out", default="sensitivity", help="output directory (default: sensitivity)")
     p.set_defaults(func=cmd_sensitivity, out_kind="dir")
     return p

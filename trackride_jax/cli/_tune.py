@@ -1,6 +1,6 @@
 """The ``trackride tune`` subcommand: suspension tuning from the command line.
 
-    trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]]
+    trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]] [--terrain FILE ...]
                    [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
                    [--groups "1,2;3,4,5;6,7"] [--steps 500] [--optimizer lbfgs|adam]
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
@@ -43,6 +43,8 @@ EXIT_INFEASIBLE = 3  # the tuned design violates a constraint
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tune`` (shared by :func:`add_parser` and the standalone :func:`main`)."""
     p.add_argument("--vehicle", help="baseline vehicle TOML file (default: the paper's vehicle)")
+    p.add_argument("--k-s", type=float, help="baseline suspension stiffness for all wheels [N/m] (the start)")
+    p.add_argument("--c-s", type=float, help="baseline suspension damping for all wheels [N s/m] (the start)")
     p.add_argument("--speeds", default="1:18:1", help="mission speeds 'start:stop:step' or 'v1,v2,...' [m/s] "
                    "(default 1:18:1)")
     p.add_argument("--speed-weights", help="share of time at each speed, comma list (default uniform)")
@@ -50,6 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(default 0.01)")
     p.add_argument("--alpha", default="1.5", help="terrain coefficient [rad/m]; one value or one per terrain "
                    "(default 1.5)")
+    p.add_argument("--terrain", action="append", metavar="FILE",
+                   help="terrain TOML file (first_order, iso8608 or exponential); repeat for several terrains "
+                        "(replaces --sigma2/--alpha)")
     p.add_argument("--terrain-weights", help="share of time on each terrain, comma list (default uniform)")
     p.add_argument("--measure", default="hull", help="comfort measure: hull (default), iso or absorbed_power")
     p.add_argument("--station", default="0.0", help="station of the iso/absorbed_power measures: x [m from the "
@@ -164,14 +169,10 @@ def _station(text):
         return text
 
 
-def problem_from_args(args):
-    """A :class:`~trackride_jax.TuningProblem` from parsed arguments (validated)."""
+def _first_order_terrains(args):
+    """The first-order terrains of --sigma2 / --alpha (comma lists)."""
     from ..model._terrain import Terrain
-    from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
-    from ..model._vehicle import paper_vehicle
-    from ._common import parse_speeds
 
-    vehicle = tio.load_vehicle(args.vehicle) if args.vehicle else paper_vehicle()
     sigma2s = _floats("--sigma2", args.sigma2)
     alphas = _floats("--alpha", args.alpha)
     if not sigma2s or not alphas or (len(alphas) != 1 and len(alphas) != len(sigma2s)):
@@ -179,7 +180,19 @@ def problem_from_args(args):
                                     f"--sigma2 {args.sigma2!r} --alpha {args.alpha!r}")
     if len(alphas) == 1:
         alphas = alphas * len(sigma2s)
-    terrains = [Terrain(s, a) for s, a in zip(sigma2s, alphas)]
+    return [Terrain(s, a) for s, a in zip(sigma2s, alphas)]
+
+
+def problem_from_args(args):
+    """A :class:`~trackride_jax.TuningProblem` from parsed arguments (validated)."""
+    from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
+    from ._common import parse_speeds, vehicle_from_args
+
+    vehicle = vehicle_from_args(args)
+    if getattr(args, "terrain", None):
+        terrains = [tio.load_terrain(path) for path in args.terrain]
+    else:
+        terrains = _first_order_terrains(args)
     speeds, weights = parse_speeds(args.speeds), _floats("--speed-weights", args.speed_weights)
     if weights is not None and len(weights) != speeds.size:
         raise InvalidParameterError(f"--speed-weights must have one share per speed of --speeds ({speeds.size}), "
@@ -307,7 +320,7 @@ def _previous_history(out: Path, before_step: int):
     import csv
 
     with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+        rows = list(csv.reader(line for line in fh if not line.startswith("#")))  # provenance lines
     if len(rows) < 2:
         return None
     header, body = rows[0], rows[1:]
@@ -332,22 +345,25 @@ def _history_rows(problem, history):
 
 
 def _metrics_rows(problem, result):
+    from ..model._terrain import Terrain
+
     unit = "W" if problem.measure == "absorbed_power" else "m_per_s2"
     header = ["terrain", "sigma2_m2", "alpha_rad_per_m", "speed_m_per_s", "time_share",
               f"baseline_{problem.measure}_{unit}", f"tuned_{problem.measure}_{unit}",
               "baseline_rms_bounce_m_per_s2", "tuned_rms_bounce_m_per_s2",
               "baseline_rms_pitch_rad_per_s2", "tuned_rms_pitch_rad_per_s2",
               "baseline_max_3sigma_travel_m", "tuned_max_3sigma_travel_m",
-              "baseline_max_load_ratio", "tuned_max_load_ratio"]
+              "baseline_max_load_ratio", "tuned_max_load_ratio", "terrain_model"]
     b, m = result.baseline_metrics, result.metrics
     rows = []
     for t, ter in enumerate(problem.terrains):
         for s, v in enumerate(problem.mission.speeds):
-            rows.append([t, float(ter.sigma2), float(ter.alpha), float(v), float(problem.mission.shares[s]),
+            s2, al = (float(ter.sigma2), float(ter.alpha)) if isinstance(ter, Terrain) else (np.nan, np.nan)
+            rows.append([t, s2, al, float(v), float(problem.mission.shares[s]),
                          float(b.comfort[t, s]), float(m.comfort[t, s]), float(b.bounce[t, s]), float(m.bounce[t, s]),
                          float(b.pitch[t, s]), float(m.pitch[t, s]), float(3 * b.deflection[t, s].max()),
                          float(3 * m.deflection[t, s].max()), float(b.load_ratio[t, s].max()),
-                         float(m.load_ratio[t, s].max())])
+                         float(m.load_ratio[t, s].max()), repr(ter)])
     return header, rows
 
 
@@ -384,8 +400,11 @@ def summary_text(problem, result) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_outputs(out: Path, problem, result, previous=None) -> dict:
-    """Write every output file of a run (each atomically); returns name -> path."""
+def write_outputs(out: Path, problem, result, previous=None, provenance=()) -> dict:
+    """Write every output file of a run (each atomically); returns name -> path.
+
+    ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt.
+    """
     from ..plotting._tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
 
     paths = {name: out / name for name in FILES}
@@ -396,10 +415,12 @@ def write_outputs(out: Path, problem, result, previous=None) -> dict:
     if previous is not None and previous[0] == header:
         rows = previous[1] + rows
         history = _merge_history(previous[1], history)
-    tio.write_csv(paths["history.csv"], header, rows)
-    tio.write_csv(paths["metrics.csv"], *_metrics_rows(problem, result))
-    tio.atomic_write_text(paths["summary.txt"], summary_text(problem, result))
-    labels = [f"sigma2={float(t.sigma2):g} m^2, alpha={float(t.alpha):g} rad/m" for t in problem.terrains]
+    tio.write_csv(paths["history.csv"], header, rows, provenance)
+    tio.write_csv(paths["metrics.csv"], *_metrics_rows(problem, result), comments=provenance)
+    tio.atomic_write_text(paths["summary.txt"], "".join(f"# {line}\n" for line in provenance)
+                          + summary_text(problem, result))
+    labels = [f"sigma2={float(t.sigma2):g} m^2, alpha={float(t.alpha):g} rad/m" if hasattr(t, "sigma2") else repr(t)
+              for t in problem.terrains]
     tio.save_figure(plot_cost_history(history), paths["cost_history.png"])
     tio.save_figure(plot_rms_before_after(result.baseline_metrics, result.metrics, problem.measure, labels),
                     paths["rms_vs_speed.png"])
@@ -422,6 +443,13 @@ def _merge_history(previous_rows, history):
 
 # -- command --------------------------------------------------------------------------------------------
 
+def _provenance(args, problem):
+    from ._common import provenance
+
+    terrains = "; ".join(repr(t) for t in problem.terrains)
+    return provenance(args, measure=problem.measure, terrains=terrains)
+
+
 def cmd_pareto(args) -> int:
     """``tune --pareto travel|load``: one batched tuning over a range of limits; CSV, plot, table."""
     from ..analysis.tuning import pareto_curve
@@ -439,7 +467,8 @@ def cmd_pareto(args) -> int:
     curve = pareto_curve(problem, args.pareto, np.linspace(lo, hi, count), max_steps=max(int(args.steps), 1))
     rows = curve.rows()
     header = list(rows[0])
-    tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows])
+    tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows],
+                  comments=_provenance(args, problem))
     tio.save_figure(curve.plot(), out / f"pareto_{args.pareto}.png")
     unit = "m" if args.pareto == "travel" else ""
     print(f"# optimal comfort against the {'3-sigma travel limit' if args.pareto == 'travel' else 'wheel-load fraction'}"
@@ -491,7 +520,7 @@ def cmd_tune(args) -> int:
                       step_offset=offset, callback=progress)
     finally:
         progress.close()
-    paths = write_outputs(out, problem, result, previous)
+    paths = write_outputs(out, problem, result, previous, _provenance(args, problem))
     print(summary_text(problem, result), end="")
     if result.stopped_by == "interrupted":
         print(f"# interrupted at step {result.steps}: the best result so far (step {result.best_step}) is written; "

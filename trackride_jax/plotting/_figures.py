@@ -120,7 +120,8 @@ def plot_time_history(history, speed=None,
     return fig
 
 
-def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = "") -> Figure:
+def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = "", limit=None,
+                         limit_label: str = "limit") -> Figure:
     """One metric against speed: ``values`` shape (S,) or (S, k) with one line per column.
 
     Args:
@@ -129,6 +130,8 @@ def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = 
         ylabel: y-axis label including the unit, e.g. "Wk-weighted rms [m/s$^2$]".
         labels: legend entry per column (e.g. "wheel 3"), optional.
         title: figure title.
+        limit: optional horizontal line (a ride or design limit, in the metric's unit).
+        limit_label: its legend entry.
 
     Returns:
         The figure.
@@ -143,7 +146,9 @@ def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = 
     for j in range(values.shape[1]):
         ax.plot(speeds, values[:, j], marker="o", markersize=3, linewidth=1.2,
                 label=None if labels is None else labels[j])
-    if labels is not None:
+    if limit is not None:
+        ax.axhline(float(limit), color="tab:red", linestyle="--", linewidth=1.0, label=limit_label)
+    if labels is not None or limit is not None:
         ax.legend(fontsize=8, ncol=2)
     ax.set_xlabel("vehicle speed V [m/s]")
     ax.set_ylabel(ylabel)
@@ -210,6 +215,7 @@ def plot_mode_shapes(table, wheel_x, n_modes: int | None = None) -> Figure:
         ax.set_title(f"{i + 1}: {table.kind[i]}, {table.natural_frequency_hz[i]:.2f} Hz, "
                      f"zeta {table.damping_ratio[i]:.2f}", fontsize=9)
         ax.set_xlabel("x [m] (rearwards +)", fontsize=8)
+        ax.set_ylabel("displacement (scaled)", fontsize=8)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7)
     for ax in axes[n:]:

@@ -99,7 +99,7 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
                         ax.text(v, i + 1, f"{value:+.2f}", ha="center", va="center", fontsize=6,
                                 color="white" if abs(value) > 0.6 * scale else "black")
     fig.colorbar(mesh, ax=list(axes), label="elasticity d ln y / d ln p [-]")
-    fig.suptitle(f"Elasticity of {result.output_descriptions[o]} [{result.output_units[o]}]", fontsize=11)
+    fig.suptitle(f"Elasticity (dimensionless) of {result.output_descriptions[o]}", fontsize=11)
     return fig
 
 

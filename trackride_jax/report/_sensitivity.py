@@ -10,7 +10,8 @@ import numpy as np
 
 from .._errors import InvalidParameterError
 from ..model._vehicle import SUSPENSION_FIELDS as _SUSPENSION_FIELDS
-from ..analysis._sensitivity import JACOBIAN_HEADER, RankedParameter, Sensitivities, _bands_with_speeds, rank_parameters
+from ..analysis._sensitivity import (GEOMETRY_FIELDS, JACOBIAN_HEADER, RankedParameter, Sensitivities,
+                                     _bands_with_speeds, rank_parameters)
 
 # Words for sentences: field -> phrase.
 _PHRASES = {
@@ -44,10 +45,25 @@ def _effect_words(rp: RankedParameter) -> str:
     return "the direction of its effect changes across the band"
 
 
+def _band_head(name, lo, hi) -> str:
+    """A band in a table head: ``"low 1-6 m/s"``, or just ``"20-22 m/s"`` when that is its name."""
+    span = f"{lo:g}-{hi:g} m/s"
+    return span if name == span else f"{name} {span}"
+
+
 def _band_title(band) -> str:
     name, lo, hi = band
     span = f"{lo:g}-{hi:g} m/s"
     return f"In the {span} band" if name == span else f"In the {span} ({name}) band"
+
+
+def parameter_count_words(result: Sensitivities) -> str:
+    """``"47 parameters (45 design, 14 of them geometry; 2 terrain)"``: one count, used in every report line."""
+    fields = result.parameter_fields
+    terrain = sum(f in result.terrain_parameters for f in fields)
+    geometry = sum(f in GEOMETRY_FIELDS for f in fields)
+    return (f"{len(fields)} parameters ({len(fields) - terrain} design, {geometry} of them geometry; "
+            f"{terrain} terrain)")
 
 
 def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool = False) -> list:
@@ -67,7 +83,7 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
     sub = result._replace(bands=table)
     lo, hi = float(np.min(result.speeds)), float(np.max(result.speeds))
     sentences = [f"Sensitivities of {len(result.outputs)} output(s) at {len(result.speeds)} speed(s) "
-                 f"({lo:g}-{hi:g} m/s) to {len(result.parameters)} parameters (wheel 1 = leading wheel); an "
+                 f"({lo:g}-{hi:g} m/s) to {parameter_count_words(result)} (wheel 1 = leading wheel); an "
                  f"elasticity is the % change of the output per 1 % increase of the parameter, averaged over "
                  f"the speed band."]
     for o, label in enumerate(result.outputs):
@@ -104,13 +120,14 @@ def _cell(rp: RankedParameter | None) -> str:
 
 
 def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
-                                include_terrain: bool = False) -> str:
+                                include_terrain: bool = False, provenance=(), include_geometry: bool = False) -> str:
     """The sensitivity report as Markdown text.
 
     Sections: setup, summary (:func:`summary_sentences`), output values per band, and per
     output a table of the ``top`` parameters in each band (mean elasticity over the band in
     brackets), then the terrain elasticities. The full Jacobian belongs in a CSV
-    (:func:`jacobian_rows`).
+    (:func:`jacobian_rows`). ``provenance``: lines ("key: value") quoted at the top (the CLI
+    gives the package version, command, vehicle file and hash, terrain, station, solver).
     """
     if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
         raise InvalidParameterError(f"top must be an integer >= 1, got {top!r}")
@@ -121,13 +138,18 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
     out = []
     w = out.append
     w("# Ride sensitivity report\n")
+    if provenance:
+        w("".join(f"> - {line}\n" for line in provenance))
     w("## Setup\n")
-    w(f"- Vehicle: N = {result.n_wheels} road wheels (wheel 1 = leading wheel); "
-      f"{sum(f not in result.terrain_parameters for f in result.parameter_fields)} design parameters.")
+    w(f"- Vehicle: N = {result.n_wheels} road wheels (wheel 1 = leading wheel); {parameter_count_words(result)}. "
+      + ("Geometry (wheel positions, lag distances) is ranked too; the elasticity of a wheel close to the C.G. "
+         "(small x) says little." if include_geometry else
+         "The geometry (wheel positions, lag distances) is reported in jacobian.csv but not ranked: it is not a "
+         "tuning knob, and the elasticity of a wheel close to the C.G. (small x) says little."))
     w(f"- Terrain: {terrain_text}; formulation: {result.formulation}.")
     w(f"- Speeds: {', '.join(f'{v:g}' for v in result.speeds)} m/s.")
     w(f"- Station of the station outputs: x = {result.station:g} m from the C.G. (rearwards +).")
-    w("- Bands (closed intervals): " + "; ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in table) + ".")
+    w("- Bands (closed intervals): " + "; ".join(_band_head(n, lo, hi) for n, lo, hi in table) + ".")
     w("- Elasticity = d ln y / d ln p = (dy/dp) p / y: the % change of the output per % change of the "
       "parameter (0 for a parameter at 0). Derivatives are exact (reverse-mode through the stationary "
       "covariance). Parameters are ranked by the mean |elasticity| over each band.\n")
@@ -136,7 +158,7 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
         w(f"- {s}")
     w("")
     w("## Output values (mean over each band)\n")
-    w("| output | unit | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
+    w("| output | unit | " + " | ".join(_band_head(n, lo, hi) for n, lo, hi in used) + " |")
     w("|---|---|" + "---|" * len(used))
     for o, label in enumerate(result.outputs):
         cells = [f"{np.mean(result.values[o][sub.band_speeds(b[0])]):.4g}" for b in used]
@@ -147,9 +169,10 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
         if not used:
             w("No band contains a computed speed.\n")
             continue
-        ranks = {b[0]: rank_parameters(sub, label, b[0], top, include_terrain) for b in used}
+        ranks = {b[0]: rank_parameters(sub, label, b[0], top, include_terrain, include_geometry=include_geometry)
+                 for b in used}
         w(f"Top {top} parameters by mean |elasticity| (signed mean elasticity in brackets).\n")
-        w("| rank | " + " | ".join(f"{n} {lo:g}-{hi:g} m/s" for n, lo, hi in used) + " |")
+        w("| rank | " + " | ".join(_band_head(n, lo, hi) for n, lo, hi in used) + " |")
         w("|---|" + "---|" * len(used))
         for r in range(top):
             cells = [_cell(ranks[b[0]][r] if r < len(ranks[b[0]]) else None) for b in used]

@@ -21,7 +21,7 @@ The problem (all quantities exact within the stationary framework, no simulation
     Wk-weighted vertical acceleration at the station(s) (``station``), plus, when
     ``iso_pitch_factor`` k_e [m/rad] is given, the We-weighted pitch acceleration with that
     multiplying factor (the standard's root-sum-of-squares combination of axes; ISO 2631-1
-    clause 8.2 lists k = 0.40 m/rad for pitch on a seat surface).
+    clause 8.2 lists k = 0.40 m/rad for pitch on a seat surface: :data:`ISO_SEAT_PITCH_FACTOR`).
   - ``"absorbed_power"``: ``M = mean over stations of the absorbed power`` [W] (Pradko-Lee,
     vertical; see :func:`trackride_jax.absorbed_power`). Already a mean square.
 
@@ -90,6 +90,7 @@ from ._problem import TuningProblem as TuningProblem
 from ._spec import DEFAULT_C_BOUNDS as DEFAULT_C_BOUNDS
 from ._spec import DEFAULT_K_BOUNDS as DEFAULT_K_BOUNDS
 from ._spec import DEFAULT_SPEEDS as DEFAULT_SPEEDS
+from ._spec import ISO_SEAT_PITCH_FACTOR as ISO_SEAT_PITCH_FACTOR
 from ._spec import MEASURE_UNITS as MEASURE_UNITS
 from ._spec import MEASURES as MEASURES
 from ._spec import OPTIMIZERS as OPTIMIZERS

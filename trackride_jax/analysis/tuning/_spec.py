@@ -19,6 +19,12 @@ DEFAULT_K_BOUNDS = (5.0e4, 5.0e5)  # N/m: brackets the paper's 85-146 kN/m torsi
 DEFAULT_C_BOUNDS = (2.0e3, 1.0e5)  # N s/m: brackets the paper's 22.5 kN s/m dampers
 DEFAULT_SPEEDS = tuple(float(v) for v in range(1, 19))  # m/s, the paper's range
 MEASURE_UNITS = {"hull": "m/s^2", "iso": "m/s^2", "absorbed_power": "W"}
+ISO_SEAT_PITCH_FACTOR = 0.40
+"""k_e [m/rad]: the ISO 2631-1:1997 multiplying factor for rotational (pitch, r_y) vibration on the
+supporting seat surface when judging comfort (clause 8.2; the standard gives 0.63 m/rad for roll
+and 0.20 m/rad for yaw there), with the We weighting. Pass it as ``iso_pitch_factor`` to add
+pitch to the ``"iso"`` measure. The value is the standard's as stated in its comfort clause; the
+text of the standard itself is not in this repository."""
 
 
 def measure_unit(measure: str) -> str:
