@@ -32,7 +32,7 @@ Conventions:
 * The output station (``station``) is a fixed position [m]; a station given by name is
   resolved once, before differentiation, and does not move with ``wheel_x``.
 * Speed bands are closed intervals [lo, hi] m/s: a speed on a boundary belongs to both bands.
-  Parameters are ranked within a band by the mean |elasticity| over the band's speeds.
+  Parameters are ranked within a band by the mean abs(elasticity) over the band's speeds.
 
 Jacobian cost: one reverse pass per output and speed (vectorised with ``vmap`` inside
 ``jacrev``). The Jacobian is taken through the package's public, individually jit-compiled
@@ -109,7 +109,7 @@ class RankedParameter(NamedTuple):
         rank: 1 for the most influential.
         parameter: label, e.g. ``"k_s[7]"``; field: ``"k_s"``; wheel: 7 (None for a scalar).
         unit: the parameter's unit.
-        mean_abs_elasticity: mean |d ln y / d ln p| over the band's speeds (the ranking key).
+        mean_abs_elasticity: mean abs(d ln y / d ln p) over the band's speeds (the ranking key).
         mean_elasticity: signed mean over the band.
         min_elasticity, max_elasticity: range over the band (same sign: the effect does not
             change direction inside the band).
@@ -494,7 +494,7 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
 
 def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, include_terrain: bool = False,
                     fields=None, include_geometry: bool = False) -> list:
-    """The ``top`` parameters with the largest mean |elasticity| of ``output`` over ``band``.
+    """The ``top`` parameters with the largest mean abs(elasticity) of ``output`` over ``band``.
 
     Args:
         result: from :func:`sensitivities`.

@@ -12,7 +12,7 @@ from ._terrain import TerrainModel, check_noise_intensity
 
 @jax.tree_util.register_pytree_node_class
 class ExponentialTerrain(TerrainModel):
-    """Autocorrelation sum_k c_k exp(-a_k |ds|): variances ``c`` [m^2], wave-numbers ``a`` [rad/m] > 0.
+    """Autocorrelation sum_k c_k exp(-a_k abs(ds)): variances ``c`` [m^2], wave-numbers ``a`` [rad/m] > 0.
 
     One-sided spatial PSD in n [cycles/m]: G(n) = sum_k 4 c_k a_k / (a_k^2 + (2 pi n)^2) [m^3].
     Independent components need every c_k >= 0. Signed components (spectra steeper than n^-2)

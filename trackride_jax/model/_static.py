@@ -13,7 +13,7 @@ Sign note: the hull moves y_h + x theta_h at station x, so theta_h > 0 lifts the
 the C.G. and lowers those ahead of it, i.e. nose-down when the leading wheels are at x < 0.
 
 Modes: the eigenvalues lambda of F_X, one per complex pair (Im > 0) and each real one; natural
-frequency |lambda| / 2 pi [Hz], damping ratio -Re lambda / |lambda|; a mode is a hull mode when
+frequency abs(lambda) / 2 pi [Hz], damping ratio -Re lambda / abs(lambda); a mode is a hull mode when
 most of its kinetic energy is in the hull (bounce + pitch), else a wheel mode. Eigenvalues are
 differentiable where they are distinct (``jnp.linalg.eig``'s JVP); the hull / wheel split is a
 decision and carries no derivative.
@@ -60,9 +60,9 @@ class ModeProperties(NamedTuple):
     """Natural frequencies and damping of the modes, hull and wheel modes apart.
 
     Attributes:
-        natural_frequency_hz: |lambda| / 2 pi [Hz] per mode (complex pairs once, Im > 0 first,
+        natural_frequency_hz: abs(lambda) / 2 pi [Hz] per mode (complex pairs once, Im > 0 first,
             then real modes), shape (M,).
-        damping_ratio: -Re lambda / |lambda|, shape (M,).
+        damping_ratio: -Re lambda / abs(lambda), shape (M,).
         is_hull: True for the hull (bounce / pitch) modes, shape (M,) (no derivative).
     """
 

@@ -4,7 +4,7 @@ A terrain model describes a homogeneous, zero-mean Gaussian elevation profile h(
 the track (s [m], distance). Every method of the package needs exactly one thing from it: the
 profile's autocorrelation as a sum of exponentials in distance,
 
-    R(ds) = E[h(s) h(s + ds)] = sum_k c_k exp(-a_k |ds|),     a_k > 0 [rad/m], c_k [m^2],
+    R(ds) = E[h(s) h(s + ds)] = sum_k c_k exp(-a_k abs(ds)),     a_k > 0 [rad/m], c_k [m^2],
 
 i.e. the profile is the sum of K first-order (Ornstein-Uhlenbeck) profiles, one per component.
 That form is what keeps every result exact with the wheels' delays: the stationary response is
@@ -54,7 +54,7 @@ class TerrainModel(abc.ABC):
     def exponential_components(self) -> tuple[jax.Array, jax.Array]:
         """(c, a): component variances c_k [m^2] and wave-numbers a_k [rad/m], each of shape (K,).
 
-        The profile's autocorrelation is sum_k c_k exp(-a_k |ds|) (module docstring).
+        The profile's autocorrelation is sum_k c_k exp(-a_k abs(ds)) (module docstring).
         """
 
     def noise_intensity(self):
@@ -68,7 +68,7 @@ class TerrainModel(abc.ABC):
 
     @property
     def variance(self) -> jax.Array:
-        """var(h) = R(0) = sum_k c_k [m^2]: the profile's mean square over all wavelengths."""
+        """The profile's mean square over all wavelengths, var(h) = R(0) = sum_k c_k [m^2]."""
         return jnp.sum(self.exponential_components()[0])
 
     def first_order(self):
@@ -239,7 +239,7 @@ class Terrain(TerrainModel):
 
     @property
     def variance(self) -> jax.Array:
-        """var(h) = sigma2 [m^2]."""
+        """The profile's variance, var(h) = sigma2 [m^2]."""
         return self.sigma2
 
     def corner_frequency(self, speed) -> jax.Array:

@@ -13,6 +13,8 @@ rearwards (as ``wheel_x``); the vertical motion of the hull at station x is y_h 
 
 from __future__ import annotations
 
+import re
+
 import functools
 import math
 from typing import NamedTuple
@@ -242,9 +244,9 @@ def rms_suspension_deflection(vehicle, terrain, speeds, formulation="exact", sol
 
 
 def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formulation="exact", solver="auto"):
-    """Probability that |suspension deflection| exceeds ``travel_limit`` at a given instant, per wheel.
+    """Probability that abs(suspension deflection) exceeds ``travel_limit`` at a given instant, per wheel.
 
-    The stationary response is zero-mean Gaussian, so P(|d_i| > L) = erfc(L / (sqrt(2) sigma_i)).
+    The stationary response is zero-mean Gaussian, so P(abs(d_i) > L) = erfc(L / (sqrt(2) sigma_i)).
     {common}
         travel_limit: L [m], > 0, scalar or shape (N,) (one per wheel).
 
@@ -256,7 +258,7 @@ def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formul
 
 
 def exceedance_probability(sigma, limit):
-    """P(|x| > limit) = erfc(limit / (sqrt(2) sigma)) for a zero-mean Gaussian x of rms sigma (same units)."""
+    """P(abs(x) > limit) = erfc(limit / (sqrt(2) sigma)) for a zero-mean Gaussian x of rms sigma (same units)."""
     return erfc(limit / (jnp.sqrt(2.0) * sigma))
 
 
@@ -304,7 +306,8 @@ def rms_wheel_acceleration(vehicle, terrain, speeds, formulation="exact", solver
 
 for _f in (rms_station_acceleration, iso_weighted_rms, absorbed_power, rms_suspension_deflection,
            travel_exceedance_probability, wheel_load, rms_wheel_acceleration):
-    _f.__doc__ = _f.__doc__.replace("{common}", _COMMON_ARGS.strip("\n"))
+    # the shared Args block at the placeholder's place, after one blank line, at the docstring's indentation
+    _f.__doc__ = re.sub(r"\n\s*\{common\}", lambda _m: "\n\n" + _COMMON_ARGS.strip("\n"), _f.__doc__)
 
 
 def comfort_reaction(weighted_rms) -> str:
@@ -339,9 +342,9 @@ class ModalTable(NamedTuple):
     """Modes of the vehicle (eigenvalues of F_X), one row per mode, sorted by frequency.
 
     Attributes:
-        natural_frequency_hz: undamped natural frequency |lambda| / 2 pi [Hz].
+        natural_frequency_hz: undamped natural frequency abs(lambda) / 2 pi [Hz].
         damped_frequency_hz: Im(lambda) / 2 pi [Hz] (0 for an overdamped, real mode).
-        damping_ratio: -Re(lambda) / |lambda| (dimensionless).
+        damping_ratio: -Re(lambda) / abs(lambda) (dimensionless).
         kind: "hull bounce", "hull pitch" or "wheel hop", by the largest share of modal
             kinetic energy (hull bounce, hull pitch, all wheels).
         shapes: complex mode shapes on q = [y_h, theta_h, y_1..y_N], shape (modes, N+2),

@@ -132,7 +132,7 @@ class OutputSpec:
             (the wheel-load ratio divides by the static wheel loads).
         reduce: None, or ``"max"``: report only the largest row (its derivative is that row's).
         signal: name of the unfiltered signal the rows give (default: ``name``); a PSD of a
-            filtered output is the signal's PSD times the filter's |H|^2.
+            filtered output is the signal's PSD times the filter's abs(H)^2.
         signal_unit: unit of the signal whose PSD is taken (default ``unit``).
         label: short label for plot axes and tables (default ``description``).
         column: CSV column name; ``{i}`` is replaced by the wheel number for per-wheel outputs

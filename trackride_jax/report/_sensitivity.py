@@ -70,7 +70,7 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
     """A short plain-language summary generated from the numbers, one sentence per item.
 
     A first sentence says what was computed; then, for every output and every band with
-    computed speeds, the parameter with the largest mean |elasticity| over the band (ranked
+    computed speeds, the parameter with the largest mean abs(elasticity) over the band (ranked
     as :func:`rank_parameters`), its signed mean elasticity and the direction of its effect
     (from the sign of the elasticity at every speed of the band); when that parameter is not a
     suspension setting, the most influential per-wheel ``k_s`` or ``c_s`` as well (which wheel

@@ -84,7 +84,7 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
             variance of the weighted output is returned.
 
     Returns:
-        numpy array of variances, shape (n_outputs,) [output units^2].
+        The variances as a numpy array, shape (n_outputs,) [output units^2].
     """
     speed, _ = check_inputs(vehicle, terrain, speed, stationary=True)
     rows = np.asarray(_check_rows(vehicle, rows))

@@ -51,9 +51,12 @@ class StepInfo(NamedTuple):
     """What a callback receives after each evaluation.
 
     Attributes:
-        step: steps taken; max_steps: the planned total; cost, comfort, penalty, grad_norm: at
-        the current iterate; best_cost, best_step, best_position: the best iterate so far
-        (unconstrained position, numpy); elapsed_s: wall time of this call [s].
+        step: steps taken.
+        max_steps: the planned total.
+        cost: the cost at the current iterate (also comfort, penalty, grad_norm).
+        best_cost: the best cost so far (also best_step, and best_position: its unconstrained
+            position, a numpy array).
+        elapsed_s: wall time of this call [s].
     """
 
     step: int
@@ -166,7 +169,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             5 % per step.
         final_lr_fraction: learning rate at the last step / learning_rate, in (0, 1].
         gtol: stop when the gradient norm in u is <= gtol (>= 0).
-        ftol: stop when |cost_k - cost_{k-1}| <= ftol * |cost_{k-1}| for ``ftol_patience``
+        ftol: stop when abs(cost_k - cost_{k-1}) <= ftol * abs(cost_{k-1}) for ``ftol_patience``
             consecutive steps (>= 0; 0 disables it).
         start: starting point: None (the baseline), a Vehicle, or an unconstrained position
             (e.g. ``result.position`` or a checkpoint) of length ``problem.n_params``.

@@ -75,7 +75,7 @@ class ConstraintStatus(NamedTuple):
         kind: ``"travel"`` (3 sigma deflection [m] vs travel limit [m]), ``"bump"`` (3 sigma +
             static position above the rebound stop vs total travel [m]), ``"rebound"`` (3 sigma
             vs the static position [m]; margin relative to the total travel), ``"hull_sag"`` [m],
-            ``"pitch_trim"`` (|trim| [rad]), ``"wheel_load"``
+            ``"pitch_trim"`` (abs(trim) [rad]), ``"wheel_load"``
             (rms dynamic / static load vs the fraction, dimensionless), ``"hull_frequency"``
             (lowest hull-mode natural frequency [Hz], a lower limit) or ``"wheel_damping"``
             (lowest wheel-mode damping ratio, a lower limit).
@@ -204,7 +204,7 @@ class TuningProblem:
         preload: torsion-bar preload per wheel [N] (scalar or (N,); default 0: the unloaded wheel
             rests on its rebound stop with the spring relaxed); needs ``total_travel``.
         max_hull_sag: largest static drop of the C.G. [m] (ride height; None: none).
-        max_pitch_trim: largest |static pitch trim| [rad] (None: none).
+        max_pitch_trim: largest abs(static pitch trim) [rad] (None: none).
         penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
         constraint_margin: m, the relative safety margin of the penalty target (0 <= m < 1;
             default 0.01).
@@ -486,7 +486,7 @@ class TuningProblem:
         """Unconstrained position u from parameter values (within the bounds) [N/m, N s/m].
 
         A value on a bound (or within a few rounding units of it, as an optimiser's result may
-        be) maps to the finite position x = 1e-12 from that end of the box (|u| = 27.6), so any
+        be) maps to the finite position x = 1e-12 from that end of the box (abs(u) = 27.6), so any
         result, a bound-hugging one included, restarts.
         """
         values = np.asarray(values, dtype=float).reshape(-1)
