@@ -67,6 +67,8 @@ from .outputs._metrics import suspension_deflection_rows as suspension_deflectio
 from .outputs._metrics import travel_exceedance_probability as travel_exceedance_probability
 from .outputs._metrics import wheel_acceleration_rows as wheel_acceleration_rows
 from .outputs._metrics import wheel_load as wheel_load
+from .outputs._ride_response import RideResponse as RideResponse
+from .outputs._ride_response import ride_response as ride_response
 from .verify._montecarlo import MonteCarloEstimate as MonteCarloEstimate
 from .verify._montecarlo import TimeHistory as TimeHistory
 from .verify._montecarlo import monte_carlo_rms as monte_carlo_rms
