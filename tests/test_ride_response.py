@@ -47,3 +47,15 @@ def test_response_writes_csv_atomically_and_refuses_bad_requests(tmp_path):
         res.plot("deflection")
     with pytest.raises(ValueError, match="unknown"):
         tr.ride_response(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), SPEEDS, outputs=("roll",))
+
+
+def test_one_sided_psd_per_hz_integrates_to_the_variance():
+    v, t = tr.paper_vehicle(), tr.Terrain(0.01, 1.5)
+    f = np.linspace(0.0, 60.0, 24001)  # Hz
+    g = np.asarray(tr.metric_psd_one_sided_hz(v, t, 10.0, f, "deflection"))
+    assert g.shape == (f.size, 7)
+    np.testing.assert_allclose(g, 4 * np.pi * np.asarray(tr.metric_psd(v, t, 10.0, 2 * np.pi * f, "deflection")),
+                               rtol=1e-14)
+    # the integral over f >= 0 is the variance the Lyapunov solution gives (trapezoid, tail above 60 Hz tiny)
+    var = np.trapezoid(g, f, axis=0)
+    np.testing.assert_allclose(var, np.asarray(tr.rms_suspension_deflection(v, t, 10.0)) ** 2, rtol=2e-3)

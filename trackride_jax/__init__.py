@@ -40,6 +40,7 @@ from .outputs._metrics import comfort_reaction as comfort_reaction
 from .outputs._metrics import dynamic_wheel_load_rows as dynamic_wheel_load_rows
 from .outputs._metrics import iso_weighted_rms as iso_weighted_rms
 from .outputs._metrics import metric_psd as metric_psd
+from .outputs._metrics import metric_psd_one_sided_hz as metric_psd_one_sided_hz
 from .outputs._metrics import modal_analysis as modal_analysis
 from .model._exponential import ExponentialTerrain as ExponentialTerrain
 from .io import load_terrain as load_terrain

@@ -455,3 +455,20 @@ def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", st
     if spec.scale is not None:
         psd = psd / spec.scale(vehicle)[None, :] ** 2
     return psd
+
+
+def metric_psd_one_sided_hz(vehicle, terrain, speed, frequency_hz, metric="station_acceleration", station=0.0):
+    """One-sided PSD per Hz of a registry output's signal(s): G(f) = 4 pi S(2 pi f).
+
+    The engineer's convention (what ``trackride psd`` writes and plots): its integral over
+    0 <= f < inf [Hz] is the variance. :func:`metric_psd` is the same spectrum two-sided per rad/s.
+
+    Args:
+        vehicle, terrain, speed, metric, station: as :func:`metric_psd`.
+        frequency_hz: frequency grid f [Hz], 1-D, >= 0.
+
+    Returns:
+        shape (len(frequency_hz), n_outputs) [signal unit^2 / Hz] (W / Hz for absorbed power).
+    """
+    f = jnp.asarray(frequency_hz, dtype=jnp.float64)
+    return 4.0 * jnp.pi * metric_psd(vehicle, terrain, speed, 2.0 * jnp.pi * f, metric, station)
