@@ -159,3 +159,20 @@ def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):
     assert res.bands == (("low", 20.0, 20.0 + 5 / 3), ("mid", 20.0 + 5 / 3, 20.0 + 10 / 3), ("high", 20.0 + 10 / 3, 25.0))
     assert main(["sensitivity", "--bands", "6-1", "--out", str(tmp_path / "x")]) == 2
     assert "--bands: band" in capsys.readouterr().err
+
+
+def test_ctrl_c_while_the_files_are_written_completes_the_set(tmp_path, monkeypatch, capsys):
+    import signal
+
+    real = tr.io.save_figure
+
+    def save_and_interrupt(fig, path, **kw):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C arrives between the CSV and the PNG
+        real(fig, path, **kw)
+
+    monkeypatch.setattr(tr.io, "save_figure", save_and_interrupt)
+    out = tmp_path / "modes"
+    assert main(["modes", "--out", str(out)]) == 130
+    assert sorted(p.name for p in out.iterdir()) == ["modes.csv", "modes.png"]  # the whole set, then the exit
+    assert capsys.readouterr().err.strip() == "trackride modes: interrupted"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from .. import io as tio
@@ -62,6 +64,30 @@ def terrain_words(args, terrain) -> str:
     if getattr(args, "terrain", None):
         return f"terrain {args.terrain}: {terrain!r}"
     return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m"
+
+
+@contextlib.contextmanager
+def uninterrupted():
+    """Defer Ctrl-C (SIGINT) while a command writes its output files, then raise it.
+
+    The files of a run are then all written or (interrupted before this block) none of them:
+    never a partial set. Each file is still written atomically. Outside the main thread (where
+    signal handlers cannot be set) the block runs as is.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _file_words(path) -> str:

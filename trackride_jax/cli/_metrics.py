@@ -7,7 +7,7 @@ import numpy as np
 from .. import io as tio
 from .._validate import check_positive
 from ._common import (add_common, parse_speeds, parse_station, provenance, vehicle_from_args, terrain_from_args,
-                      terrain_words)
+                      terrain_words, uninterrupted)
 
 
 COLUMNS = ("bounce", "pitch", "station_acceleration", "wk_vertical", "we_pitch", "absorbed_power", "deflection",
@@ -75,34 +75,35 @@ def cmd_metrics(args) -> int:
     for sentence in ride_warnings(vehicle, speeds, values["wheel_load_ratio"]):
         print(f"# warning: {sentence}")
     if args.out:
-        out = Path(args.out)
-        tio.write_csv(out / "metrics.csv", header, rows,
-                      comments=provenance(args, terrain=terrain, station=args.station, travel_limit=f"{limit_m:g} m",
-                                          power_limit=f"{power_limit:g} W"))
-        wheels = [f"wheel {i + 1}" for i in range(n)]
+        with uninterrupted():  # all the files or none
+            out = Path(args.out)
+            tio.write_csv(out / "metrics.csv", header, rows,
+                          comments=provenance(args, terrain=terrain, station=args.station, travel_limit=f"{limit_m:g} m",
+                                              power_limit=f"{power_limit:g} W"))
+            wheels = [f"wheel {i + 1}" for i in range(n)]
 
-        vehicle_words = Path(args.vehicle).name if args.vehicle else "paper vehicle"
-        context = f"\n{vehicle_words}; station {args.station}; {terrain_words(args, terrain)}"
+            vehicle_words = Path(args.vehicle).name if args.vehicle else "paper vehicle"
+            context = f"\n{vehicle_words}; station {args.station}; {terrain_words(args, terrain)}"
 
-        def plot(name, title, labels=None, **limit):
-            return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title + context,
-                                        **limit)
+            def plot(name, title, labels=None, **limit):
+                return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title + context,
+                                            **limit)
 
-        figures = {
-            "weighted_acceleration.png": plot_metric_vs_speed(
-                speeds, np.concatenate([values["station_acceleration"], values["wk_vertical"]], axis=1),
-                "acceleration at station [m/s$^2$]", ["unweighted rms", "ISO 2631-1 Wk-weighted rms"],
-                "Vertical acceleration at the station" + context),
-            "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit_message}", limit=power_limit,
-                                       limit_label=f"ride limit {power_limit:g} W"),
-            "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels,
-                                              limit=limit_m / 3, limit_label=f"travel limit / 3 ({limit_m:g} m at "
-                                                                               f"3 sigma)"),
-            "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels, limit=1.0 / 3,
-                                         limit_label="1/3: the wheel lifts off at 3 sigma"),
-        }
-        for name, fig in figures.items():
-            tio.save_figure(fig, out / name)
+            figures = {
+                "weighted_acceleration.png": plot_metric_vs_speed(
+                    speeds, np.concatenate([values["station_acceleration"], values["wk_vertical"]], axis=1),
+                    "acceleration at station [m/s$^2$]", ["unweighted rms", "ISO 2631-1 Wk-weighted rms"],
+                    "Vertical acceleration at the station" + context),
+                "absorbed_power.png": plot("absorbed_power", f"Absorbed power; {limit_message}", limit=power_limit,
+                                           limit_label=f"ride limit {power_limit:g} W"),
+                "suspension_deflection.png": plot("deflection", "Suspension deflection per wheel", wheels,
+                                                  limit=limit_m / 3, limit_label=f"travel limit / 3 ({limit_m:g} m at "
+                                                                                   f"3 sigma)"),
+                "wheel_load_ratio.png": plot("wheel_load_ratio", "Road holding per wheel", wheels, limit=1.0 / 3,
+                                             limit_label="1/3: the wheel lifts off at 3 sigma"),
+            }
+            for name, fig in figures.items():
+                tio.save_figure(fig, out / name)
         print(f"# written to {out}/: metrics.csv, " + ", ".join(figures))
     return 0
 

@@ -7,7 +7,7 @@ import numpy as np
 from .. import io as tio
 from .._errors import InvalidParameterError
 from ..model._terrain import Terrain
-from ._common import add_common, parse_station, provenance, vehicle_from_args
+from ._common import add_common, parse_station, provenance, uninterrupted, vehicle_from_args
 
 
 def _pair(text, option, unit):
@@ -77,8 +77,10 @@ def cmd_mobility(args) -> int:
     out = Path(args.out)
     compare = ", ".join(str(f) for f in (args.compare or [])) or None
     extra = dict(limit=what, roughness_band=band_words) | ({"compared_with": compare} if compare else {})
-    tio.write_csv(out / "mobility.csv", header, rows, comments=provenance(args, terrain=shape, station=args.station, **extra))
-    tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
+    with uninterrupted():  # both files or neither
+        tio.write_csv(out / "mobility.csv", header, rows,
+                      comments=provenance(args, terrain=shape, station=args.station, **extra))
+        tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
     print(f"# written to {out}/mobility.csv and mobility.png")
     return 0
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import io as tio
-from ._common import provenance, vehicle_from_args
+from ._common import provenance, uninterrupted, vehicle_from_args
 
 
 def cmd_modes(args) -> int:
@@ -35,8 +35,9 @@ def cmd_modes(args) -> int:
         print(f"# warning: {sentence}")
     if args.out:
         out = Path(args.out)
-        tio.write_csv(out / "modes.csv", header, rows, comments=provenance(args))
-        tio.save_figure(plot_mode_shapes(table, np.asarray(vehicle.wheel_x)), out / "modes.png")
+        with uninterrupted():  # both files or neither
+            tio.write_csv(out / "modes.csv", header, rows, comments=provenance(args))
+            tio.save_figure(plot_mode_shapes(table, np.asarray(vehicle.wheel_x)), out / "modes.png")
         print(f"# written to {out}/modes.csv and modes.png")
     return 0
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import add_common, parse_station, provenance, vehicle_from_args, terrain_from_args
+from ._common import add_common, parse_station, provenance, terrain_from_args, uninterrupted, vehicle_from_args
 
 
 def cmd_psd(args) -> int:
@@ -44,11 +44,12 @@ def cmd_psd(args) -> int:
             f"{x:.4g} {square} (rms {np.sqrt(x):.4g} {unit})" for x in var)
     print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
     out = Path(args.out)
-    tio.write_csv(out / f"psd_{args.metric}.csv", header, rows,
-                  comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s"))
     where = f", station {args.station}" if spec.per == "station" or "station" in args.metric else ""
-    tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [{square}/Hz]", labels if k > 1 else None,
-                             f"{spec.description} at V = {args.speed:g} m/s{where}"), out / f"psd_{args.metric}.png")
+    with uninterrupted():  # both files or neither
+        tio.write_csv(out / f"psd_{args.metric}.csv", header, rows,
+                      comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s"))
+        tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [{square}/Hz]", labels if k > 1 else None,
+                                 f"{spec.description} at V = {args.speed:g} m/s{where}"), out / f"psd_{args.metric}.png")
     print(f"# written to {out}/psd_{args.metric}.csv and .png")
     return 0
 

@@ -41,36 +41,39 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0, pro
                 for j, v in enumerate(result.speeds):
                     rows.append([float(s2), float(ks), float(v), formulation,
                                  float(res.bounce[i, k, j]), float(res.pitch[i, k, j])])
-    tio.write_csv(paths["paper_study.csv"], ["sigma2_m2", "k_s_N_per_m", "speed_m_per_s", "formulation",
-                                            "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"], rows, provenance)
+    from ._common import uninterrupted
 
-    mc = result.monte_carlo
-    mc_rows = []
-    if mc is not None:
-        for m, v in enumerate(mc.speeds):
-            for q, quantity in enumerate(QUANTITIES):
-                mc_rows.append([float(v), float(mc.sigma2), float(mc.k_s), quantity, UNITS[quantity],
-                                float(mc.rms[m, q]), float(mc.ci_low[m, q]), float(mc.ci_high[m, q]),
-                                float(mc.confidence), mc.runs, float(mc.duration), mc.seed,
-                                float(mc.exact[m, q]), float(mc.paper[m, q]),
-                                int(mc.covers_exact[m, q]), int(mc.covers_paper[m, q]),
-                                " ".join(repr(float(x)) for x in mc.lags_used[m])])
-    tio.write_csv(paths["monte_carlo.csv"],
-                  ["speed_m_per_s", "sigma2_m2", "k_s_N_per_m", "quantity", "unit", "mc_rms", "ci_low", "ci_high",
-                   "confidence", "runs", "duration_s", "seed", "exact_rms_at_lags_used", "paper_rms_at_lags_used",
-                   "ci_covers_exact", "ci_covers_paper", "lags_used_m"], mc_rows, provenance)
+    with uninterrupted():  # the whole set of files or none
+        tio.write_csv(paths["paper_study.csv"], ["sigma2_m2", "k_s_N_per_m", "speed_m_per_s", "formulation",
+                                                "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"], rows, provenance)
 
-    tio.save_figure(plot_paper_figure(result, "bounce"), paths["figure2_bounce.png"])
-    tio.save_figure(plot_paper_figure(result, "pitch"), paths["figure3_pitch.png"])
-    if result.history is not None:
-        tio.save_figure(plot_time_history(result.history, speed=result.history_speed), paths["time_history.png"])
-    else:  # pragma: no cover - paper_study always simulates a history here
-        del paths["time_history.png"]
-    report = paper_study_report(result)
-    if provenance:
-        title, _, rest = report.partition("\n")
-        report = title + "\n" + "".join(f"> - {line}\n" for line in provenance) + rest
-    tio.atomic_write_text(paths["report.md"], report)
+        mc = result.monte_carlo
+        mc_rows = []
+        if mc is not None:
+            for m, v in enumerate(mc.speeds):
+                for q, quantity in enumerate(QUANTITIES):
+                    mc_rows.append([float(v), float(mc.sigma2), float(mc.k_s), quantity, UNITS[quantity],
+                                    float(mc.rms[m, q]), float(mc.ci_low[m, q]), float(mc.ci_high[m, q]),
+                                    float(mc.confidence), mc.runs, float(mc.duration), mc.seed,
+                                    float(mc.exact[m, q]), float(mc.paper[m, q]),
+                                    int(mc.covers_exact[m, q]), int(mc.covers_paper[m, q]),
+                                    " ".join(repr(float(x)) for x in mc.lags_used[m])])
+        tio.write_csv(paths["monte_carlo.csv"],
+                      ["speed_m_per_s", "sigma2_m2", "k_s_N_per_m", "quantity", "unit", "mc_rms", "ci_low", "ci_high",
+                       "confidence", "runs", "duration_s", "seed", "exact_rms_at_lags_used", "paper_rms_at_lags_used",
+                       "ci_covers_exact", "ci_covers_paper", "lags_used_m"], mc_rows, provenance)
+
+        tio.save_figure(plot_paper_figure(result, "bounce"), paths["figure2_bounce.png"])
+        tio.save_figure(plot_paper_figure(result, "pitch"), paths["figure3_pitch.png"])
+        if result.history is not None:
+            tio.save_figure(plot_time_history(result.history, speed=result.history_speed), paths["time_history.png"])
+        else:  # pragma: no cover - paper_study always simulates a history here
+            del paths["time_history.png"]
+        report = paper_study_report(result)
+        if provenance:
+            title, _, rest = report.partition("\n")
+            report = title + "\n" + "".join(f"> - {line}\n" for line in provenance) + rest
+        tio.atomic_write_text(paths["report.md"], report)
     return result, paths
 
 

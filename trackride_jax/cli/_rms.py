@@ -6,7 +6,8 @@ import numpy as np
 
 from .. import io as tio
 from ..outputs._response import rms_hull_accelerations
-from ._common import add_common, parse_speeds, provenance, vehicle_from_args, terrain_from_args, terrain_words
+from ._common import (add_common, parse_speeds, provenance, terrain_from_args, terrain_words, uninterrupted,
+                      vehicle_from_args)
 
 
 def cmd_rms(args) -> int:
@@ -18,7 +19,8 @@ def cmd_rms(args) -> int:
     header = ["speed_m_per_s", "rms_bounce_m_per_s2", "rms_pitch_rad_per_s2"]
     rows = list(zip(speeds, bounce, pitch))
     if args.out:
-        tio.write_csv(args.out, header, rows, comments=provenance(args, terrain=terrain, station="cg (hull C.G.)"))
+        with uninterrupted():
+            tio.write_csv(args.out, header, rows, comments=provenance(args, terrain=terrain, station="cg (hull C.G.)"))
         if args.out == "-":  # the CSV is the output
             return 0
     print(f"# rms hull accelerations, {args.formulation} formulation, {terrain_words(args, terrain)}")

@@ -27,7 +27,7 @@ from ..outputs._registry import STATION_NAMES
 from ..report._sensitivity import sensitivity_report_markdown, summary_sentences
 from ..model._terrain import Terrain
 from ..model._vehicle import paper_vehicle
-from ._common import add_common
+from ._common import add_common, uninterrupted
 
 DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
                        "max_wheel_load_ratio")
@@ -113,12 +113,13 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
     # validates top before anything is written
     report = sensitivity_report_markdown(result, top=top, provenance=provenance, include_geometry=include_geometry)
     paths = {"jacobian.csv": out / "jacobian.csv", "report.md": out / "report.md"}
-    tio.write_csv(paths["jacobian.csv"], JACOBIAN_HEADER, jacobian_rows(result), comments=provenance)
-    tio.atomic_write_text(paths["report.md"], report)
-    for label in result.outputs:
-        name = heatmap_file_name(label)
-        paths[name] = out / name
-        tio.save_figure(plot_elasticity_heatmaps(result, label), paths[name])
+    with uninterrupted():  # the whole set of files or none
+        tio.write_csv(paths["jacobian.csv"], JACOBIAN_HEADER, jacobian_rows(result), comments=provenance)
+        tio.atomic_write_text(paths["report.md"], report)
+        for label in result.outputs:
+            name = heatmap_file_name(label)
+            paths[name] = out / name
+            tio.save_figure(plot_elasticity_heatmaps(result, label), paths[name])
     return result, paths
 
 

@@ -28,8 +28,11 @@ def cmd_terrain(args) -> int:
     fit = fit_profile(distance, elevation, band=band, segment_length=args.segment)
     out = Path(args.out)
     name = Path(args.profile).stem
-    tio.save_terrain(out / f"{name}.toml", fit.terrain, name=f"fitted to {Path(args.profile).name}")
-    tio.save_figure(fit.plot(), out / f"{name}_psd_fit.png")
+    from ._common import uninterrupted
+
+    with uninterrupted():  # both files or neither
+        tio.save_terrain(out / f"{name}.toml", fit.terrain, name=f"fitted to {Path(args.profile).name}")
+        tio.save_figure(fit.plot(), out / f"{name}_psd_fit.png")
     print(f"# {args.profile}: {fit.length:g} m at {fit.spacing:g} m spacing; fitted over "
           f"{fit.band[0]:.4g}-{fit.band[1]:.4g} cycles/m with {len(fit.terrain.a)} "
           f"{'correlated (steeper than n^-2)' if fit.terrain.noise_intensity() is not None else 'independent'} components")

@@ -467,9 +467,12 @@ def cmd_pareto(args) -> int:
     curve = pareto_curve(problem, args.pareto, np.linspace(lo, hi, count), max_steps=max(int(args.steps), 1))
     rows = curve.rows()
     header = list(rows[0])
-    tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows],
-                  comments=_provenance(args, problem))
-    tio.save_figure(curve.plot(), out / f"pareto_{args.pareto}.png")
+    from ._common import uninterrupted
+
+    with uninterrupted():  # both files or neither
+        tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows],
+                      comments=_provenance(args, problem))
+        tio.save_figure(curve.plot(), out / f"pareto_{args.pareto}.png")
     unit = "m" if args.pareto == "travel" else ""
     print(f"# optimal comfort against the {'3-sigma travel limit' if args.pareto == 'travel' else 'wheel-load fraction'}"
           f" ({len(rows)} optima, one batched L-BFGS run, {curve.steps} steps)")
@@ -520,7 +523,10 @@ def cmd_tune(args) -> int:
                       step_offset=offset, callback=progress)
     finally:
         progress.close()
-    paths = write_outputs(out, problem, result, previous, _provenance(args, problem))
+    from ._common import uninterrupted
+
+    with uninterrupted():  # the whole set of files (Ctrl-C there waits for it)
+        paths = write_outputs(out, problem, result, previous, _provenance(args, problem))
     print(summary_text(problem, result), end="")
     if result.stopped_by == "interrupted":
         print(f"# interrupted at step {result.steps}: the best result so far (step {result.best_step}) is written; "
