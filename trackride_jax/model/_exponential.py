@@ -88,5 +88,6 @@ class ExponentialTerrain(TerrainModel):
 
     def __repr__(self):
         if is_concrete(self.c, self.a):
-            return f"ExponentialTerrain(c={np.asarray(self.c).tolist()}, a={np.asarray(self.a).tolist()})"
+            q = "" if self._q is None else f", noise_intensity=<{self.a.shape[0]}x{self.a.shape[0]}>"
+            return f"ExponentialTerrain(c={np.asarray(self.c).tolist()}, a={np.asarray(self.a).tolist()}{q})"
         return "ExponentialTerrain(<traced>)"
