@@ -117,3 +117,35 @@ def test_cli_mobility_writes_csv_and_plot(tmp_path):
     r_m, r_in, v, reached = (float(x) for x in text[-1].split(","))
     assert reached == 1.0
     assert abs(v - brute_force_lowest_crossing(tr.paper_vehicle(), tr.Terrain(r_m**2, 1.5), 6.0)) < 1e-6
+
+
+def test_detrended_roughness_against_detrending_simulated_profiles():
+    """rms of a profile detrended by a least-squares line per segment: the closed form against
+    simulated profiles cut into segments and detrended with scipy.signal.detrend."""
+    from scipy.signal import detrend, lfilter
+
+    terrain = tr.ExponentialTerrain([0.004, 0.0004], [0.15, 2.0])  # m^2, rad/m
+    dx, n, length = 0.02, 2**19, 6.1
+    rng = np.random.default_rng(7)
+    h = np.zeros(n)
+    for c, a in zip(np.asarray(terrain.c), np.asarray(terrain.a)):  # exact AR(1) sampling per component
+        rho = np.exp(-a * dx)
+        z = rng.normal(0.0, np.sqrt(c * (1 - rho**2)), n)
+        z[0] = rng.normal(0.0, np.sqrt(c))
+        h += lfilter([1.0], [1.0, -rho], z)
+    per = int(round(length / dx))
+    segments = h[: (n // per) * per].reshape(-1, per)
+    measured = np.sqrt(np.mean(detrend(segments, axis=1, type="linear") ** 2))
+    exact = tr.terrain_roughness(terrain, detrend_length=per * dx)
+    assert exact == pytest.approx(measured, rel=0.03)  # ~1700 segments: scatter ~1 %
+    # long segments keep all but the longest waves; a short one removes most of the variance
+    # for a L >> 1 (segments much longer than every correlation length) the projection onto the line
+    # takes 4/(aL) - 8/(aL)^2 + 24/(aL)^4 of each component (the incomplete gammas tend to 1)
+    x = np.asarray(terrain.a) * 1e4
+    asymptotic = np.sum(np.asarray(terrain.c) * (1 - 4 / x + 8 / x**2 - 24 / x**4))
+    assert tr.terrain_roughness(terrain, detrend_length=1e4) ** 2 == pytest.approx(asymptotic, rel=1e-12)
+    assert tr.terrain_roughness(terrain, detrend_length=0.5) < 0.2 * np.sqrt(0.0044)
+    with pytest.raises(tr.InvalidParameterError, match="not both"):
+        tr.terrain_roughness(terrain, band=(0.1, 1.0), detrend_length=6.1)
+    with pytest.raises(tr.InvalidParameterError, match="detrend_length must be positive"):
+        tr.terrain_roughness(terrain, detrend_length=-1.0)

@@ -56,8 +56,9 @@ INCH = 0.0254  # m
 
 # -- roughness --------------------------------------------------------------------------------
 
-def terrain_roughness(terrain, band=None) -> float:
-    """rms elevation [m] of a terrain model, over all wavelengths or over a wavenumber band.
+def terrain_roughness(terrain, band=None, detrend_length=None) -> float:
+    """rms elevation [m] of a terrain model: over all wavelengths, over a wavenumber band, or of
+    the profile detrended by a least-squares line over segments of a given length.
 
     The one-sided spatial PSD of a component (c [m^2], a [rad/m]) is Phi(Omega) =
     2 c a / (pi (a^2 + Omega^2)) [m^3/rad], whose integral over Omega1 <= Omega <= Omega2 is
@@ -69,12 +70,23 @@ def terrain_roughness(terrain, band=None) -> float:
     Args:
         terrain: a :class:`~trackride_jax.TerrainModel` (e.g. ``Terrain(sigma2, alpha)``).
         band: None (all wavelengths) or (n1, n2) cycles/m with 0 <= n1 < n2 <= inf.
+        detrend_length: L [m]: the expected rms of the residual after removing a least-squares
+            line from every segment of length L, the way a measured course profile is
+            detrended (e.g. L = 20 ft = 6.1 m). Exact in expectation: with e_0, e_1 the
+            orthonormal constant and linear functions on [0, L], the mean-square residual is
+            R(0) - (1/L) sum_j E<h, e_j>^2 = R(0) - (2/L) int_0^L R(u) (2 - 4u/L + 2u^3/L^3) du,
+            and for R(u) = sum_k c_k exp(-a_k u) each term is an incomplete gamma function.
+            Not together with ``band``.
 
     Returns:
         the rms elevation [m] (a Python float; divide by 0.0254 for inches).
     """
     c, a = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
-    if band is None:
+    if detrend_length is not None:
+        if band is not None:
+            raise InvalidParameterError("give band or detrend_length, not both")
+        var = _detrended_variance(c, a, detrend_length)
+    elif band is None:
         var = float(np.sum(c))
     else:
         n1, n2 = _check_band(band)
@@ -83,6 +95,33 @@ def terrain_roughness(terrain, band=None) -> float:
     if not (math.isfinite(var) and var > 0):
         raise InvalidParameterError(f"terrain has no positive elevation variance in band {band!r} (got {var!r} m^2)")
     return math.sqrt(var)
+
+
+def _detrended_variance(c, a, length):
+    """E[mean square of h minus its least-squares line over [0, L]] [m^2] (see terrain_roughness)."""
+    from scipy.special import gammainc
+
+    try:
+        length = float(length)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"detrend_length must be a length in m, got {length!r}") from None
+    if not (math.isfinite(length) and length > 0):
+        raise InvalidParameterError(f"detrend_length must be positive and finite [m], got {length!r}")
+    x = a * length
+
+    def moment(n):  # int_0^L exp(-a u) u^n du = n! P(n + 1, a L) / a^(n + 1), per component
+        return math.factorial(n) * gammainc(n + 1, x) / a ** (n + 1)
+
+    projected = (2.0 / length) * (2 * moment(0) - 4 * moment(1) / length + 2 * moment(3) / length**3)
+    # the difference is small where a L is small (long waves, almost all removed): evaluate
+    # 1 - projected/c per component with its series there to keep the digits
+    rel = 1.0 - projected  # per unit c_k
+    small = x < 1e-3
+    if np.any(small):
+        xs = x[small]  # the series in x = a L (the x^2 term vanishes): 2x/15 - x^3/210 + x^4/720 - ...
+        rel = rel.copy()
+        rel[small] = 2 * xs / 15.0 - xs**3 / 210.0 + xs**4 / 720.0
+    return float(np.sum(c * rel))
 
 
 def _check_band(band):
@@ -344,6 +383,7 @@ class MobilityCurve(NamedTuple):
         threshold, unit, output, station: the limit (e.g. 6.0 W, absorbed power) and where.
         speed_range: (lowest, highest) speed searched [m/s].
         band: the wavenumber band (cycles/m) of the roughness, None = all wavelengths.
+        detrend_length: the segment length [m] of a linearly detrended roughness, or None.
         shape_roughness: the rms roughness of the terrain model given [m] (its shape is kept,
             its scale set by each r).
         speeds, unit_quantity: the sweep [m/s] and the mean-square quantity Q_0 on the given
@@ -369,6 +409,7 @@ class MobilityCurve(NamedTuple):
     unit_quantity: np.ndarray
     d_speed_d_k_s: np.ndarray | None = None
     d_speed_d_c_s: np.ndarray | None = None
+    detrend_length: float | None = None
 
     @property
     def roughness_in(self) -> np.ndarray:
@@ -400,7 +441,8 @@ class MobilityCurve(NamedTuple):
 
 def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER_LIMIT, station=0.0,
                    output="absorbed_power", band=None, speed_range=(0.5, 30.0), n_grid=60,
-                   formulation="exact", solver="auto", xtol=1e-9, gradient=False) -> MobilityCurve:
+                   formulation="exact", solver="auto", xtol=1e-9, gradient=False,
+                   detrend_length=None) -> MobilityCurve:
     """Ride-limiting speed against rms roughness: the level set of one exact speed sweep.
 
     The terrain model fixes the spectral shape; each roughness r scales it so that its rms
@@ -418,6 +460,8 @@ def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER
             ``"wk_vertical"`` with ``threshold`` in m/s^2).
         band: wavenumber band (n1, n2) [cycles/m] of the roughness (see
             :func:`terrain_roughness`); None = the rms over all wavelengths.
+        detrend_length: instead of ``band``, the roughness is the rms of the profile detrended
+            by a least-squares line over segments of this length [m] (see :func:`terrain_roughness`).
         speed_range: (lowest, highest) speed [m/s]; n_grid: fewest sweep points.
         formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
         xtol: accuracy of each speed [m/s].
@@ -433,7 +477,7 @@ def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER
     r = np.atleast_1d(np.asarray(roughness, dtype=float))
     if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r) & (r > 0)):
         raise InvalidParameterError(f"roughness must be positive finite values [m], got {roughness!r}")
-    r0 = terrain_roughness(terrain, band)
+    r0 = terrain_roughness(terrain, band, detrend_length)
     q = _Quantity(vehicle, terrain, output, station, formulation, solver)
     sweep = _sweep(q, sweep_grid(vehicle, (lo, hi), n_grid))
     levels = _level(spec, threshold) * (r0 / r) ** 2
@@ -444,7 +488,8 @@ def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER
         dk, dc = _speed_gradients(vehicle, terrain, output, station, formulation, solver, speed, reached & ~at_lowest)
         dk[at_lowest], dc[at_lowest] = 0.0, 0.0
     return MobilityCurve(r, speed, reached, at_lowest, threshold, spec.unit, spec.name, station, (lo, hi), band, r0,
-                         sweep.grid, sweep.values, dk, dc)
+                         sweep.grid, sweep.values, dk, dc,
+                         None if detrend_length is None else float(detrend_length))
 
 
 def _speed_gradients(vehicle, terrain, output, station, formulation, solver, speed, mask):

@@ -33,6 +33,8 @@ def cmd_mobility(args) -> int:
     # the shape: --terrain FILE, else first-order with cut-off --alpha; its scale is set per roughness
     shape = tio.load_terrain(args.terrain) if args.terrain else Terrain(1.0, args.alpha)
     band = _pair(args.band, "--band", "cycles/m") if args.band else None
+    if band is not None and args.detrend_length is not None:
+        raise InvalidParameterError("give --band or --detrend-length, not both")
     lo_in, hi_in = _pair(args.roughness, "--roughness", "in")
     if int(args.points) < 2:
         raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
@@ -47,12 +49,14 @@ def cmd_mobility(args) -> int:
     else:
         output, threshold, what = "absorbed_power", args.power_limit, f"absorbed power {args.power_limit:g} W"
     kw = dict(threshold=threshold, station=station, output=output, speed_range=speed_range, band=band,
+              detrend_length=args.detrend_length,
               formulation=args.formulation, solver=args.solver)
     curves = []
     for j, (name, vehicle) in enumerate(designs):
         curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
     shape_words = f"terrain shape {shape!r}" if args.terrain else f"first-order terrain shape, alpha={args.alpha} rad/m"
-    band_words = "all wavelengths" if band is None else f"{band[0]:g}-{band[1]:g} cycles/m"
+    band_words = ("all wavelengths" if band is None else f"{band[0]:g}-{band[1]:g} cycles/m") if \
+        args.detrend_length is None else f"segments of {args.detrend_length:g} m, each detrended by a least-squares line"
     print(f"# ride-limiting speed for {what} at station {args.station}; {shape_words} "
           f"(roughness = rms elevation over {band_words})")
     print(f"{'rms [in]':>9} {'rms [mm]':>9} " + " ".join(f"{name[:14]:>14}" for name, _ in designs) + "   [km/h]")
@@ -93,6 +97,9 @@ def add_parser(subparsers):
                    help="another vehicle TOML file drawn on the same figure (repeatable)")
     p.add_argument("--roughness", default="0.1,5", help="rms roughness range 'low,high' [in] (default 0.1,5)")
     p.add_argument("--band", help="roughness over the band 'n1,n2' [cycles/m] (default: all wavelengths)")
+    p.add_argument("--detrend-length", type=float, metavar="M",
+                   help="roughness of the profile detrended by a least-squares line over segments of M metres "
+                        "(e.g. 6.1 for 20 ft), instead of --band")
     p.add_argument("--points", type=int, default=50, help="roughness values, log-spaced (default 50)")
     p.add_argument("--speed-range", default="0.5,30", help="speeds searched 'low,high' [m/s] (default 0.5,30)")
     p.add_argument("--station", default="cg",
