@@ -44,6 +44,8 @@ from .outputs._metrics import metric_psd_one_sided_hz as metric_psd_one_sided_hz
 from .outputs._metrics import modal_analysis as modal_analysis
 from .model._exponential import ExponentialTerrain as ExponentialTerrain
 from .io import load_terrain as load_terrain
+from .io import TerrainFileError as TerrainFileError
+from .io import VehicleFileError as VehicleFileError
 from .io import load_vehicle as load_vehicle
 from .io import save_terrain as save_terrain
 from .model._profile_fit import ProfileFit as ProfileFit

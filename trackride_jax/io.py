@@ -177,7 +177,7 @@ def terrain_to_toml(terrain, name: str | None = None) -> str:
 
 
 def save_terrain(path, terrain, name: str | None = None) -> None:
-    """Write a terrain file atomically (see :func:`terrain_to_toml`)."""
+    """Write a terrain file atomically (see :func:`trackride_jax.io.terrain_to_toml`)."""
     atomic_write_text(path, terrain_to_toml(terrain, name))
 
 

@@ -14,9 +14,11 @@ default_role = "code"
 exclude_patterns = ["_build"]
 html_theme = "alabaster"
 napoleon_use_ivar = True
-# Cross-references are not checked strictly (nitpicky): many docstrings name helpers by their
-# short name inside private modules, which the public page documents under ``trackride_jax``.
-nitpicky = False
+nitpicky = True  # every cross-reference must resolve
 # types from other projects (no intersphinx: the build must work offline)
 nitpick_ignore = [("py:class", "numpy.ndarray"), ("py:class", "jax.jaxlib._jax.Array"), ("py:class", "jax.Array"),
-                  ("py:class", "collections.abc.Callable")]
+                  ("py:class", "collections.abc.Callable"),
+                  # field types of PaperStudy, containers not exported by name
+                  ("py:class", "trackride_jax.analysis._paper_study.MonteCarloComparison"),
+                  ("py:class", "trackride_jax.analysis._paper_study.ClaimsCheck")]
+nitpick_ignore_regex = [("py:class", r"jax(lib)?\..*Array"), ("py:class", r"numpy\..*")]  # robust to versions

@@ -433,7 +433,7 @@ class MobilityCurve(NamedTuple):
 
     def plot(self, label=None, title=""):
         """The classic mobility plot of this curve (a matplotlib Figure; see
-        :func:`trackride_jax.plotting.plot_mobility_curves` for several designs on one figure)."""
+        ``trackride_jax.plotting.plot_mobility_curves`` for several designs on one figure)."""
         from ..plotting._figures import plot_mobility_curves
 
         return plot_mobility_curves([self], labels=None if label is None else [label], title=title)

@@ -167,11 +167,11 @@ class PaperStudy(NamedTuple):
         c_s: suspension damping [N s/m].
         exact: ``HullAccelerations(bounce [m/s^2], pitch [rad/s^2])``, each (S, K, V), exact.
         paper: the same under eq. (12) as printed.
-        monte_carlo: :class:`MonteCarloComparison`, or None when no Monte-Carlo speeds.
+        monte_carlo: ``MonteCarloComparison``, or None when no Monte-Carlo speeds.
         history: one simulated :class:`~trackride_jax.TimeHistory` of the hull
             accelerations (case of the Monte-Carlo check), or None.
         history_speed: its speed [m/s] (None without a history).
-        claims: :class:`ClaimsCheck`.
+        claims: ``ClaimsCheck``.
     """
 
     speeds: np.ndarray
@@ -228,7 +228,7 @@ def check_claims(speeds, sigma2s, exact: HullAccelerations, paper: HullAccelerat
         marginal_tol: largest relative spread read as a "marginal" difference [-].
 
     Returns:
-        :class:`ClaimsCheck`.
+        ``ClaimsCheck``.
     """
     speeds = np.asarray(speeds, dtype=np.float64)
     sigma2s = np.asarray(sigma2s, dtype=np.float64)
@@ -303,7 +303,7 @@ def paper_study(speeds=np.arange(1, 19), sigma2s=(0.01, 0.02, 0.03), stiffnesses
         mc_k_s: suspension stiffness of the Monte-Carlo case [N/m].
         history_speed: speed [m/s] of the simulated time history (same case); None for none.
         history_duration: length of the time history [s] (after the burn-in).
-        low, high, hardly_tol, marginal_tol: the claims check, see :func:`check_claims`.
+        low, high, hardly_tol, marginal_tol: the claims check, see ``check_claims``.
 
     Returns:
         :class:`PaperStudy`.

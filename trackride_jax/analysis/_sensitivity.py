@@ -5,7 +5,7 @@ Pure computation: nothing here prints or touches a file (``trackride sensitivity
 :mod:`trackride_jax.plotting._sensitivity`).
 
 :func:`sensitivities` evaluates the chosen ride outputs y (rms hull accelerations, ISO-weighted
-values, absorbed power, suspension deflection, wheel-load ratio; registry :data:`OUTPUTS`) at
+values, absorbed power, suspension deflection, wheel-load ratio; registry ``OUTPUTS``) at
 every speed and differentiates all of them, at all speeds, with respect to every parameter p
 of the :class:`~trackride_jax.Vehicle` (per wheel for the per-wheel fields) and of the
 :class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (``jax.jacrev``) through the
@@ -73,7 +73,7 @@ __all__ = ["DEFAULT_OUTPUTS", "DEFAULT_BANDS", "GEOMETRY_FIELDS", "default_bands
 DEFAULT_OUTPUTS = ("bounce", "pitch")
 DEFAULT_BANDS = (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
 """The paper's speed bands: (name, lowest [m/s], highest [m/s]), closed intervals (the default
-when every computed speed lies in 1-18 m/s; see :func:`default_bands`)."""
+when every computed speed lies in 1-18 m/s; see ``default_bands``)."""
 
 GEOMETRY_FIELDS = ("wheel_x", "lags")
 """Vehicle fields that are geometry, not tuning knobs: reported, but ranked only on request
@@ -337,7 +337,7 @@ def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exac
         vehicle, terrain: the design and the course.
         speeds: 1-D array of speeds V [m/s].
         station: x [m from the C.G., rearwards +] of the station outputs (a number).
-        names: tuple of registry names (:data:`OUTPUTS`).
+        names: tuple of registry names (``OUTPUTS``).
         formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
     """
     names = tuple(get_output(n).name for n in names)
@@ -397,14 +397,14 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
             response).
         terrain: the course (sigma2 [m^2], alpha [rad/m]).
         speeds: speed(s) V [m/s], > 0, scalar or 1-D.
-        outputs: registry names (:data:`OUTPUTS`), a sequence or a comma-separated string.
+        outputs: registry names (``OUTPUTS``), a sequence or a comma-separated string.
             Default ``("bounce", "pitch")``: rms hull bounce [m/s^2] and pitch [rad/s^2]
             acceleration at the C.G.
         station: the station of ``station_acceleration``, ``wk_vertical`` and
             ``absorbed_power``: x [m from the C.G., rearwards +] or ``"cg"``,
             ``"leading_wheel"``, ``"trailing_wheel"`` (default 0.0, the C.G.).
-        bands: speed bands for ranking (see :func:`parse_bands`); default (None)
-            :func:`default_bands`: the paper's low 1-6, mid 6-12, high 12-18 m/s when every
+        bands: speed bands for ranking (see ``parse_bands``); default (None)
+            ``default_bands``: the paper's low 1-6, mid 6-12, high 12-18 m/s when every
             speed lies in 1-18 m/s, else three equal bands over the computed speeds.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
@@ -505,7 +505,7 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
             sigma2 has elasticity exactly 0.5 for every rms output and 1 for absorbed power).
         fields: restrict to these fields (e.g. ``("k_s", "c_s")``); default all (but see the
             next two).
-        include_geometry: also rank the geometry (:data:`GEOMETRY_FIELDS`: wheel positions and
+        include_geometry: also rank the geometry (``GEOMETRY_FIELDS``: wheel positions and
             lag distances; default False, or when ``fields`` names them).
 
     Returns:
@@ -575,7 +575,7 @@ def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terr
 # -- tables ------------------------------------------------------------------------------------
 
 def jacobian_rows(result: Sensitivities) -> list:
-    """The full Jacobian, one row per (output, speed, parameter), columns :data:`JACOBIAN_HEADER`.
+    """The full Jacobian, one row per (output, speed, parameter), columns ``JACOBIAN_HEADER``.
 
     Row order: output, then speed, then parameter (as in the result). Numbers are Python
     floats (full precision when written with :func:`trackride_jax.io.write_csv`).

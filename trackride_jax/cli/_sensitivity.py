@@ -91,7 +91,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
         top: rows of each ranking table in the report.
         solver: ``"auto"`` (default; exact for every design, see :class:`~trackride_jax.Auto`),
             ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
-        bands: speed bands of the rankings (default :func:`~trackride_jax.analysis._sensitivity.default_bands`).
+        bands: speed bands of the rankings (default ``default_bands``).
         include_geometry: rank wheel positions and lags too.
         provenance: "key: value" lines written at the top of jacobian.csv and report.md.
 

@@ -147,7 +147,7 @@ class ISO8608Terrain(TerrainModel):
             a two-slope spectrum (w1 below n0, w2 above it). Above 2 the components are
             signed and correlated (module docstring).
         band: (n1, n2) [cycles/m] over which the spectrum is followed (default
-            :data:`DEFAULT_BAND`, wavelengths 0.33-100 m).
+            ``DEFAULT_BAND``, wavelengths 0.33-100 m).
         tolerance: largest relative PSD error accepted over the band (default 0.5 %).
 
     Attributes:

@@ -88,7 +88,7 @@ def augmented_system(vehicle: Vehicle, terrain, speed):
     """F and the stacked D_i of eq. (11) at speed V [m/s].
 
     Returns:
-        The pair (F, D): F of shape (n, n), n = 3N + 4, and D of shape (n, N) whose column i is D_i.
+        The pair (F, D), F of shape (n, n) with n = 3N + 4 and D of shape (n, N) whose column i is D_i.
     """
     from ._terrain import first_order_or_refuse
 

@@ -146,7 +146,7 @@ def ride_metric(vehicle, terrain, speeds, output, station=0.0, formulation="exac
         vehicle: the design; terrain: the terrain model (e.g. ``Terrain(sigma2 [m^2], alpha [rad/m])``).
         speeds: speed(s) V [m/s], > 0, any shape.
         output: a registry name (``"bounce"``, ``"wk_vertical"``, ``"deflection"``, ...; see
-            :data:`~trackride_jax.OUTPUTS`) or an :class:`~trackride_jax.OutputSpec`.
+            ``OUTPUTS``) or an :class:`~trackride_jax.OutputSpec`.
         station: for station outputs: x [m from the C.G., rearwards +], a name (``"cg"``,
             ``"leading_wheel"``, ``"trailing_wheel"``) or a sequence of them.
         formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
@@ -427,7 +427,7 @@ def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", st
     Args:
         vehicle, terrain: as elsewhere; speed: V [m/s], scalar.
         omega: circular frequency grid [rad/s], 1-D, non-empty, >= 0.
-        metric: a registry output (:data:`~trackride_jax.OUTPUTS`, e.g. ``"station_acceleration"``,
+        metric: a registry output (``OUTPUTS``, e.g. ``"station_acceleration"``,
             ``"wk_vertical"``, ``"absorbed_power"``, ``"we_pitch"``, ``"deflection"``) or one of
             the names of ``PSD_METRICS`` (``"pitch_acceleration"``, ``"suspension_deflection"``,
             ``"dynamic_wheel_load"``); not a ``reduce="max"`` output (a maximum has no PSD).

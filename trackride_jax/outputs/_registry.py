@@ -125,7 +125,7 @@ class OutputSpec:
         rows: ``rows(vehicle, stations) -> (k, 3N+4)`` rows on X_a giving the signal(s) (traceable;
             ``stations`` is a 1-D array [m], used by ``per="station"`` outputs).
         per: ``"one"`` (k = 1), ``"wheel"`` (k = N, wheel 1 = leading) or ``"station"`` (one per station).
-        filter: name of a weighting filter in :data:`FILTERS` applied to every row, or None.
+        filter: name of a weighting filter in ``FILTERS`` applied to every row, or None.
         mean_square: True when the reported value is the mean square of the (filtered) signal
             (absorbed power [W]); False (default) for the rms.
         scale: optional ``scale(vehicle) -> (k,)``: the reported value is divided by it per row
@@ -215,7 +215,7 @@ ALIASES = {"pitch_acceleration": "pitch", "suspension_deflection": "deflection",
 
 
 def register_output(spec: OutputSpec, replace: bool = False) -> OutputSpec:
-    """Add ``spec`` to :data:`OUTPUTS`; from then on every metric, PSD, sensitivity and tuning
+    """Add ``spec`` to ``OUTPUTS``; from then on every metric, PSD, sensitivity and tuning
     function accepts its name. Raises InvalidParameterError for a name already taken (unless
     ``replace``)."""
     if not isinstance(spec, OutputSpec):
@@ -233,7 +233,7 @@ def unregister_output(name: str) -> None:
 
 
 def get_output(name) -> OutputSpec:
-    """The registry entry of ``name`` (or of one of :data:`ALIASES`); an OutputSpec is returned as is."""
+    """The registry entry of ``name`` (or of one of ``ALIASES``); an OutputSpec is returned as is."""
     if isinstance(name, OutputSpec):
         return name
     spec = OUTPUTS.get(ALIASES.get(name, name)) if isinstance(name, str) else None

@@ -109,7 +109,7 @@ def ride_response(vehicle, terrain, speeds, outputs=DEFAULT_RESPONSE_OUTPUTS, st
     Args:
         vehicle: the design; terrain: a terrain model (e.g. ``Terrain(sigma2 [m^2], alpha [rad/m])``).
         speeds: speeds V [m/s], > 0, scalar or 1-D.
-        outputs: registry names (:data:`~trackride_jax.OUTPUTS`), default bounce [m/s^2] and
+        outputs: registry names (``OUTPUTS``), default bounce [m/s^2] and
             pitch [rad/s^2] at the C.G.
         station: x [m from the C.G., rearwards +] or a station name, for the station outputs.
         formulation, solver: as :func:`~trackride_jax.ride_metrics`.

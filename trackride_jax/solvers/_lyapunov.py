@@ -61,7 +61,7 @@ class LyapunovSolver(abc.ABC):
     """Base of the Lyapunov solvers: ``factor(a)`` once per A, ``solve(factors, q, transpose)`` per
     right-hand side (module docstring). Subclasses are small frozen dataclasses with a ``name``
     and ``max_squarings`` (the forcing's matrix exponentials inside ``jit``); every solver gets
-    the same reverse-mode rule (:func:`_solve_stack`). A user's own object with ``factor`` and
+    the same reverse-mode rule (``_solve_stack``). A user's own object with ``factor`` and
     ``solve`` is accepted too (it need not subclass this)."""
 
     @abc.abstractmethod
