@@ -56,12 +56,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="terrain TOML file (first_order, iso8608 or exponential); repeat for several terrains "
                         "(replaces --sigma2/--alpha)")
     p.add_argument("--terrain-weights", help="share of time on each terrain, comma list (default uniform)")
-    p.add_argument("--measure", default="hull", help="comfort measure: hull (default), iso or absorbed_power")
+    p.add_argument("--measure", default="hull", metavar="{hull,iso,absorbed_power,OUTPUT}",
+                   help="comfort measure: hull (default), iso (ISO 2631-1 at --station), absorbed_power, or a "
+                        "registry output name")
     p.add_argument("--station", default="0.0", help="station of the iso/absorbed_power measures: x [m from the "
                    "C.G., rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
     p.add_argument("--pitch-length", type=float, help="r [m] of the hull measure (default sqrt(I_h/m_h))")
     p.add_argument("--iso-pitch-factor", type=float, help="add We pitch to the iso measure with this factor [m/rad]")
-    p.add_argument("--parametrisation", default="independent", help="independent (default), shared or grouped")
+    p.add_argument("--parametrisation", default="independent", metavar="{independent,shared,grouped}",
+                   help="independent (default), shared or grouped")
     p.add_argument("--groups", help="wheel groups for grouped, e.g. '1,2;3,4,5;6,7' (wheel 1 = leading wheel)")
     p.add_argument("--undamped", help="wheels without a damper, comma list, wheel 1 = leading "
                                       "(default: those with c_s = 0)")
@@ -83,7 +86,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
                    help="auto (default: per design the modal closed form where it is exact, else block elimination), modal, bartels-stewart or kronecker")
     p.add_argument("--steps", type=int, default=500, help="most optimiser steps (default 500; lbfgs stops earlier when stationary)")
-    p.add_argument("--optimizer", default="lbfgs", help="lbfgs (default: stops when stationary) or adam")
+    p.add_argument("--optimizer", default="lbfgs", metavar="{lbfgs,adam}",
+                   help="lbfgs (default: stops when stationary) or adam")
     p.add_argument("--learning-rate", type=float, default=0.1, help="Adam step size (default 0.1)")
     p.add_argument("--out", default="tuning", help="output directory (default: tuning)")
     p.add_argument("--pareto", choices=("travel", "load"),
