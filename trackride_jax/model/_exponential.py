@@ -83,7 +83,7 @@ class ExponentialTerrain(TerrainModel):
         obj = object.__new__(cls)
         object.__setattr__(obj, "c", children[0])
         object.__setattr__(obj, "a", children[1])
-        object.__setattr__(obj, "_q", children[2])
+        object.__setattr__(obj, "_q", children[2] if len(children) > 2 else None)  # (c, a) alone: independent
         return obj
 
     def __repr__(self):
