@@ -221,7 +221,7 @@ class ISO8608Terrain(TerrainModel):
 
     def noise_intensity(self):
         """gd_n0 x Q_unit [m^2 rad/m] (K, K) for w > 2 (correlated components), None for w <= 2 (independent)."""
-        q = self._shape[6]
+        q = self._shape[6] if len(self._shape) > 6 else None
         return None if q is None else self.gd_n0 * jnp.asarray(q)
 
     def target_psd(self, n):
