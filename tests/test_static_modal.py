@@ -118,3 +118,40 @@ def test_static_travel_sag_and_trim_constraints_against_the_core_api():
     assert p.baseline_metrics.penalty > 0  # some static limit is active at the baseline (the test is not vacuous)
     with pytest.raises(tr.InvalidParameterError, match="preload needs total_travel"):
         tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), preload=1000.0)
+
+
+def test_travel_limits_as_exceedance_probabilities():
+    """travel_exceedance p: the symmetric limit becomes z sigma <= L with P(abs(d) > L) = p, each stop
+    z sigma with P(beyond it) = p; checked with scipy.stats.norm and the core deflection, and
+    p = 2 Q(3) reproduces the 3-sigma problem."""
+    from scipy.stats import norm
+
+    v = vehicle_n3()
+    speeds = np.array([4.0, 12.0])
+    terrain = tr.Terrain(0.004, 1.5)
+    sigma = np.asarray(tr.rms_suspension_deflection(v, terrain, speeds))  # (S, N), the core API
+    p_exc = 1e-3
+    prob = tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), travel_limit=0.3, total_travel=0.35,
+                            travel_exceedance=p_exc)
+    report = prob.constraint_report(prob.baseline_metrics)
+    items = {(it.kind, it.wheel): it for it in report.items}
+    s_pos = np.asarray(tr.static_equilibrium(v).suspension_compression)
+    for i in range(3):
+        travel = items[("travel", i)]
+        assert travel.value == pytest.approx(norm.isf(p_exc / 2) * np.max(sigma[:, i]), rel=1e-10)
+        assert 2 * norm.sf(travel.value / np.max(sigma[:, i])) == pytest.approx(p_exc, rel=1e-9)
+        assert items[("bump", i)].value == pytest.approx(norm.isf(p_exc) * np.max(sigma[:, i]) + s_pos[i], rel=1e-10)
+        assert norm.sf(items[("rebound", i)].value / np.max(sigma[:, i])) == pytest.approx(p_exc, rel=1e-9)
+    assert any(line.startswith(("met", "VIOLATED")) and f"{norm.isf(p_exc / 2):.3g}-sigma travel" in line
+               for line in report.lines())
+    # p = 2 Q(3) on the symmetric travel limit is the 3-sigma default, to rounding
+    three = tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), travel_limit=0.3)
+    same = tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), travel_limit=0.3,
+                            travel_exceedance=2 * norm.sf(3.0))
+    assert same.travel_sigmas == pytest.approx(3.0, rel=1e-12)
+    values = three.initial_values * np.linspace(0.8, 1.1, three.initial_values.size)
+    assert float(three.objective_from_values(values)) > 1.0  # the travel limit is active here (not vacuous)
+    np.testing.assert_allclose(float(same.objective_from_values(values)), float(three.objective_from_values(values)),
+                               rtol=1e-10)
+    with pytest.raises(tr.InvalidParameterError, match="travel_exceedance"):
+        tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), travel_limit=0.3, travel_exceedance=0.7)

@@ -71,6 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--k-bounds", help="'lower,upper' suspension stiffness [N/m] (default 5e4,5e5)")
     p.add_argument("--c-bounds", help="'lower,upper' suspension damping [N s/m] (default 2e3,1e5)")
     p.add_argument("--travel-limit", type=float, help="suspension travel [m]: 3-sigma deflection <= limit")
+    p.add_argument("--travel-exceedance", type=float, metavar="P",
+                   help="instead of 3 sigma: the largest probability that a wheel is at a stop at a given instant "
+                        "(applies to --travel-limit and --total-travel)")
     p.add_argument("--load-fraction", type=float, help="rms dynamic wheel load <= fraction * static load")
     p.add_argument("--min-hull-frequency", type=float, default=0.5,
                    help="lowest hull-mode natural frequency >= this [Hz] (default 0.5: out of the motion-sickness "
@@ -210,6 +213,7 @@ def problem_from_args(args):
         vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
         measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),
         iso_pitch_factor=args.iso_pitch_factor, travel_limit=args.travel_limit, load_fraction=args.load_fraction,
+        travel_exceedance=args.travel_exceedance,
         min_hull_frequency=args.min_hull_frequency or None, min_wheel_damping=args.min_wheel_damping,
         total_travel=args.total_travel, preload=args.preload, max_hull_sag=args.max_hull_sag,
         max_pitch_trim=args.max_pitch_trim,

@@ -102,7 +102,7 @@ def _evaluate_vehicle(static, data, vehicle):
     static_load = static_wheel_loads(vehicle)
     ratio = load / static_load
     # an absent constraint has an infinite limit: ratio 0, never penalised (no recompile either way)
-    travel_g = 3.0 * defl / data["travel_limit"]
+    travel_g = data["travel_sigmas"] * defl / data["travel_limit"]  # z = 3 unless travel_exceedance
     load_g = ratio / data["load_fraction"]
     penalty = (jnp.sum(jnp.maximum(travel_g - 1.0 + data["margin"], 0.0) ** 2)
                + jnp.sum(jnp.maximum(load_g - 1.0 + data["margin"], 0.0) ** 2))
@@ -123,8 +123,9 @@ def _evaluate_vehicle(static, data, vehicle):
         st = static_equilibrium(vehicle)
         s_pos = st.suspension_compression - data["preload"] / vehicle.k_s
         t_tot = data["total_travel"]
-        bump_g = (3.0 * defl + s_pos) / t_tot
-        rebound_g = jnp.where(jnp.isfinite(t_tot), 1.0 + (3.0 * defl - s_pos) / t_tot, 0.0)  # inf: no limit
+        z = data["stop_sigmas"]
+        bump_g = (z * defl + s_pos) / t_tot
+        rebound_g = jnp.where(jnp.isfinite(t_tot), 1.0 + (z * defl - s_pos) / t_tot, 0.0)  # inf: no limit
         sag_g = st.hull_sag / data["max_hull_sag"]
         trim_g = jnp.abs(st.pitch_trim) / data["max_pitch_trim"]
         hinge = lambda g: jnp.sum(jnp.maximum(g - 1.0 + data["margin"], 0.0) ** 2)  # noqa: E731

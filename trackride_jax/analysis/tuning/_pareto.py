@@ -135,7 +135,7 @@ def pareto_curve(problem: TuningProblem, kind: str, limits, *, max_steps: int = 
             res = tune(q, start=start, max_steps=max_steps, gtol=gtol)
             steps += res.steps
             start = res.position
-            worst = 3.0 * float(np.max(res.metrics.deflection)) if kind == "travel" else float(
+            worst = problem.travel_sigmas * float(np.max(res.metrics.deflection)) if kind == "travel" else float(
                 np.max(res.metrics.load_ratio))
             if worst <= lim[j]:
                 break
@@ -154,7 +154,7 @@ def _metrics(problem, kind, u):
     for j in range(p):
         m = problem.evaluate(problem.vehicle.replace(**_fields(problem, values[j])))
         comfort_cost[j], mission[j] = m.comfort_cost, m.mission_comfort
-        worst[j] = 3.0 * float(np.max(m.deflection)) if kind == "travel" else float(np.max(m.load_ratio))
+        worst[j] = problem.travel_sigmas * float(np.max(m.deflection)) if kind == "travel" else float(np.max(m.load_ratio))
     return values, comfort_cost, mission, worst
 
 

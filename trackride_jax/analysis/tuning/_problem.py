@@ -114,11 +114,14 @@ class ConstraintReport(NamedTuple):
         items: one :class:`ConstraintStatus` per constrained wheel and kind.
         all_met: True when every constraint is met (True when there are none).
         at_bounds: names of parameters within 1 % (in log scale) of a bound.
+        sigmas: (z of the symmetric travel limit, z of each stop): 3 unless a travel
+            exceedance probability was set.
     """
 
     items: tuple
     all_met: bool
     at_bounds: tuple
+    sigmas: tuple = (3.0, 3.0)
 
     def lines(self) -> list[str]:
         """Human-readable lines (one per constraint)."""
@@ -131,8 +134,9 @@ class ConstraintReport(NamedTuple):
                            f"{it.limit:.4g}{what[1]}, margin {100 * it.margin:+.2f} %{_binding(it)}")
                 continue
             if it.kind in ("bump", "rebound"):
-                what = ("3-sigma + static position (bump stop)" if it.kind == "bump"
-                        else "3-sigma travel to the rebound stop (static position)")
+                z = f"{self.sigmas[1]:.3g}-sigma"
+                what = (f"{z} + static position (bump stop)" if it.kind == "bump"
+                        else f"{z} travel to the rebound stop (static position)")
                 out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}m <= "
                            f"{it.limit:.4g}m, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
                            f"terrain {it.terrain}){_binding(it)}")
@@ -143,7 +147,7 @@ class ConstraintReport(NamedTuple):
                 out.append(f"{'met     ' if it.met else 'VIOLATED'} {what[0]} {it.value:.4g}{what[1]} >= "
                            f"{it.limit:.4g}{what[1]}, margin {100 * it.margin:+.2f} %{_binding(it)}")
                 continue
-            what = "3-sigma travel" if it.kind == "travel" else "rms dynamic / static load"
+            what = f"{self.sigmas[0]:.3g}-sigma travel" if it.kind == "travel" else "rms dynamic / static load"
             unit = units[it.kind]
             out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}{unit} "
                        f"<= {it.limit:.4g}{unit}, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
@@ -203,6 +207,11 @@ class TuningProblem:
             into the bump travel are penalised.
         preload: torsion-bar preload per wheel [N] (scalar or (N,); default 0: the unloaded wheel
             rests on its rebound stop with the spring relaxed); needs ``total_travel``.
+        travel_exceedance: instead of 3 sigma, the largest probability p that a wheel is at a
+            stop at a given instant (Gaussian response, 0 < p < 0.5). With ``travel_limit`` (a
+            symmetric travel +-L) the limit becomes z sigma_d <= L with z = Phi^-1(1 - p / 2)
+            (P(abs(d) > L) = p); with ``total_travel`` each stop gets z = Phi^-1(1 - p) (P(d beyond
+            that stop) = p). None: z = 3 for both (p = 0.27 % two-sided, 0.135 % per stop).
         max_hull_sag: largest static drop of the C.G. [m] (ride height; None: none).
         max_pitch_trim: largest abs(static pitch trim) [rad] (None: none).
         penalty_weight: mu of the quadratic penalty (> 0, dimensionless; default 1e3).
@@ -230,7 +239,7 @@ class TuningProblem:
                  k_bounds=DEFAULT_K_BOUNDS, c_bounds=DEFAULT_C_BOUNDS, parametrisation="independent", groups=None,
                  undamped_wheels=None, penalty_weight=1.0e3, constraint_margin=1.0e-2, solver="auto",
                  min_hull_frequency=None, min_wheel_damping=None, total_travel=None, preload=None,
-                 max_hull_sag=None, max_pitch_trim=None):
+                 max_hull_sag=None, max_pitch_trim=None, travel_exceedance=None):
         require_x64()
         if not isinstance(vehicle, Vehicle) or not is_concrete(vehicle):
             raise InvalidParameterError(
@@ -282,6 +291,17 @@ class TuningProblem:
         if z_min is not None and not float(z_min) < 1:
             raise InvalidParameterError(f"min_wheel_damping must lie in (0, 1), got {min_wheel_damping!r}")
         self.min_wheel_damping = None if z_min is None else float(z_min)
+        if travel_exceedance is None:
+            self.travel_exceedance, self.travel_sigmas, self.stop_sigmas = None, 3.0, 3.0
+        else:
+            from scipy.stats import norm
+
+            p = float(_positive("travel_exceedance", travel_exceedance, "probability"))
+            if not p < 0.5:
+                raise InvalidParameterError(f"travel_exceedance must lie in (0, 0.5) (a probability), got "
+                                            f"{travel_exceedance!r}")
+            self.travel_exceedance = p
+            self.travel_sigmas, self.stop_sigmas = float(norm.isf(p / 2)), float(norm.isf(p))
         t_tot = _positive("total_travel", total_travel, "m", shape=(n,))
         self.total_travel = None if t_tot is None else np.broadcast_to(t_tot, (n,)).astype(float)
         if preload is not None and total_travel is None:
@@ -342,6 +362,7 @@ class TuningProblem:
             component_weights=f64(weights), terrain_weights=f64(self.terrain_weights),
             stations=f64(stations), pitch_length=f64(self.pitch_length), iso_pitch_factor=f64(iso_pitch_factor or 0.0),
             travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
+            travel_sigmas=f64(self.travel_sigmas), stop_sigmas=f64(self.stop_sigmas),
             load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
             min_hull_frequency=f64(self.min_hull_frequency or 0.0), min_wheel_damping=f64(self.min_wheel_damping or 0.0),
             total_travel=f64(self.total_travel if self.total_travel is not None else np.full(n, np.inf)),
@@ -565,7 +586,7 @@ class TuningProblem:
 
         if self.travel_limit is not None:
             for i in range(self.vehicle.n_wheels):
-                v, sp, t = worst(3.0 * metrics.deflection, i)
+                v, sp, t = worst(self.travel_sigmas * metrics.deflection, i)
                 lim = float(self.travel_limit[i])
                 items.append(ConstraintStatus("travel", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
         if self.load_fraction is not None:
@@ -577,9 +598,10 @@ class TuningProblem:
             s_pos = np.asarray(metrics.static_position)
             for i in range(self.vehicle.n_wheels):
                 tt = float(self.total_travel[i])
-                v, sp, t = worst(3.0 * metrics.deflection + s_pos, i)  # bump side: 3 sigma + s <= T
+                z = self.stop_sigmas
+                v, sp, t = worst(z * metrics.deflection + s_pos, i)  # bump side: z sigma + s <= T
                 items.append(ConstraintStatus("bump", i, v, tt, 1.0 - v / tt, v <= tt, sp, t))
-                v, sp, t = worst(3.0 * metrics.deflection, i)  # rebound side: 3 sigma <= s
+                v, sp, t = worst(z * metrics.deflection, i)  # rebound side: z sigma <= s
                 lim = float(s_pos[i])
                 items.append(ConstraintStatus("rebound", i, v, lim, (lim - v) / tt, v <= lim, sp, t))
         for kind, lim, v in (("hull_sag", self.max_hull_sag, metrics.hull_sag),
@@ -594,7 +616,8 @@ class TuningProblem:
         if values is not None:
             x = (np.log(values) - np.log(self.lower)) / (np.log(self.upper) - np.log(self.lower))
             at_bounds = tuple(n for n, xi in zip(self.parameter_names, x) if xi < 0.01 or xi > 0.99)
-        return ConstraintReport(tuple(items), all(it.met for it in items), at_bounds)
+        return ConstraintReport(tuple(items), all(it.met for it in items), at_bounds,
+                                (self.travel_sigmas, self.stop_sigmas))
 
     def settings(self) -> dict:
         """The settings as plain Python values (for checkpoints: a resume must use the same)."""
@@ -613,7 +636,7 @@ class TuningProblem:
                     iso_pitch_factor=self.iso_pitch_factor, penalty_weight=self.penalty_weight,
                     constraint_margin=self.constraint_margin, parameter_names=list(self.parameter_names))
         for key in ("min_hull_frequency", "min_wheel_damping", "total_travel", "preload", "max_hull_sag",
-                    "max_pitch_trim"):  # listed when set (older checkpoints lack them)
+                    "max_pitch_trim", "travel_exceedance"):  # listed when set (older checkpoints lack them)
             value = getattr(self, key)
             if value is not None:
                 out[key] = value if np.ndim(value) == 0 else [float(x) for x in np.asarray(value)]
