@@ -13,6 +13,25 @@ from helpers import rel_err, scipy_output_rms, vehicle_n3
 SPEEDS = np.array([4.0, 12.0])
 
 
+def _against_independent_references(v, terrain, rows):
+    """rms of ``rows`` at SPEEDS against scipy one first-order component at a time (var = sum_k c_k
+    var_k(c = 1), any sign of c_k; 1e-9), the frequency-domain integral at 12 m/s (1e-6), and,
+    with G_d(n0) traced inside jit, the same values and d rms / d G = rms / (2 G); returns the rms."""
+    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
+    c, a = (np.asarray(x) for x in terrain.exponential_components())
+    unit = [np.stack([scipy_output_rms(v, tr.Terrain(1.0, ak), s, rows) for s in SPEEDS]) ** 2 for ak in a]
+    ref = np.sqrt(sum(ck * u for ck, u in zip(c, unit)))
+    assert rel_err(value, ref) < 1e-9
+    freq = np.sqrt(tr.frequency_domain_variance(v, terrain, 12.0, rows, rtol=1e-9))
+    np.testing.assert_allclose(value[1], freq, rtol=1e-6)
+    gd = float(terrain.gd_n0)
+    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
+        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
+    return value
+
+
 def test_class_constants_and_limits():
     # ISO 8608 class geometric means G_d(n0) [1e-6 m^3], a factor 4 per class
     expected = dict(A=16, B=64, C=256, D=1024, E=4096, F=16384, G=65536, H=262144)
@@ -41,20 +60,7 @@ def test_iso_terrain_everywhere_against_independent_references():
     v = vehicle_n3()
     terrain = tr.ISO8608Terrain("D", 1.7, band=(0.05, 3.0))
     rows = np.asarray(tr.hull_acceleration_rows(v))
-    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
-    c, a = (np.asarray(x) for x in terrain.exponential_components())
-    ref = np.sqrt(sum(np.stack([scipy_output_rms(v, tr.Terrain(ck, ak), s, rows) for s in SPEEDS]) ** 2
-                      for ck, ak in zip(c, a)))
-    assert rel_err(value, ref) < 1e-9
-    freq = np.sqrt(tr.frequency_domain_variance(v, terrain, 12.0, rows, rtol=1e-9))
-    np.testing.assert_allclose(value[1], freq, rtol=1e-6)
-    # linear in G_d(n0): d rms / d G = rms / (2 G), also with G traced inside jit
-    gd = float(terrain.gd_n0)
-    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
-        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
-    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
-    grad = jax.jacfwd(f)(jnp.float64(gd))
-    np.testing.assert_allclose(grad, value[:, 0] / (2 * gd), rtol=1e-9)
+    _against_independent_references(v, terrain, rows)
     mc = tr.monte_carlo_rms(v, terrain, 12.0, runs=8, duration=30.0, dt=1e-3, seed=3)
     exact = np.asarray(tr.rms_outputs(v.replace(lags=mc.lags_used), terrain, 12.0, rows))
     assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
@@ -89,20 +95,7 @@ def test_steep_terrain_everywhere_against_independent_references():
     v = vehicle_n3()
     terrain = tr.ISO8608Terrain("D", 3.0, band=(0.05, 3.0))
     rows = np.asarray(tr.hull_acceleration_rows(v))
-    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
-    # scipy, one first-order component at a time with the signed weights: var = sum_k c_k var_k(c = 1)
-    c, a = (np.asarray(x) for x in terrain.exponential_components())
-    unit = [np.stack([scipy_output_rms(v, tr.Terrain(1.0, ak), s, rows) for s in SPEEDS]) ** 2 for ak in a]
-    ref = np.sqrt(sum(ck * u for ck, u in zip(c, unit)))
-    assert rel_err(value, ref) < 1e-9
-    freq = np.sqrt(tr.frequency_domain_variance(v, terrain, 12.0, rows, rtol=1e-9))
-    np.testing.assert_allclose(value[1], freq, rtol=1e-6)
-    # gradient in G_d(n0) with G traced inside jit (noise intensity traced too)
-    gd = float(terrain.gd_n0)
-    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
-        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
-    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
-    np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
+    value = _against_independent_references(v, terrain, rows)  # signed weights, correlated noise
     # sweeps, a tuning mission and the sensitivity report take it as any terrain model
     sweep = tr.sweep_hull_accelerations(tr.stack_vehicles([v]), terrain, SPEEDS)
     np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=1e-12)

@@ -140,12 +140,6 @@ def provenance(args, *, terrain=None, station=None, **extra) -> list:
     return lines
 
 
-def report_header(lines, prefix: str = "> - ") -> str:
-    """A provenance block for the top of a report: one line each, a quoted Markdown list by default
-    (``prefix="# "`` for plain-text files), then a blank line."""
-    return "".join(f"{prefix}{line}\n" for line in lines) + "\n"
-
-
 SOLVER_CHOICES = ("auto", "modal", "bartels-stewart", "kronecker")
 
 
