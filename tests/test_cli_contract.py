@@ -171,8 +171,31 @@ def test_ctrl_c_while_the_files_are_written_completes_the_set(tmp_path, monkeypa
         real(fig, path, **kw)
 
     monkeypatch.setattr(tr.io, "save_figure", save_and_interrupt)
-    out = tmp_path / "modes"
-    assert main(["modes", "--out", str(out)]) == 130
-    assert sorted(p.name for p in out.iterdir()) == ["modes.csv", "modes.png"]  # the whole set, then the exit
-    assert capsys.readouterr().err.strip() == "trackride modes: interrupted"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+    # a terminal's Ctrl-C handler, also when the suite runs as a background job (SIGINT ignored)
+    outer = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        out = tmp_path / "modes"
+        assert main(["modes", "--out", str(out)]) == 130
+        assert sorted(p.name for p in out.iterdir()) == ["modes.csv", "modes.png"]  # the whole set, then the exit
+        assert capsys.readouterr().err.strip() == "trackride modes: interrupted"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+    finally:
+        signal.signal(signal.SIGINT, outer)
+
+
+def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_while_writing(tmp_path, monkeypatch):
+    import signal
+
+    real = tr.io.save_figure
+
+    def save_and_interrupt(fig, path, **kw):
+        os.kill(os.getpid(), signal.SIGINT)
+        real(fig, path, **kw)
+
+    monkeypatch.setattr(tr.io, "save_figure", save_and_interrupt)
+    outer = signal.signal(signal.SIGINT, signal.SIG_IGN)  # e.g. `trackride modes &` from a script
+    try:
+        assert main(["modes", "--out", str(tmp_path / "modes")]) == 0
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, outer)

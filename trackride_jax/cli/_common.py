@@ -72,7 +72,8 @@ def uninterrupted():
 
     The files of a run are then all written or (interrupted before this block) none of them:
     never a partial set. Each file is still written atomically. Outside the main thread (where
-    signal handlers cannot be set) the block runs as is.
+    signal handlers cannot be set) the block runs as is; a process that ignores SIGINT (e.g. a
+    background job of a non-interactive shell) keeps ignoring it.
     """
     import signal
     import threading
@@ -86,7 +87,7 @@ def uninterrupted():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-    if caught:
+    if caught and previous is not signal.SIG_IGN:
         raise KeyboardInterrupt
 
 
