@@ -7,6 +7,15 @@ kernel's limit of memory mappings (``vm.max_map_count`` = 65530 here; two test m
 reach ~9000 mappings). So jit caches are cleared after every test module (``jax.clear_caches``,
 then a garbage collection), and no persistent compilation cache is used. Numbers are unchanged:
 only recompilation of programs a later module needs again.
+
+Measured (2-core machine, 377 tests, ~30 min; almost all of it compiling distinct programs):
+JAX's persistent compilation cache in a per-session folder (every program, small ones too,
+reloaded after the clear) gave no gain (72 % of the suite after 27 min), and pytest-xdist with
+two workers (``-n auto --dist loadfile``) none either (95 % after 27 min, then one worker alone
+on the largest modules): each worker ran at about one core, while the serial run already uses
+about 1.3 (user / wall time, measured on two modules). What
+would shorten the suite is fewer distinct programs (shared shapes, vehicles and speed grids
+across tests), not caching or parallel workers.
 """
 
 import gc
