@@ -13,9 +13,9 @@ JAX's persistent compilation cache in a per-session folder (every program, small
 reloaded after the clear) gave no gain (72 % of the suite after 27 min), and pytest-xdist with
 two workers (``-n auto --dist loadfile``) none either (95 % after 27 min, then one worker alone
 on the largest modules): each worker ran at about one core, while the serial run already uses
-about 1.3 (user / wall time, measured on two modules). What
-would shorten the suite is fewer distinct programs (shared shapes, vehicles and speed grids
-across tests), not caching or parallel workers.
+about 1.3 (user / wall time, measured on two modules). What would shorten the suite is fewer
+distinct programs (shared shapes, vehicles and speed grids across tests), not caching or
+parallel workers.
 """
 
 import gc

@@ -161,16 +161,23 @@ def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):
     assert "--bands: band" in capsys.readouterr().err
 
 
-def test_ctrl_c_while_the_files_are_written_completes_the_set(tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def sigint_between_files(monkeypatch):
+    """Every figure save first sends this process SIGINT: a Ctrl-C between a command's CSV and its PNG."""
     import signal
 
     real = tr.io.save_figure
 
     def save_and_interrupt(fig, path, **kw):
-        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C arrives between the CSV and the PNG
+        os.kill(os.getpid(), signal.SIGINT)
         real(fig, path, **kw)
 
     monkeypatch.setattr(tr.io, "save_figure", save_and_interrupt)
+
+
+def test_ctrl_c_while_the_files_are_written_completes_the_set(tmp_path, sigint_between_files, capsys):
+    import signal
+
     # a terminal's Ctrl-C handler, also when the suite runs as a background job (SIGINT ignored)
     outer = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
@@ -183,16 +190,9 @@ def test_ctrl_c_while_the_files_are_written_completes_the_set(tmp_path, monkeypa
         signal.signal(signal.SIGINT, outer)
 
 
-def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_while_writing(tmp_path, monkeypatch):
+def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_while_writing(tmp_path, sigint_between_files):
     import signal
 
-    real = tr.io.save_figure
-
-    def save_and_interrupt(fig, path, **kw):
-        os.kill(os.getpid(), signal.SIGINT)
-        real(fig, path, **kw)
-
-    monkeypatch.setattr(tr.io, "save_figure", save_and_interrupt)
     outer = signal.signal(signal.SIGINT, signal.SIG_IGN)  # e.g. `trackride modes &` from a script
     try:
         assert main(["modes", "--out", str(tmp_path / "modes")]) == 0

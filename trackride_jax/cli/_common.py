@@ -78,7 +78,7 @@ def uninterrupted():
     import signal
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
         return
     caught = []
@@ -87,7 +87,7 @@ def uninterrupted():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-    if caught and previous is not signal.SIG_IGN:
+    if caught:
         raise KeyboardInterrupt
 
 
