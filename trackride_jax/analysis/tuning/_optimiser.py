@@ -144,7 +144,7 @@ def _strong(tree):
 
 
 def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, learning_rate: float = 0.1,
-         final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 1e-13, ftol_patience: int = 10,
+         final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 1e-11, ftol_patience: int = 10,
          lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
     """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
 
@@ -170,7 +170,11 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
         final_lr_fraction: learning rate at the last step / learning_rate, in (0, 1].
         gtol: stop when the gradient norm in u is <= gtol (>= 0).
         ftol: stop when abs(cost_k - cost_{k-1}) <= ftol * abs(cost_{k-1}) for ``ftol_patience``
-            consecutive steps (>= 0; 0 disables it).
+            consecutive steps (>= 0; 0 disables it). The default 1e-11 is the accuracy the cost is
+            verified to against independent references: below it a step changes nothing the
+            cost resolves. (With 1e-13 the default ``trackride tune`` on the paper vehicle ran
+            to ``max_steps`` = 500 while its cost had settled to 12 digits by step 460, the
+            gradient norm stalling at 3e-7..2e-6 above ``gtol``.)
         start: starting point: None (the baseline), a Vehicle, or an unconstrained position
             (e.g. ``result.position`` or a checkpoint) of length ``problem.n_params``.
         step_offset: steps already taken (resume: the step counter and the learning-rate
