@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as sl
 
 import trackride_jax as tr
-from helpers import vehicle_n3
+from helpers import scipy_output_rms, vehicle_n3
 
 G = 9.80665
 
@@ -155,3 +155,43 @@ def test_travel_limits_as_exceedance_probabilities():
                                rtol=1e-10)
     with pytest.raises(tr.InvalidParameterError, match="travel_exceedance"):
         tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), travel_limit=0.3, travel_exceedance=0.7)
+
+
+def test_no_static_support_is_refused_eagerly_and_nan_in_jit():
+    v = vehicle_n3()
+    for bad in (v.replace(k_s=0.0), v.replace(k_w=0.0)):  # hull unsupported; the whole vehicle falls
+        for fn in (tr.static_equilibrium, tr.static_wheel_loads):
+            with pytest.raises(tr.InvalidParameterError, match=r"no static equilibrium.*k_s = .*k_w = "):
+                fn(bad)
+    jitted = jax.jit(lambda k: tr.static_wheel_loads(v.replace(k_s=k)))
+    assert np.all(np.isnan(jitted(np.zeros(3))))  # not the wheels' own weights an exactly singular LU returns
+    np.testing.assert_allclose(jitted(v.k_s), tr.static_wheel_loads(v), rtol=1e-14)
+
+
+def test_a_wheel_without_track_stiffness_carries_no_load_and_ratio_zero():
+    v = vehicle_n3().replace(k_w=[0.0, 6e5, 6e5])  # stationary: wheel 1 hangs from its spring
+    st = tr.static_equilibrium(v)
+    weight = (float(v.hull_mass) + float(np.sum(np.asarray(v.wheel_mass)))) * G
+    assert float(st.wheel_loads[0]) == 0.0 and np.sum(st.wheel_loads) == pytest.approx(weight, rel=1e-12)
+    load = tr.wheel_load(v, tr.Terrain(0.01, 1.5), [10.0])
+    assert float(load.ratio[0, 0]) == 0.0 and float(load.rms_dynamic[0, 0]) == 0.0
+    # the other wheels: rms dynamic contact force from scipy alone over the static load by hand
+    f, _ = (np.asarray(m) for m in tr.augmented_system(v, tr.Terrain(0.01, 1.5), 10.0))
+    n = 3
+    for i in (1, 2):
+        row = np.zeros(f.shape[0])
+        row[4 + 2 * i] = -float(v.k_w[i])  # y_i in X (interleaved positions), h_i after X
+        row[2 * n + 4 + i] = float(v.k_w[i])
+        ref = scipy_output_rms(v, tr.Terrain(0.01, 1.5), 10.0, row)[0] / float(st.wheel_loads[i])
+        assert float(load.ratio[0, i]) == pytest.approx(ref, rel=1e-9)
+    worst = tr.ride_metric(v, tr.Terrain(0.01, 1.5), [10.0], "max_wheel_load_ratio")
+    assert float(worst[0, 0]) == pytest.approx(float(np.max(load.ratio)), rel=1e-12)
+
+
+def test_a_rigid_body_mode_has_damping_ratio_zero_not_nan():
+    v = vehicle_n3().replace(k_s=0.0)  # hull bounce and pitch free: lambda = 0 twice
+    modes = tr.mode_properties(v)
+    lam = sl.eigvals(np.asarray(tr.vehicle_state_space(v).F_X))
+    assert np.sum(np.abs(lam) < 1e-9) == 2
+    assert not np.any(np.isnan(np.asarray(modes.damping_ratio)))
+    assert np.sum(np.asarray(modes.damping_ratio) == 0.0) >= 2

@@ -329,3 +329,39 @@ def test_public_functions_under_jit_with_the_vehicle_captured_from_the_enclosing
         np.testing.assert_allclose(jax.jit(fn)(speeds), fn(speeds), rtol=1e-11, err_msg=name)
     alpha = jax.jit(lambda a: tr.rms_hull_accelerations(v, tr.Terrain(0.01, a), 5.0).bounce)(1.5)
     assert float(alpha) == pytest.approx(float(tr.rms_hull_accelerations(v, TERRAIN, 5.0).bounce), rel=1e-11)
+
+
+def test_invalid_traced_speeds_and_terrains_give_nan_not_a_number_that_looks_valid():
+    """Inside jit nothing can raise: a speed <= 0, a negative variance or a wave-number <= 0 must
+    poison the results (eagerly each raises); valid traced values give the eager numbers."""
+    v = tr.paper_vehicle()
+
+    @jax.jit
+    def f(s2, alpha, speeds):
+        t = tr.Terrain(s2, alpha)
+        r = tr.rms_hull_accelerations(v, t, speeds)
+        return jnp.stack([r.bounce, r.pitch, tr.iso_weighted_rms(v, t, speeds).vertical[..., 0]], axis=-1)
+
+    good = np.asarray(f(0.01, 1.5, SPEEDS))
+    assert good[1, 0] == pytest.approx(_scipy_hull(v, [8.0])[0, 0], rel=1e-9)
+    bad_speed = np.asarray(f(0.01, 1.5, jnp.array([1.5, -8.0, 20.0])))
+    assert np.all(np.isnan(bad_speed[1])) and np.array_equal(bad_speed[[0, 2]], good[[0, 2]])
+    assert np.all(np.isnan(np.asarray(f(0.01, 1.5, jnp.array([1.5, 0.0, jnp.nan])))[1:]))
+    for s2, alpha in ((-0.01, 1.5), (0.01, 0.0), (0.01, -1.5), (jnp.inf, 1.5)):
+        assert np.all(np.isnan(np.asarray(f(s2, alpha, SPEEDS)))), (s2, alpha)
+    assert np.all(np.asarray(f(0.0, 1.5, SPEEDS)) == 0.0)  # a flat terrain is valid: zero response
+    for kwargs in (dict(sigma2=-0.01, alpha=1.5), dict(sigma2=0.01, alpha=0.0)):
+        with pytest.raises(tr.InvalidParameterError):
+            tr.Terrain(**kwargs)
+    with pytest.raises(tr.InvalidParameterError, match="speeds"):
+        tr.rms_hull_accelerations(v, TERRAIN, [-8.0])
+
+
+def test_shapes_and_values_of_secondary_arguments_are_checked():
+    v = tr.paper_vehicle()
+    with pytest.raises(tr.InvalidParameterError, match="station must be"):
+        tr.iso_weighted_rms(v, TERRAIN, [5.0], station=[[0.0, 1.0]])
+    with pytest.raises(tr.InvalidParameterError, match=r"travel_limit .* shape \(7,\)"):
+        tr.travel_exceedance_probability(v, TERRAIN, [5.0], [0.1, 0.2])
+    with pytest.raises(tr.InvalidParameterError, match="rows must be finite"):
+        tr.rms_outputs(v, TERRAIN, [5.0], np.full((1, 25), np.nan))

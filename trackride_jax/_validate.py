@@ -154,11 +154,13 @@ def check_integer(name, value, minimum):
 
 
 def check_rows(vehicle, rows):
-    """Output rows (n_outputs, 3N+4) on X_a as float64; raise on another shape."""
+    """Output rows (n_outputs, 3N+4) on X_a as float64; raise on another shape or (concrete) a non-finite entry."""
     rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
     n = augmented_size(vehicle.n_wheels)
     if rows.ndim != 2 or rows.shape[1] != n:
         raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
+    if is_concrete(rows) and not np.all(np.isfinite(np.asarray(rows))):
+        raise InvalidParameterError(f"rows must be finite, got {format_value(rows)}")
     return rows
 
 

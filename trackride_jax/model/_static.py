@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._system import GRAVITY, deflection_matrix, mass_damping_stiffness, vehicle_state_space
+from ._system import GRAVITY, deflection_matrix, mass_damping_stiffness, static_displacements, vehicle_state_space
 
 
 class StaticEquilibrium(NamedTuple):
@@ -48,10 +48,12 @@ class StaticEquilibrium(NamedTuple):
 
 
 def static_equilibrium(vehicle, g: float = GRAVITY) -> StaticEquilibrium:
-    """The static equilibrium of ``vehicle`` under gravity g [m/s^2] (jittable, differentiable)."""
-    _, _, stiffness, _ = mass_damping_stiffness(vehicle)
-    weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
-    q = jnp.linalg.solve(stiffness, -weight)
+    """The static equilibrium of ``vehicle`` under gravity g [m/s^2] (jittable, differentiable).
+
+    A vehicle with no static equilibrium (every k_s or every k_w zero: a singular stiffness matrix)
+    raises InvalidParameterError naming k_s and k_w; traced, its fields are NaN.
+    """
+    q = static_displacements(vehicle, g)
     compression = -(deflection_matrix(vehicle) @ q)
     return StaticEquilibrium(-q[0], q[1], compression, vehicle.k_s * compression, -vehicle.k_w * q[2:])
 
@@ -62,7 +64,7 @@ class ModeProperties(NamedTuple):
     Attributes:
         natural_frequency_hz: abs(lambda) / 2 pi [Hz] per mode (complex pairs once, Im > 0 first,
             then real modes), shape (M,).
-        damping_ratio: -Re lambda / abs(lambda), shape (M,).
+        damping_ratio: -Re lambda / abs(lambda), shape (M,) (0 for a rigid-body mode, lambda = 0).
         is_hull: True for the hull (bounce / pitch) modes, shape (M,) (no derivative).
     """
 
@@ -85,4 +87,6 @@ def mode_properties(vehicle) -> ModeProperties:
     energy = mass[:, None] * jnp.abs(shapes) ** 2
     hull_share = jnp.sum(energy[:2], axis=0) / jnp.sum(energy, axis=0)
     mag = jnp.abs(lam)
-    return ModeProperties(mag / (2 * jnp.pi), -jnp.real(lam) / mag, hull_share > 0.5)
+    moving = mag > 0  # a rigid-body mode (lambda = 0) has no damping ratio: reported 0, as modal_analysis does
+    zeta = jnp.where(moving, -jnp.real(lam) / jnp.where(moving, mag, 1.0), 0.0)
+    return ModeProperties(mag / (2 * jnp.pi), zeta, hull_share > 0.5)

@@ -22,7 +22,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from .._errors import InvalidParameterError, format_value, is_concrete
 from ._vehicle import Vehicle
 
 GRAVITY = 9.80665  # [m/s^2], standard gravity
@@ -192,16 +194,54 @@ def hull_acceleration_rows(vehicle: Vehicle) -> jax.Array:
     return rows[jnp.array([HULL_BOUNCE_RATE, HULL_PITCH_RATE])]
 
 
+# a stiffness matrix whose diagonally scaled condition number exceeds this has a rigid-body mode
+# within rounding (hull or whole vehicle unsupported): no static equilibrium
+_SINGULAR_STIFFNESS_COND = 1e13
+
+
+def static_displacements(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
+    """q_s, shape (N+2,): K q_s = -[m_h g, 0, m_w g] (y positive up) [m, rad]; NaN without support.
+
+    A vehicle whose K is singular has no static equilibrium: every k_s = 0 leaves the hull
+    unsupported, every k_w = 0 (and no other ground contact) lets the whole vehicle fall. Such a
+    design is refused with an error naming k_s and k_w when concrete; traced, its result is NaN
+    (never the finite numbers an exactly singular LU can still return for the supported part).
+    """
+    _, _, stiffness, _ = mass_damping_stiffness(vehicle)
+    if is_concrete(vehicle):
+        k = np.asarray(stiffness, dtype=float)
+        d = np.sqrt(np.abs(np.diag(k)))
+        cond = np.inf if np.any(d == 0) else np.linalg.cond(k / d[:, None] / d[None, :])
+        if not cond < _SINGULAR_STIFFNESS_COND:
+            raise InvalidParameterError(
+                "vehicle has no static equilibrium: its stiffness matrix is singular (the hull needs k_s > 0 "
+                "at its wheels and the vehicle k_w > 0 under them; got k_s = "
+                f"{format_value(vehicle.k_s)} N/m, k_w = {format_value(vehicle.k_w)} N/m)")
+    weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
+    q_static = jnp.linalg.solve(stiffness, -weight)
+    return q_static * jnp.where(jnp.all(jnp.isfinite(q_static)), 1.0, jnp.nan)
+
+
 def static_wheel_loads(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
     """Static vertical load on each road wheel [N], shape (N,): the model's equilibrium under gravity.
 
     Solves K q_s = -[m_h g, 0, m_w g] (y positive up) and returns the contact force
-    -k_wi y_i,s, so the loads add up to the total weight (m_h + sum m_wi) g.
+    -k_wi y_i,s, so the loads add up to the total weight (m_h + sum m_wi) g. A vehicle with no
+    static equilibrium (singular K: :func:`static_displacements`) is refused, or NaN when traced.
     """
-    _, _, stiffness, _ = mass_damping_stiffness(vehicle)
-    weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
-    q_static = jnp.linalg.solve(stiffness, -weight)
-    return -vehicle.k_w * q_static[2:]
+    return -vehicle.k_w * static_displacements(vehicle, g)[2:]
+
+
+def per_static_load(value, static):
+    """``value / static`` per wheel, 0 where both are 0 (a wheel with k_w = 0 carries no force at all).
+
+    Static and dynamic contact forces are both proportional to k_w,i, so a wheel without a track
+    stiffness has neither: its load ratio is 0 (nothing to lose), not 0/0. A nonzero value over a
+    zero static load gives inf. Derivatives are those of the division where static != 0, 0 elsewhere.
+    """
+    loaded = static != 0
+    ratio = value / jnp.where(loaded, static, 1.0)
+    return jnp.where(loaded, ratio, jnp.where(value == 0, 0.0, jnp.inf))
 
 
 def filtered_system(fx, dx, blocks):

@@ -130,6 +130,21 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
             check_noise_intensity(c, a, np.asarray(q), name)
 
 
+def components_or_nan(terrain):
+    """(c, a) of ``terrain`` with every c_k NaN unless the values are valid (see :func:`check_terrain_model`).
+
+    The traced counterpart of the eager check: inside ``jit`` a negative variance, a wave-number
+    <= 0 or a non-finite value cannot raise, so it turns every result computed from the
+    components into NaN instead of a number that looks valid (a negative sigma2 would otherwise
+    give rms 0, alpha <= 0 finite values). On valid values it multiplies by 1 (no number changes).
+    """
+    c, a = terrain.exponential_components()
+    ok = jnp.all(jnp.isfinite(a) & (a > 0)) & jnp.all(jnp.isfinite(c))
+    if terrain.noise_intensity() is None:  # independent components: each a variance
+        ok = ok & jnp.all(c >= 0)
+    return c * jnp.where(ok, 1.0, jnp.nan), a
+
+
 def check_noise_intensity(c, a, q, name="terrain"):
     """Raise unless Q [m^2 rad/m] is finite, symmetric positive semi-definite and gives the variances c [m^2]."""
     from ._spectral_fit import variances_from_intensity

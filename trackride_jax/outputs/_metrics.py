@@ -26,7 +26,9 @@ from jax.scipy.special import erfc
 
 from .._errors import InvalidParameterError, is_concrete
 from ..model._filters import COMFORT_BANDS
-from ..model._system import filtered_system, mass_damping_stiffness, static_wheel_loads, vehicle_state_space
+from ..model._terrain import components_or_nan
+from ..model._system import (filtered_system, mass_damping_stiffness, per_static_load, static_wheel_loads,
+                             vehicle_state_space)
 from ..solvers._covariance import (_system_matrices, check_inputs, check_system, component_variances, modal_only,
                                    resolve_auto, run_checked, sizer, weight_components)
 from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
@@ -62,7 +64,7 @@ def _metric_kernel(vehicle, terrain, speeds, stations, specs, filter_name, formu
     """Variances (speeds.shape + (k,)) of the rows of ``specs`` (all with filter ``filter_name``), and the status."""
     rows = _group_rows(vehicle, stations, specs)
     ext_fx, ext_dx, out_rows = _extended_system(vehicle, rows, filter_name)
-    c, a = terrain.exponential_components()
+    c, a = components_or_nan(terrain)
     unit, status = component_variances(ext_fx, ext_dx, vehicle.lag_distances, a, speeds.reshape(-1), out_rows,
                                        formulation, solver, default_squarings=_squarings_default(filter_name))
     unit = jnp.where(unit > 0, unit, jnp.where(jnp.isnan(unit), unit, 0.0))
@@ -133,7 +135,7 @@ def report(spec, vehicle, var):
     value = var if spec.mean_square else safe_sqrt(var)
     if spec.scale is not None:
         scale = spec.scale(vehicle)
-        value = value / (scale**2 if spec.mean_square else scale)
+        value = per_static_load(value, scale**2 if spec.mean_square else scale)
     if spec.reduce == "max":
         value = jnp.max(value, axis=-1, keepdims=True)
     return value
@@ -254,6 +256,9 @@ def travel_exceedance_probability(vehicle, terrain, speeds, travel_limit, formul
         shape ``speeds.shape + (N,)``, dimensionless.
     """
     limit = check_positive("travel_limit", travel_limit, "m")
+    if limit.shape not in ((), (vehicle.n_wheels,)):
+        raise InvalidParameterError(f"travel_limit must be a scalar or one value per wheel, shape ({vehicle.n_wheels},) "
+                                    f"[m], got shape {limit.shape}")
     return exceedance_probability(rms_suspension_deflection(vehicle, terrain, speeds, formulation, solver), limit)
 
 
@@ -294,7 +299,7 @@ def wheel_load(vehicle, terrain, speeds, formulation="exact", solver="auto"):
     """
     rms = safe_sqrt(_variance(vehicle, terrain, speeds, "wheel_load", 0.0, formulation, solver))
     static = static_wheel_loads(vehicle)
-    return WheelLoad(rms, static, rms / static)
+    return WheelLoad(rms, static, per_static_load(rms, static))
 
 
 def rms_wheel_acceleration(vehicle, terrain, speeds, formulation="exact", solver="auto"):
@@ -453,7 +458,7 @@ def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", st
         response = _filter_response(FILTERS[spec.filter], jnp.asarray(omega, dtype=jnp.float64))
         psd = psd * jnp.abs(response)[:, None] ** 2
     if spec.scale is not None:
-        psd = psd / spec.scale(vehicle)[None, :] ** 2
+        psd = per_static_load(psd, spec.scale(vehicle)[None, :] ** 2)
     return psd
 
 

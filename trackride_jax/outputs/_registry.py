@@ -61,6 +61,9 @@ def resolve_stations(vehicle, station) -> jax.Array:
                 raise InvalidParameterError(
                     f"unknown station name {item!r}; valid names are {list(STATION_NAMES)} or a position in m")
         else:
+            if np.ndim(item) != 0:
+                raise InvalidParameterError(f"station must be a number [m], a name or a flat sequence of those, "
+                                            f"got an entry of shape {np.shape(item)}")
             out.append(jnp.asarray(item, dtype=jnp.float64))
     x = jnp.stack(out)
     if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):

@@ -9,9 +9,9 @@ import jax
 import jax.numpy as jnp
 
 from ..solvers._covariance import _system_matrices, check_inputs, component_variances, run_checked, sizer
-from .._errors import InvalidParameterError
-from ..model._system import augmented_size, hull_acceleration_rows, vehicle_state_space
-from ..model._terrain import TerrainModel
+from ..model._system import hull_acceleration_rows, vehicle_state_space
+from ..model._terrain import TerrainModel, components_or_nan
+from .._validate import check_rows
 from ..model._vehicle import Vehicle
 
 
@@ -58,7 +58,7 @@ def _output_variance_and_status(vehicle, terrain, speeds, rows, formulation, sol
 def _output_rms_and_status(vehicle, terrain, speeds, rows, formulation, solver):
     """(rms (S, n_outputs), status) of rows @ X_a for the whole terrain model; NaN unless OK."""
     unit, status = _output_variance_and_status(vehicle, terrain, speeds, rows, formulation, solver)
-    return rms_from_components(terrain.exponential_components()[0], unit), status
+    return rms_from_components(components_or_nan(terrain)[0], unit), status
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
@@ -122,9 +122,6 @@ def rms_outputs(vehicle: Vehicle, terrain: TerrainModel, speeds, rows, formulati
         rms values, shape ``speeds.shape + (n_outputs,)`` [units of y].
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
-    rows = jnp.atleast_2d(jnp.asarray(rows, dtype=jnp.float64))
-    n = augmented_size(vehicle.n_wheels)
-    if rows.ndim != 2 or rows.shape[1] != n:
-        raise InvalidParameterError(f"rows must have shape (n_outputs, {n}), got {rows.shape}")
+    rows = check_rows(vehicle, rows)
     return run_checked(lambda v, s: _output_kernel(v, terrain, speeds, rows, formulation, s), solver, vehicle,
                        sizer(_system_matrices, terrain, speeds, formulation))

@@ -31,7 +31,8 @@ from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposit
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
-from ..model._terrain import TerrainModel, check_terrain_model, first_order_or_refuse, host_wavenumbers
+from ..model._terrain import (TerrainModel, check_terrain_model, components_or_nan, first_order_or_refuse,
+                              host_wavenumbers)
 from ..model._vehicle import Vehicle
 
 
@@ -119,10 +120,15 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
     if wavenumbers.shape[0] == 1:  # the first-order terrain: exactly the one-component arithmetic
         out, status = variance_with_status(fx, dx, lags, wavenumbers[0], speeds, rows, formulation, solver,
                                            balance, default_squarings)
-        return out[None], status
-    out, status = jax.vmap(lambda a: variance_with_status(fx, dx, lags, a, speeds, rows, formulation, solver,
-                                                          balance, default_squarings))(wavenumbers)
-    return out, status[0]
+        out, status = out[None], status
+    else:
+        out, status = jax.vmap(lambda a: variance_with_status(fx, dx, lags, a, speeds, rows, formulation, solver,
+                                                              balance, default_squarings))(wavenumbers)
+        status = status[0]
+    # a traced speed that is not positive and finite cannot raise: its results are NaN, never a number
+    # that looks valid (a negative speed runs the terrain backwards through the same formulas)
+    valid = jnp.isfinite(speeds) & (speeds > 0)
+    return out * jnp.where(valid, 1.0, jnp.nan).reshape((1, -1) + (1,) * (out.ndim - 2)), status
 
 
 def weight_components(variances, unit):
@@ -347,7 +353,7 @@ def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, so
 def _covariance_kernel(vehicle, terrain, speeds, formulation, solver):
     flat = speeds.reshape(-1)
     fx, dx = vehicle_state_space(vehicle)
-    c, a = terrain.exponential_components()
+    c, a = components_or_nan(terrain)
     unit, status = component_variances(fx, dx, vehicle.lag_distances, a, flat, None, formulation, solver)
     z = weight_components(c, unit)
     return z.reshape(speeds.shape + z.shape[-2:]), status

@@ -9,7 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from ...model._static import mode_properties, static_equilibrium
-from ...model._system import filtered_system, hull_acceleration_rows, static_wheel_loads, vehicle_state_space
+from ...model._system import (filtered_system, hull_acceleration_rows, per_static_load, static_wheel_loads,
+                              vehicle_state_space)
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
 from ...solvers._covariance import output_variance_of_blocks
 from ._parametrisation import _position_to_values, _values_to_vehicle
@@ -95,12 +96,12 @@ def _evaluate_vehicle(static, data, vehicle):
     else:  # a registry output: the mean (or max) over its rows of the reported value squared
         spec = static.spec
         scale = 1.0 if spec.scale is None else spec.scale(vehicle) ** (1 if spec.mean_square else 2)
-        rows_ms = extra / scale
+        rows_ms = per_static_load(extra, scale)
         ms = jnp.max(rows_ms, axis=-1) if spec.reduce == "max" else jnp.mean(rows_ms, axis=-1)
     mission = jnp.sum(data["terrain_weights"][:, None] * data["speed_weights"][None, :] * ms)
     comfort = mission / data["baseline_comfort"]
     static_load = static_wheel_loads(vehicle)
-    ratio = load / static_load
+    ratio = per_static_load(load, static_load)
     # an absent constraint has an infinite limit: ratio 0, never penalised (no recompile either way)
     travel_g = data["travel_sigmas"] * defl / data["travel_limit"]  # z = 3 unless travel_exceedance
     load_g = ratio / data["load_fraction"]
