@@ -76,6 +76,51 @@ def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     assert err.strip() == "trackride rms: interrupted"
 
 
+def test_console_entry_ends_an_interrupted_run_without_interpreter_shutdown(monkeypatch):
+    """After Ctrl-C the ``trackride`` entry point exits by os._exit(130) (a normal shutdown could
+    crash inside XLA, exit 139); any other status exits normally."""
+    import trackride_jax.cli._main as cli_main
+
+    class Exited(Exception):
+        pass
+
+    def fake_exit(code):
+        raise Exited(code)
+
+    monkeypatch.setattr(os, "_exit", fake_exit)
+    monkeypatch.setattr(cli_main, "main", lambda: 130)
+    with pytest.raises(Exited) as hard:
+        cli_main.console_main()
+    assert hard.value.args == (130,)
+    monkeypatch.setattr(cli_main, "main", lambda: 2)
+    with pytest.raises(SystemExit) as soft:
+        cli_main.console_main()
+    assert soft.value.code == 2
+
+
+def test_a_path_to_our_own_standard_output_is_standard_output_and_links_stay_links(tmp_path, monkeypatch):
+    """``--out /dev/stdout`` with standard output redirected to a file: /dev/stdout is a link
+    (via /proc/self/fd/1) to that regular file, and replacing it by rename replaced /dev/stdout
+    itself. Here a link in tmp_path stands for /dev/stdout (same situation, nothing global at risk)."""
+    import sys
+
+    captured = tmp_path / "captured.txt"
+    link = tmp_path / "stdout_link"
+    link.symlink_to(captured)
+    outer = sys.stdout
+    with open(captured, "w") as fake_stdout:
+        monkeypatch.setattr(sys, "stdout", fake_stdout)
+        assert main(["rms", "--speeds", "5", "--out", str(link)]) == 0
+    monkeypatch.setattr(sys, "stdout", outer)
+    lines = [line for line in captured.read_text().splitlines() if not line.startswith("# ")]
+    assert link.is_symlink() and lines[0].startswith("speed_m_per_s,") and len(lines) == 2  # the CSV alone
+    target, other = tmp_path / "real.csv", tmp_path / "other.csv"  # a link to a regular file: a link after
+    target.write_text("old")
+    other.symlink_to(target)
+    assert main(["rms", "--speeds", "5", "--out", str(other)]) == 0
+    assert other.is_symlink() and "speed_m_per_s," in target.read_text()
+
+
 def test_metrics_at_one_speed(capsys):
     assert main(["metrics", "--speeds", "10"]) == 0
     out = capsys.readouterr().out

@@ -239,6 +239,23 @@ class OutputPathError(InvalidParameterError):
     """An output path that cannot be written (named with the option it came from)."""
 
 
+def _is_standard_output(path: Path) -> bool:
+    """True when ``path`` (following links) is the file this process's standard output is open on,
+    e.g. /dev/stdout or /proc/self/fd/1 redirected to a file: written as ``-``, never replaced."""
+    import sys
+
+    try:
+        return os.path.samestat(os.stat(path), os.fstat(sys.stdout.fileno()))
+    except (OSError, ValueError, AttributeError):  # no such file, or no real stdout (captured)
+        return False
+
+
+def _through_links(path: Path) -> Path:
+    """The file a symlink chain ends at (a link to a regular file keeps being a link: the file it
+    names is replaced atomically, not the link); ``path`` itself when it is no link."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
 def _is_special(path: Path) -> bool:
     """True for an existing non-regular, non-directory target (FIFO, character device, or a
     symlink to one, e.g. /dev/stdout): written in place, never replaced."""
@@ -269,13 +286,15 @@ def _probe_directory(directory: Path, option: str, shown) -> None:
 def check_output_file(path, option: str = "--out"):
     """Check, before any work, that a single output file can be written; returns the target.
 
-    ``"-"`` is standard output (returned as ``"-"``); an existing FIFO or character device (or a
-    symlink to one) is written in place; otherwise the file is written atomically and its folder
+    ``"-"`` is standard output (returned as ``"-"``), and so is a path that is the file standard
+    output is open on (``/dev/stdout`` redirected to a file); an existing FIFO or character device
+    (or a symlink to one) is written in place; a symlink to a regular file keeps being a link (the
+    file it names is what is replaced); otherwise the file is written atomically and its folder
     must exist or be creatable and be writable. Raises :class:`OutputPathError` naming ``option``.
     """
-    if str(path) == "-":
+    if str(path) == "-" or _is_standard_output(Path(path)):
         return "-"
-    target = Path(path)
+    target = _through_links(Path(path))
     if _is_special(target):
         if not os.access(target, os.W_OK):
             raise OutputPathError(f"{option}: {target} is not writable")
@@ -302,17 +321,19 @@ def check_output_dir(path, option: str = "--out") -> Path:
 def atomic_write_bytes(path, data: bytes) -> None:
     """Bytes version of :func:`atomic_write_text`.
 
-    ``"-"`` writes to standard output; an existing FIFO or character device (or a symlink to
-    one, e.g. /dev/stdout) is written in place and never replaced.
+    ``"-"`` writes to standard output, as does a path that is the file standard output is open
+    on (``/dev/stdout`` redirected to a file: writing the link's target by rename would replace
+    /dev/stdout itself); an existing FIFO or character device (or a symlink to one) is written
+    in place and never replaced; a symlink to a regular file stays a link (its target is replaced).
     """
-    if str(path) == "-":
+    if str(path) == "-" or _is_standard_output(Path(path)):
         import sys
 
         sys.stdout.flush()
         sys.stdout.buffer.write(data)
         sys.stdout.buffer.flush()
         return
-    path = Path(path)
+    path = _through_links(Path(path))
     if _is_special(path):
         with open(path, "wb") as fh:
             fh.write(data)

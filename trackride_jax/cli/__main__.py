@@ -1,7 +1,5 @@
 """``python -m trackride_jax.cli``: the same as the ``trackride`` command."""
 
-import sys
+from ._main import console_main
 
-from ._main import main
-
-sys.exit(main())
+console_main()

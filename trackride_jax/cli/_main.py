@@ -45,7 +45,11 @@ def _check_out(args) -> None:
     kind = getattr(args, "out_kind", None)
     if kind is None or getattr(args, "out", None) is None:
         return
-    (tio.check_output_file if kind == "file" else tio.check_output_dir)(args.out)
+    if kind == "file":
+        if tio.check_output_file(args.out) == "-":  # also /dev/stdout: the CSV alone, as for '-'
+            args.out = "-"
+    else:
+        tio.check_output_dir(args.out)
 
 
 def _negative_values(argv):
@@ -89,5 +93,26 @@ def main(argv=None) -> int:
         return 141
 
 
+def console_main() -> None:
+    """The ``trackride`` command: :func:`main` on ``sys.argv``, then the process exits with its status.
+
+    After Ctrl-C (status 130) the process ends by ``os._exit`` once standard output and error are
+    flushed: a normal interpreter shutdown can crash inside XLA (segmentation fault, exit 139) when
+    the interrupt stopped a computation half-way (measured: 2 of 6 interrupts of ``trackride
+    reproduce`` 5-8 s in). Every file was complete by then (atomic writes, ``uninterrupted``).
+    """
+    import os
+
+    code = main()
+    if code == 130:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(130)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
