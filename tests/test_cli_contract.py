@@ -132,6 +132,14 @@ def test_metrics_at_one_speed(capsys):
     (["rms", "--speeds", "3:1:1"], "--speeds gives no speed"),
     (["mobility", "--power-limit", "0"], "--power-limit must be positive"),
     (["tune", "--speed-weights", "1,2", "--steps", "0"], r"--speed-weights must have one share per speed of --speeds \(18\)"),
+    (["tune", "--speeds", "5,10", "--speed-weights", "1,-1", "--steps", "0"], "--speed-weights must be non-negative"),
+    (["psd", "--speed", "0"], "--speed must be positive"),
+    (["rms", "--k-s", "-5"], "--k-s must be non-negative"),
+    (["rms", "--sigma2", "-1"], "--sigma2 must be non-negative"),
+    (["rms", "--alpha", "0"], "--alpha must be positive"),
+    (["metrics", "--station", "nowhere"], "--station: unknown station name"),
+    (["tune", "--parametrisation", "grouped", "--groups", "1,2;3", "--steps", "0"],
+     r"--groups must list every wheel 1\.\.7 exactly once \(wheel 1 = leading wheel"),
 ])
 def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
     import re
@@ -182,7 +190,8 @@ def test_physics_warnings_lift_off_and_light_damping(capsys):
 
 def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
     assert main(["tune", "--steps", "2", "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
-    assert "violates" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "violates" in err and "stopped (max_steps) before converging" in err  # 2 steps: not a verdict
 
 
 def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):

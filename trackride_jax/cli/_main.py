@@ -52,6 +52,30 @@ def _check_out(args) -> None:
         tio.check_output_dir(args.out)
 
 
+# library parameter -> (argparse dest, option) of the commands that pass a user's option to it
+_OPTION_OF_PARAMETER = {
+    "speeds": (("speeds", "--speeds"), ("speed", "--speed")), "weights": (("speed_weights", "--speed-weights"),),
+    "terrain_weights": (("terrain_weights", "--terrain-weights"),), "k_s": (("k_s", "--k-s"),),
+    "c_s": (("c_s", "--c-s"),), "sigma2": (("sigma2", "--sigma2"),), "alpha": (("alpha", "--alpha"),),
+    "station": (("station", "--station"),), "travel_limit": (("travel_limit", "--travel-limit"),),
+    "load_fraction": (("load_fraction", "--load-fraction"),), "pitch_length": (("pitch_length", "--pitch-length"),),
+}
+
+
+def _in_option_words(message: str, args) -> str:
+    """An error message from the library in the words of the command line: a leading library
+    parameter name (``weights must ...``) becomes the option the user gave (``--speed-weights
+    must ...``), and "unknown station name" is prefixed with ``--station``; messages that already
+    name an option or a file are unchanged."""
+    head = message.split(" ", 1)[0]
+    for dest, option in _OPTION_OF_PARAMETER.get(head, ()):
+        if getattr(args, dest, None) is not None:
+            return option + message[len(head):]
+    if message.startswith("unknown station name") and getattr(args, "station", None) is not None:
+        return f"--station: {message}"
+    return message
+
+
 def _negative_values(argv):
     """``--speeds -5:10:1`` as ``--speeds=-5:10:1``: argparse takes a value that starts with '-'
     and is not a plain number for an option, and stops with 'expected one argument'."""
@@ -78,7 +102,7 @@ def main(argv=None) -> int:
         _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
         return args.func(args)
     except (InvalidParameterError, ValueError) as exc:
-        print(f"trackride: error: {exc}", file=sys.stderr)
+        print(f"trackride: error: {_in_option_words(str(exc), args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # one line, the conventional 128 + SIGINT status, no traceback
         print(f"trackride {args.command}: interrupted", file=sys.stderr)

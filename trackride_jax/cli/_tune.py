@@ -208,6 +208,9 @@ def problem_from_args(args):
     groups = None
     if args.groups is not None:
         groups = [_wheels("--groups", g) for g in args.groups.split(";")]
+        if args.parametrisation == "grouped" and sorted(i for g in groups for i in g) != list(range(vehicle.n_wheels)):
+            raise InvalidParameterError(f"--groups must list every wheel 1..{vehicle.n_wheels} exactly once "
+                                        f"(wheel 1 = leading wheel; groups separated by ';'), got {args.groups!r}")
     undamped = None if args.undamped is None else _wheels("--undamped", args.undamped)
     return TuningProblem(
         vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
@@ -546,7 +549,12 @@ def cmd_tune(args) -> int:
         return EXIT_INTERRUPTED
     if not result.constraints.all_met:
         n = sum(not it.met for it in result.constraints.items)
-        print(f"trackride tune: the tuned design violates {n} constraint(s) (listed as VIOLATED above): the "
-              f"constraints cannot all be met within the bounds; relax them or widen the bounds", file=sys.stderr)
+        if result.converged:
+            why = "the constraints cannot all be met within the bounds; relax them or widen the bounds"
+        else:
+            why = (f"the optimiser stopped ({result.stopped_by}) before converging, so they may still be met: "
+                   f"continue with --resume --out {out} (or more --steps), or relax the constraints")
+        print(f"trackride tune: the tuned design violates {n} constraint(s) (listed as VIOLATED above): {why}",
+              file=sys.stderr)
         return EXIT_INFEASIBLE
     return 0
