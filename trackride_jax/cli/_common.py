@@ -130,7 +130,7 @@ def provenance(args, *, terrain=None, station=None, **extra) -> list:
         if getattr(args, "terrain", None):
             lines.append(f"terrain: {_file_words(args.terrain)}: {terrain!r}")
         else:
-            lines.append(f"terrain: {terrain!r}")
+            lines.append(f"terrain: {terrain if isinstance(terrain, str) else repr(terrain)}")
     if station is not None:
         lines.append(f"station: {station} (x [m] from the C.G., rearwards +)")
     for key in ("solver", "formulation"):

@@ -47,7 +47,8 @@ def cmd_psd(args) -> int:
     where = f", station {args.station}" if spec.per == "station" or "station" in args.metric else ""
     with uninterrupted():  # both files or neither
         tio.write_csv(out / f"psd_{args.metric}.csv", header, rows,
-                      comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s"))
+                      comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s",
+                                          unit=f"{square}/Hz (one-sided PSD per Hz; frequency_Hz in Hz)"))
         tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [{square}/Hz]", labels if k > 1 else None,
                                  f"{spec.description} at V = {args.speed:g} m/s{where}"), out / f"psd_{args.metric}.png")
     print(f"# written to {out}/psd_{args.metric}.csv and .png")

@@ -84,6 +84,10 @@ def cmd_reproduce(args) -> int:
 
     result, paths = run_reproduce(args.out, quick=args.quick, seed=args.seed,
                                   provenance=provenance(args, vehicle="paper vehicle (Table 1)",
+                                                        terrain="Terrain(sigma2 in {0.01, 0.02, 0.03} m^2, "
+                                                                "alpha=1.5 rad/m) (Table 1)",
+                                                        station="cg (hull C.G.: bounce and pitch)",
+                                                        solver="auto (the default)",
                                                         formulations="exact and paper (eq. 12 as printed)"))
     print(f"# paper study{' (quick grid)' if args.quick else ''}: claims check")
     print(claims_headline(result))

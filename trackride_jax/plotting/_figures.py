@@ -288,7 +288,7 @@ def plot_profile_fit(fit, title: str = "") -> Figure:
     ax.axvspan(*fit.band, color="C0", alpha=0.06, label="fitted band")
     ax.set_xlabel("spatial frequency n [cycles/m]")
     ax.set_ylabel("one-sided PSD G(n) [m$^3$]")
-    ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0 * 1e6:.3g}e-6 m$^3$); "
+    ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
                           f"fit error {fit.fit_error:.2g} rms, data scatter {fit.scatter:.2g}")
     ax.set_ylim(bottom=max(g[pos].min(), 1e-12) / 10)
     ax.grid(True, which="both", alpha=0.3)
