@@ -227,7 +227,7 @@ def static_wheel_loads(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
 
     Solves K q_s = -[m_h g, 0, m_w g] (y positive up) and returns the contact force
     -k_wi y_i,s, so the loads add up to the total weight (m_h + sum m_wi) g. A vehicle with no
-    static equilibrium (singular K: :func:`static_displacements`) is refused, or NaN when traced.
+    static equilibrium (a singular K: every k_s or every k_w zero) is refused, or NaN when traced.
     """
     return -vehicle.k_w * static_displacements(vehicle, g)[2:]
 

@@ -175,7 +175,9 @@ def ride_metrics(vehicle, terrain, speeds, outputs, station=0.0, formulation="ex
 
 _COMMON_ARGS = """
     Args:
-        vehicle: the design; terrain: the random profile (sigma2 [m^2], alpha [rad/m]).
+        vehicle: the design (:class:`Vehicle`).
+        terrain: the random profile, any terrain model (:class:`Terrain`: sigma2 [m^2],
+            alpha [rad/m]; :class:`ISO8608Terrain`, ...).
         speeds: speed(s) V [m/s], > 0, any shape.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: ``"auto"`` (default; exact for every design, see :class:`Auto`), ``"modal"``,
