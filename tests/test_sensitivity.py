@@ -226,9 +226,9 @@ def test_ranking_is_mean_abs_elasticity_over_the_band(results, name):
 def test_top_parameters_and_default_bands(results):
     _, res = results["paper"]
     assert res.bands == S.DEFAULT_BANDS == (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
-    # speeds outside 1-18 m/s get three equal bands over their range (each holding a speed)
-    assert S.default_bands([20.0, 25.0]) == (("low", 20.0, 20.0 + 5 / 3), ("mid", 20.0 + 5 / 3, 20.0 + 10 / 3),
-                                             ("high", 20.0 + 10 / 3, 25.0))
+    # speeds outside 1-18 m/s: up to three groups of the computed speeds, each band holding a speed
+    assert S.default_bands([20.0, 25.0]) == (("low", 20.0, 20.0), ("high", 25.0, 25.0))
+    assert S.default_bands(np.arange(20.0, 31.0)) == (("low", 20.0, 23.0), ("mid", 24.0, 27.0), ("high", 28.0, 30.0))
     assert S.default_bands([22.0]) == (("all", 21.5, 22.5),)
     assert S.default_bands([1.0, 18.0]) == S.DEFAULT_BANDS
     table = S.top_parameters(res, top=3)

@@ -83,15 +83,19 @@ wheel_x[4] = 0.01 m) has a tiny x, so a 1 % change of it moves nothing."""
 
 def default_bands(speeds) -> tuple:
     """The speed bands used when none are given: :data:`DEFAULT_BANDS` when every speed lies in
-    1-18 m/s, else three equal bands (low, mid, high) over the computed range [m/s]."""
+    1-18 m/s, else the computed speeds split in order into up to three groups of nearly equal
+    count (low, mid, high; low and high for two speeds), each band from its lowest to its highest
+    speed [m/s] - so every band holds a computed speed and its edges are speeds the user gave."""
     v = np.asarray(speeds, dtype=float).reshape(-1)
     lo, hi = float(v.min()), float(v.max())
     if lo >= DEFAULT_BANDS[0][1] and hi <= DEFAULT_BANDS[-1][2]:
         return DEFAULT_BANDS
-    if hi - lo <= 1e-9 * hi:
+    distinct = np.unique(v)
+    if distinct.size == 1:
         return (("all", max(0.0, lo - 0.5), hi + 0.5),)
-    edges = np.linspace(lo, hi, 4)
-    return tuple((name, float(edges[i]), float(edges[i + 1])) for i, name in enumerate(("low", "mid", "high")))
+    groups = np.array_split(distinct, min(3, distinct.size))
+    names = ("low", "high") if len(groups) == 2 else ("low", "mid", "high")
+    return tuple((name, float(g[0]), float(g[-1])) for name, g in zip(names, groups))
 
 TERRAIN_PARAMETERS = dict(Terrain.parameters)
 """The first-order terrain's parameters (name -> unit); other terrain models list theirs in ``.parameters``."""
@@ -405,7 +409,7 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
             ``"leading_wheel"``, ``"trailing_wheel"`` (default 0.0, the C.G.).
         bands: speed bands for ranking (see ``parse_bands``); default (None)
             ``default_bands``: the paper's low 1-6, mid 6-12, high 12-18 m/s when every
-            speed lies in 1-18 m/s, else three equal bands over the computed speeds.
+            speed lies in 1-18 m/s, else the computed speeds in up to three groups.
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
             (``"auto"``, the default, ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``).

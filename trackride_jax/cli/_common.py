@@ -127,10 +127,9 @@ def provenance(args, *, terrain=None, station=None, **extra) -> list:
                      if value is not None]
         lines.append("vehicle: " + words + (" with " + ", ".join(overrides) if overrides else ""))
     if terrain is not None:
-        if getattr(args, "terrain", None):
-            lines.append(f"terrain: {_file_words(args.terrain)}: {terrain!r}")
-        else:
-            lines.append(f"terrain: {terrain if isinstance(terrain, str) else repr(terrain)}")
+        words = terrain if isinstance(terrain, str) else repr(terrain)
+        lines.append(f"terrain: {_file_words(args.terrain)}: {words}" if getattr(args, "terrain", None)
+                     else f"terrain: {words}")
     if station is not None:
         lines.append(f"station: {station} (x [m] from the C.G., rearwards +)")
     for key in ("solver", "formulation"):

@@ -83,7 +83,8 @@ def cmd_mobility(args) -> int:
     extra = dict(limit=what, roughness_band=band_words) | ({"compared_with": compare} if compare else {})
     with uninterrupted():  # both files or neither
         tio.write_csv(out / "mobility.csv", header, rows,
-                      comments=provenance(args, terrain=shape, station=args.station, **extra))
+                      comments=provenance(args, terrain=f"{shape!r}, the shape only: scaled to each roughness",
+                                          station=args.station, **extra))
         tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
     print(f"# written to {out}/mobility.csv and mobility.png")
     return 0

@@ -172,8 +172,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="station of station_acceleration, wk_vertical, absorbed_power: x [m from the C.G., "
                         "rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")
     p.add_argument("--bands", help="speed bands of the rankings, 'lo-hi,lo-hi,...' or 'name=lo-hi,...' [m/s] "
-                                   "(default: 1-6, 6-12, 12-18 when every speed lies in 1-18 m/s, else three "
-                                   "equal bands over the speeds)")
+                                   "(default: 1-6, 6-12, 12-18 when every speed lies in 1-18 m/s, else the "
+                                   "computed speeds in up to three groups)")
     p.add_argument("--include-geometry", action="store_true",
                    help="also rank wheel positions and lag distances (geometry, not tuning knobs)")
     p.add_argument("--top", type=int, default=5, help="parameters per ranking table (default 5)")
