@@ -210,7 +210,7 @@ def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):
     prov = provenance_of(out / "jacobian.csv")
     assert prov["vehicle"].endswith("with --k-s 80000") and "--bands slow=20-22,fast=22-25" in prov["command"]
     res = tr.sensitivities(vehicle_n3().replace(k_s=80000.0), tr.Terrain(0.01, 1.5), [20.0, 25.0], outputs=("bounce",))
-    assert res.bands == (("low", 20.0, 20.0), ("high", 25.0, 25.0))  # the computed speeds, each in a band
+    assert res.bands == (("low", 20.0, 22.5), ("high", 22.5, 25.0))  # the computed speeds, each in a band
     assert main(["sensitivity", "--bands", "6-1", "--out", str(tmp_path / "x")]) == 2
     assert "--bands: band" in capsys.readouterr().err
 

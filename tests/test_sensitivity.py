@@ -227,8 +227,8 @@ def test_top_parameters_and_default_bands(results):
     _, res = results["paper"]
     assert res.bands == S.DEFAULT_BANDS == (("low", 1.0, 6.0), ("mid", 6.0, 12.0), ("high", 12.0, 18.0))
     # speeds outside 1-18 m/s: up to three groups of the computed speeds, each band holding a speed
-    assert S.default_bands([20.0, 25.0]) == (("low", 20.0, 20.0), ("high", 25.0, 25.0))
-    assert S.default_bands(np.arange(20.0, 31.0)) == (("low", 20.0, 23.0), ("mid", 24.0, 27.0), ("high", 28.0, 30.0))
+    assert S.default_bands([20.0, 25.0]) == (("low", 20.0, 22.5), ("high", 22.5, 25.0))
+    assert S.default_bands(np.arange(20.0, 31.0)) == (("low", 20.0, 23.5), ("mid", 23.5, 27.5), ("high", 27.5, 30.0))
     assert S.default_bands([22.0]) == (("all", 21.5, 22.5),)
     assert S.default_bands([1.0, 18.0]) == S.DEFAULT_BANDS
     table = S.top_parameters(res, top=3)

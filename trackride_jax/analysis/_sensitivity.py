@@ -84,8 +84,9 @@ wheel_x[4] = 0.01 m) has a tiny x, so a 1 % change of it moves nothing."""
 def default_bands(speeds) -> tuple:
     """The speed bands used when none are given: :data:`DEFAULT_BANDS` when every speed lies in
     1-18 m/s, else the computed speeds split in order into up to three groups of nearly equal
-    count (low, mid, high; low and high for two speeds), each band from its lowest to its highest
-    speed [m/s] - so every band holds a computed speed and its edges are speeds the user gave."""
+    count (low, mid, high; low and high for two speeds), the bands meeting half-way between
+    neighbouring groups and ending at the lowest and highest speed [m/s] - so every band holds a
+    computed speed."""
     v = np.asarray(speeds, dtype=float).reshape(-1)
     lo, hi = float(v.min()), float(v.max())
     if lo >= DEFAULT_BANDS[0][1] and hi <= DEFAULT_BANDS[-1][2]:
@@ -95,7 +96,8 @@ def default_bands(speeds) -> tuple:
         return (("all", max(0.0, lo - 0.5), hi + 0.5),)
     groups = np.array_split(distinct, min(3, distinct.size))
     names = ("low", "high") if len(groups) == 2 else ("low", "mid", "high")
-    return tuple((name, float(g[0]), float(g[-1])) for name, g in zip(names, groups))
+    cuts = [lo] + [float(a[-1] + b[0]) / 2 for a, b in zip(groups[:-1], groups[1:])] + [hi]
+    return tuple((name, cuts[i], cuts[i + 1]) for i, name in enumerate(names))
 
 TERRAIN_PARAMETERS = dict(Terrain.parameters)
 """The first-order terrain's parameters (name -> unit); other terrain models list theirs in ``.parameters``."""
