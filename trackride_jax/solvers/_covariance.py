@@ -120,7 +120,7 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
     if wavenumbers.shape[0] == 1:  # the first-order terrain: exactly the one-component arithmetic
         out, status = variance_with_status(fx, dx, lags, wavenumbers[0], speeds, rows, formulation, solver,
                                            balance, default_squarings)
-        out, status = out[None], status
+        out = out[None]
     else:
         out, status = jax.vmap(lambda a: variance_with_status(fx, dx, lags, a, speeds, rows, formulation, solver,
                                                               balance, default_squarings))(wavenumbers)
