@@ -95,8 +95,8 @@ def _evaluate_vehicle(static, data, vehicle):
         ms = jnp.mean(extra, axis=-1)
     else:  # a registry output: the mean (or max) over its rows of the reported value squared
         spec = static.spec
-        scale = 1.0 if spec.scale is None else spec.scale(vehicle) ** (1 if spec.mean_square else 2)
-        rows_ms = per_static_load(extra, scale)
+        rows_ms = extra if spec.scale is None else per_static_load(
+            extra, spec.scale(vehicle) ** (1 if spec.mean_square else 2))
         ms = jnp.max(rows_ms, axis=-1) if spec.reduce == "max" else jnp.mean(rows_ms, axis=-1)
     mission = jnp.sum(data["terrain_weights"][:, None] * data["speed_weights"][None, :] * ms)
     comfort = mission / data["baseline_comfort"]
