@@ -111,13 +111,9 @@ def test_steep_terrain_everywhere_against_independent_references():
     assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
 
 
-def test_two_slope_steep_spectrum_reports_its_kink_error():
+def test_two_slope_spectrum_refuses_a_tolerance_it_cannot_reach():
     with pytest.raises(ValueError, match="tolerance"):
-        tr.ISO8608Terrain("C", (1.5, 3.0))
-    t = tr.ISO8608Terrain("C", (1.5, 3.0), tolerance=0.15)
-    assert t.waviness == (1.5, 3.0) and 0.05 < t.fit_error <= 0.15
-    n = np.geomspace(0.01, 3.0, 400)
-    assert np.all(np.abs(t.spatial_psd(n) / t.target_psd(n) - 1) <= t.fit_error + 1e-12)
+        tr.ISO8608Terrain("C", (1.5, 3.0), tolerance=1e-4)
 
 
 @pytest.mark.parametrize("c, q, match", [
@@ -145,8 +141,100 @@ def test_roughness_over_a_band_and_mobility_on_an_iso_shape():
     (dict(waviness=3.6), "waviness must lie in"),
     (dict(waviness=(1.5, 0.0)), "waviness must lie in"),
     (dict(band=(2.0, 1.0)), "band must be"),
-    (dict(waviness=(1.6, 2.0), tolerance=1e-3), "tolerance"),
+    (dict(waviness=(1.6, 2.0), tolerance=1e-5), "tolerance"),
+    (dict(tolerance="tight"), "tolerance must be a number"),
 ])
 def test_bad_iso_parameters_name_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):
         tr.ISO8608Terrain(**kwargs)
+
+
+# -- two-slope spectra: oscillatory components ---------------------------------------------------
+
+TWO_SLOPES = [(1.5, 3.0), (3.0, 1.5), (2.0, 2.5)]
+
+
+def _filter_psd(terrain, n):
+    """One-sided G(n) [m^3] from the model's real shaping filter: 2 |C (i Omega - A)^-1 B|^2 (unit white
+    noise), solved per frequency - nothing in common with the exponential components."""
+    a_t, b_t, c_t = terrain.shaping_filter()
+    eye = np.eye(a_t.shape[0])
+    return np.array([2 * np.sum(np.abs(c_t @ np.linalg.solve(2j * np.pi * f * eye - a_t, b_t)) ** 2) for f in n])
+
+
+@pytest.mark.parametrize("w", TWO_SLOPES)
+def test_two_slope_spectrum_within_one_percent_including_the_kink(w):
+    t = tr.ISO8608Terrain("C", w)
+    assert t.waviness == w and t.fit_error <= 8e-3  # default tolerance 0.8 %, below the issue's 1 % floor
+    c, a = (np.asarray(x) for x in t.exponential_components())
+    assert np.iscomplexobj(a) and np.all(a.real > 0) and t.noise_intensity() is None
+    # the ISO target on a grid of its own (denser at the kink, and the kink itself), through the
+    # base-class temporal PSD from the components (what every covariance method uses)
+    n = np.unique(np.concatenate([np.geomspace(0.01, 3.0, 1501), np.geomspace(0.05, 0.2, 1001), [0.1]]))
+    speed = 7.0
+    g = 4 * np.pi * speed * np.asarray(t.psd(2 * np.pi * n * speed, speed))
+    target = 256e-6 * np.where(n <= 0.1, (n / 0.1) ** -w[0], (n / 0.1) ** -w[1])
+    assert np.max(np.abs(g / target - 1)) <= min(t.fit_error * 1.01 + 1e-12, 1e-2)
+    # the same PSD from the real shaping filter (independent realisation), non-negative far outside the band
+    np.testing.assert_allclose(_filter_psd(t, n[::25]), g[::25], rtol=1e-8)
+    wide = np.geomspace(1e-6, 1e3, 301)
+    assert np.all(_filter_psd(t, wide) >= 0)
+    # variance: sum of the components = the filter's stationary output variance (scipy Lyapunov)
+    from scipy.linalg import solve_continuous_lyapunov
+    a_t, b_t, c_t = t.shaping_filter()
+    p = solve_continuous_lyapunov(a_t, -b_t @ b_t.T)
+    assert float(t.variance) == pytest.approx(float(c_t @ p @ c_t), rel=1e-9)
+    assert tr.terrain_roughness(t) == pytest.approx(np.sqrt(float(c_t @ p @ c_t)), rel=1e-9)
+
+
+def test_two_slope_terrain_everywhere_against_independent_references():
+    v = vehicle_n3()
+    terrain = tr.ISO8608Terrain("D", (3.0, 2.0), band=(0.05, 3.0))
+    rows = np.asarray(tr.hull_acceleration_rows(v))
+    value = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows))
+    # the frequency-domain integral with the PSD of the shaping filter (no component, no solver)
+    for i, speed in enumerate(SPEEDS):
+        freq = np.sqrt(tr.frequency_domain_variance(v, terrain, float(speed), rows, rtol=1e-9))
+        np.testing.assert_allclose(value[i], freq, rtol=1e-6)
+    # every Lyapunov solver of the complex block elimination agrees; the modal form is refused by name
+    # (measured 2.4e-9 apart on this design, whose wheel 2 has no damper: the components cancel,
+    # sum |c_k| / sum c_k = 6, and the frequency integral lies between the two)
+    kron = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows, solver="kronecker"))
+    np.testing.assert_allclose(kron, value, rtol=1e-8)
+    with pytest.raises(tr.InvalidParameterError, match="modal"):
+        tr.rms_outputs(v, terrain, SPEEDS, rows, solver="modal")
+    # traced G_d(n0) inside jit, and d rms / d G = rms / (2 G)
+    gd = float(terrain.gd_n0)
+    f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
+        terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
+    # gradient in the design against central differences (step 1e-3 k: the values carry ~1e-9 of
+    # rounding from the cancelling components, so FD noise and truncation are both ~1e-6; measured <= 1.9e-6)
+    def bounce(k):
+        return tr.rms_hull_accelerations(v.replace(k_s=k), terrain, 12.0).bounce
+    k0 = jnp.asarray(v.k_s)
+    grad = np.asarray(jax.grad(bounce)(k0))
+    h = 1e-3 * np.asarray(k0)
+    fd = [(float(bounce(k0.at[j].add(h[j]))) - float(bounce(k0.at[j].add(-h[j])))) / (2 * h[j]) for j in range(3)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-5)
+    # sweeps and a tuning mission take it as any terrain model
+    sweep = tr.sweep_hull_accelerations(tr.stack_vehicles([v]), terrain, SPEEDS)
+    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=1e-12)
+    problem = tr.TuningProblem(v, [terrain], tr.MissionProfile(SPEEDS), measure="hull")  # balanced forcing
+    np.testing.assert_allclose(problem.baseline_metrics.bounce[0], value[:, 0], rtol=1e-9)
+    # Monte-Carlo: profiles drawn from the shaping filter (burn-in 20 s: the vehicle starts at rest on a
+    # profile of ~2 m rms long waves, and wheel 2 has no damper, so the start transient decays slowly)
+    mc = tr.monte_carlo_rms(v, terrain, 12.0, runs=8, duration=45.0, dt=1e-3, burn_in=20.0, seed=3)
+    exact = np.asarray(tr.rms_outputs(v.replace(lags=mc.lags_used), terrain, 12.0, rows))
+    assert np.all(mc.ci_low <= exact) and np.all(exact <= mc.ci_high), (mc, exact)
+
+
+def test_oscillatory_components_are_refused_where_they_cannot_be_honoured(tmp_path):
+    with pytest.raises(tr.InvalidParameterError, match="must be real"):
+        tr.ExponentialTerrain([1 + 1j, 1 - 1j], [1 + 2j, 1 - 2j])
+    t = tr.ISO8608Terrain("C", (1.5, 3.0))
+    path = tmp_path / "t.toml"
+    tr.io.save_terrain(path, t)  # an ISO terrain is written by its definition and fitted again
+    back = tr.io.load_terrain(path)
+    assert back.waviness == (1.5, 3.0) and back.fit_error == t.fit_error

@@ -167,6 +167,9 @@ def terrain_to_toml(terrain, name: str | None = None) -> str:
                   f"tolerance = {_toml_value(terrain._shape[2])}"]
     else:
         c, a = terrain.exponential_components()
+        if np.iscomplexobj(c) or np.iscomplexobj(a):
+            raise InvalidParameterError(f"{type(terrain).__name__} has oscillatory (complex) components, which a "
+                                        f"terrain file cannot hold; save the model it was built from instead")
         lines += ['model = "exponential"', f"c = {_toml_value(np.atleast_1d(c))}  # m^2",
                   f"a = {_toml_value(np.atleast_1d(a))}  # rad/m"]
         q = terrain.noise_intensity()

@@ -81,17 +81,20 @@ def terrain_roughness(terrain, band=None, detrend_length=None) -> float:
     Returns:
         the rms elevation [m] (a Python float; divide by 0.0254 for inches).
     """
-    c, a = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
+    c, a = (np.asarray(x) for x in terrain.exponential_components())  # complex: oscillatory pairs (real sums)
+    if not np.iscomplexobj(c) and not np.iscomplexobj(a):
+        c, a = c.astype(float), a.astype(float)
     if detrend_length is not None:
         if band is not None:
             raise InvalidParameterError("give band or detrend_length, not both")
         var = _detrended_variance(c, a, detrend_length)
     elif band is None:
-        var = float(np.sum(c))
+        var = float(np.real(np.sum(c)))
     else:
         n1, n2 = _check_band(band)
         w1, w2 = 2 * np.pi * n1, 2 * np.pi * n2
-        var = float(np.sum(2 * c / np.pi * (np.arctan(w2 / a) - np.arctan(w1 / a))))
+        # int of the two-sided PSD c a / (pi (a^2 + w^2)) over +-[w1, w2]; arctan is analytic for Re a > 0
+        var = float(np.real(np.sum(2 * c / np.pi * (np.arctan(w2 / a) - np.arctan(w1 / a)))))
     if not (math.isfinite(var) and var > 0):
         raise InvalidParameterError(f"terrain has no positive elevation variance in band {band!r} (got {var!r} m^2)")
     return math.sqrt(var)
@@ -107,6 +110,15 @@ def _detrended_variance(c, a, length):
         raise InvalidParameterError(f"detrend_length must be a length in m, got {length!r}") from None
     if not (math.isfinite(length) and length > 0):
         raise InvalidParameterError(f"detrend_length must be positive and finite [m], got {length!r}")
+    if np.iscomplexobj(c) or np.iscomplexobj(a):  # oscillatory components: the same formula, by quadrature
+        from scipy import integrate
+
+        def corr(u):
+            return float(np.real(np.sum(c * np.exp(-a * u))))
+
+        kernel, _ = integrate.quad(lambda u: corr(u) * (2 - 4 * u / length + 2 * u**3 / length**3), 0.0, length,
+                                   epsabs=0.0, epsrel=1e-12, limit=400)
+        return corr(0.0) - (2.0 / length) * kernel
     x = a * length
 
     def moment(n):  # int_0^L exp(-a u) u^n du = n! P(n + 1, a L) / a^(n + 1), per component

@@ -34,6 +34,10 @@ class ExponentialTerrain(TerrainModel):
     parameters = {"c": "m^2", "a": "rad/m"}
 
     def __init__(self, c, a, noise_intensity=None):
+        if any(np.iscomplexobj(x) for x in (c, a, noise_intensity) if x is not None):
+            raise InvalidParameterError("c, a and noise_intensity of an ExponentialTerrain must be real; oscillatory "
+                                        "(complex) components need a model with a real shaping filter "
+                                        "(TerrainModel.shaping_filter, e.g. a two-slope ISO8608Terrain)")
         a = jnp.atleast_1d(jnp.asarray(a, dtype=jnp.float64))
         q = None if noise_intensity is None else jnp.asarray(noise_intensity, dtype=jnp.float64)
         if q is not None and q.shape != (a.shape[0],) * 2:

@@ -35,8 +35,15 @@ the frequency-domain check then handle it exactly, as any terrain model (the res
 linear in the components).
 
 Range: 0 < w <= 3.5 (ISO 8608: measured w lies between about 1.5 and 3.5), single or two-slope.
-A two-slope spectrum's kink at n0 cannot be followed closer than ~8-13 % by smooth atoms; the
-constructor refuses it unless ``tolerance`` is raised. Outside the band the fit is not a power
+A two-slope spectrum's kink at n0 cannot be followed closer than ~8-13 % by real-pole atoms
+(each knee they form is about a decade wide), so a kink inside the band is fitted with
+oscillatory atoms as well: second-order filters with complex poles (damping ratios 0.05-0.7)
+on a dense grid around n0 (:func:`fit_two_slope`, default tolerance 0.8 %). Their components
+are complex, in conjugate pairs (the correlation stays real), and the model carries their real
+shaping filter (:meth:`ISO8608Terrain.shaping_filter`), which proves the spectrum non-negative
+and drives the Monte-Carlo simulator. The covariance methods solve the complex components by
+block elimination (the modal closed form needs a real wave-number), so a two-slope terrain
+costs more per component than the others. Outside the band the fit is not a power
 law: below n1 it flattens (the long-wavelength cut-off that keeps the variance finite), above
 n2 it falls as n^-2 (w <= 2) or n^-4.
 """
@@ -50,7 +57,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InvalidParameterError, format_value, is_concrete
-from ._spectral_fit import atom_psd, component_psd, components_from_atoms, pole_grid
+from ._spectral_fit import (atom_psd, component_psd, components_from_atoms, oscillatory_atom_psd,
+                            oscillatory_atoms, oscillatory_components, pole_grid, shaping_filter)
 from ._terrain import TerrainModel
 
 N0 = 0.1  # cycles/m, ISO 8608 reference spatial frequency
@@ -62,6 +70,8 @@ DEFAULT_BAND = (0.01, 3.0)
 ISO 8608 notes for on-road measurement (0.01 cycles/m; 0.05 off-road); the upper one lies above
 the ride-relevant range of a tracked vehicle (at 30 m/s, 3 cycles/m is 90 Hz)."""
 DEFAULT_TOLERANCE = 5e-3
+TWO_SLOPE_TOLERANCE = 8e-3
+"""Default fit tolerance of a two-slope spectrum (kink inside the band): 0.8 %, below the 1 % floor."""
 MAX_WAVINESS = 3.5
 STEEP_WAVINESS = 2.0
 """Above this slope the fit needs second-order atoms (signed exponential components)."""
@@ -132,6 +142,83 @@ def fit_exponential_components(n_band, target, tolerance=DEFAULT_TOLERANCE, max_
                                 f"larger tolerance)")
 
 
+def fit_two_slope(n_band, target, tolerance=TWO_SLOPE_TOLERANCE, steep=False, max_iterations=120):
+    """Fit a spectrum with a kink at n0 by real-pole and oscillatory atoms (``model._spectral_fit``).
+
+    The real-pole atoms of :func:`fit_exponential_components` on a grid of 6 poles per decade,
+    plus oscillatory atoms (damping ratios ``OSCILLATORY_ZETAS``) on 25 poles within 0.3 decade
+    of the kink. The weights minimise the largest relative error by Lawson's iteration
+    (non-negative least squares re-weighted towards the worst points, scipy.optimize.nnls each
+    time) until the error on a check grid (8x finer than the fit's, denser near n0, and n0
+    itself) is at most ``tolerance``; then the atom of smallest largest contribution is dropped,
+    one at a time, while the error stays within ``tolerance`` (fewer components: every
+    covariance method's cost is linear in their number).
+
+    Returns:
+        (c, a, Q, atoms, error): the real components (c [m^2], a [rad/m], Q as in
+        :func:`fit_exponential_components`), the oscillatory atoms (kind, b [rad/m], zeta,
+        q [m^2 rad/m]) and the largest relative PSD error of all components on the check grid.
+
+    Raises:
+        InvalidParameterError: when ``max_iterations`` do not reach ``tolerance``.
+    """
+    from scipy.optimize import nnls
+
+    n1, n2 = n_band
+    decades = math.log10(n2 / n1)
+    a = pole_grid(n1, n2, int(math.ceil((decades + 2.5) * 6)) + 1)
+    b = 2 * np.pi * np.geomspace(N0 * 10**-0.3, N0 * 10**0.3, 25)
+
+    def design(n):
+        return np.hstack([atom_psd(n, a, steep), oscillatory_atom_psd(n, b)]) / target(n)[:, None]
+
+    n_fit = np.unique(np.concatenate([np.geomspace(n1, n2, int(math.ceil(decades * 120)) + 2),
+                                      np.geomspace(max(n1, N0 / 2), min(n2, N0 * 2), 200), [N0]]))
+    n_check = np.unique(np.concatenate([np.geomspace(n1, n2, 8 * n_fit.size),
+                                        np.geomspace(max(n1, N0 / 2), min(n2, N0 * 2), 2000), [N0]]))
+    m = design(n_fit)
+    scale = np.max(m, axis=0)
+    m = m / scale
+    m_check = design(n_check) / scale
+    weights = np.ones(n_fit.size)
+    active = np.ones(m.shape[1], dtype=bool)
+    best, last = None, None
+    for _ in range(max_iterations):
+        x = np.zeros(m.shape[1])
+        x[active], _ = nnls(m[:, active] * weights[:, None], weights, maxiter=100 * m.shape[1])
+        err = float(np.max(np.abs(m_check @ x - 1.0)))
+        last = err if last is None else min(last, err)
+        if err <= tolerance:
+            best = (x, err)
+            used = np.nonzero(x > 0)[0]
+            if used.size <= 1:
+                break
+            active = np.zeros_like(active)
+            active[used] = True
+            active[used[np.argmin(np.max(m[:, used] * x[used], axis=0))]] = False  # prune the least used
+            continue
+        if best is not None:  # a pruned fit left the tolerance: keep the previous one
+            break
+        r = np.abs(m @ x - 1.0)
+        weights = weights * (1.0 + 4.0 * r / r.max())
+        weights = weights / weights.mean()
+    if best is None:
+        raise InvalidParameterError(f"tolerance: the fit of the two-slope spectrum reaches a relative PSD error of "
+                                    f"{last:.3g} over {n1:g}-{n2:g} cycles/m, above the tolerance {tolerance:g} "
+                                    f"(pass a larger tolerance)")
+    x = best[0] / scale
+    k_real = a.size + (a.size - 1 if steep else 0)
+    c, a_kept, q = components_from_atoms(x[:k_real], a, steep)
+    if q is None:
+        q = np.diag(2 * a_kept * c)
+    atoms = oscillatory_atoms(x[k_real:], b)
+    # the error of the components the covariance methods use (not of the atom weights)
+    c_osc, a_osc = oscillatory_components(atoms)
+    g = np.real(component_psd(n_check, np.concatenate([c, c_osc]), np.concatenate([a_kept, a_osc])))
+    err = float(np.max(np.abs(g / target(n_check) - 1.0)))
+    return c, a_kept, q, atoms, err
+
+
 @jax.tree_util.register_pytree_node_class
 class ISO8608Terrain(TerrainModel):
     """ISO 8608 terrain: G_d(n) = G_d(n0) (n / n0)^-w over a band, as exponential components.
@@ -148,7 +235,8 @@ class ISO8608Terrain(TerrainModel):
             signed and correlated (module docstring).
         band: (n1, n2) [cycles/m] over which the spectrum is followed (default
             ``DEFAULT_BAND``, wavelengths 0.33-100 m).
-        tolerance: largest relative PSD error accepted over the band (default 0.5 %).
+        tolerance: largest relative PSD error accepted over the band (default 0.5 %; 0.8 % for a
+            two-slope spectrum whose kink lies inside the band).
 
     Attributes:
         fit_error: the largest relative PSD error of the fit over the band.
@@ -157,7 +245,7 @@ class ISO8608Terrain(TerrainModel):
 
     parameters = {"gd_n0": "m^3"}
 
-    def __init__(self, gd_n0="C", waviness=2.0, band=DEFAULT_BAND, tolerance=DEFAULT_TOLERANCE):
+    def __init__(self, gd_n0="C", waviness=2.0, band=DEFAULT_BAND, tolerance=None):
         if isinstance(gd_n0, str):
             key = gd_n0.strip().upper()
             if key not in ISO_CLASSES:
@@ -182,13 +270,19 @@ class ISO8608Terrain(TerrainModel):
             raise InvalidParameterError(f"band must be (n1, n2) [cycles/m], got {band!r}") from None
         if not (0 < n1 < n2 < math.inf):
             raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2, got {band!r}")
-        tol = float(tolerance)
+        w1, w2 = (float(w[0]), float(w[-1]))
+        kinked = w1 != w2 and n1 < N0 < n2
+        if tolerance is None:
+            tolerance = TWO_SLOPE_TOLERANCE if kinked else DEFAULT_TOLERANCE
+        try:
+            tol = float(tolerance)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"tolerance must be a number in (0, 1), got {tolerance!r}") from None
         if not (0 < tol < 1):
             raise InvalidParameterError(f"tolerance must lie in (0, 1), got {tolerance!r}")
-        w1, w2 = (float(w[0]), float(w[-1]))
-        c, a, q, err = _fit_cached(w1, w2, n1, n2, tol)
+        c, a, q, err, filt = _fit_cached(w1, w2, n1, n2, tol)
         object.__setattr__(self, "gd_n0", gd)
-        object.__setattr__(self, "_shape", ((w1, w2), (n1, n2), tol, c, a, err, q))
+        object.__setattr__(self, "_shape", ((w1, w2), (n1, n2), tol, c, a, err, q, filt))
 
     def __setattr__(self, name, value):
         raise AttributeError("ISO8608Terrain is immutable; build a new one")
@@ -220,9 +314,19 @@ class ISO8608Terrain(TerrainModel):
         return self.gd_n0 * jnp.asarray(c_unit), jnp.asarray(a)
 
     def noise_intensity(self):
-        """gd_n0 x Q_unit [m^2 rad/m] (K, K) for w > 2 (correlated components), None for w <= 2 (independent)."""
+        """gd_n0 x Q_unit [m^2 rad/m] (K, K) for w > 2 (correlated components), None for w <= 2 (independent)
+        and for a two-slope spectrum (oscillatory components: :meth:`shaping_filter`)."""
         q = self._shape[6] if len(self._shape) > 6 else None
         return None if q is None else self.gd_n0 * jnp.asarray(q)
+
+    def shaping_filter(self):
+        """(A [rad/m], B, C) of a two-slope spectrum's real shaping filter in distance, scaled to G_d(n0);
+        None for the others (their components are the filter). See ``TerrainModel.shaping_filter``."""
+        filt = self._shape[7] if len(self._shape) > 7 else None
+        if filt is None:
+            return None
+        a_m, b_m, c_m = (np.asarray(m[:-1], dtype=float).reshape(m[-1]) for m in filt)
+        return a_m, b_m * math.sqrt(float(self.gd_n0)), c_m
 
     def target_psd(self, n):
         """The ISO spectrum G_d(n) [m^3] the model follows over its band (n in cycles/m)."""
@@ -232,7 +336,7 @@ class ISO8608Terrain(TerrainModel):
     def spatial_psd(self, n):
         """The model's one-sided G(n) [m^3] at spatial frequency n [cycles/m] (the fit)."""
         c, a = (np.asarray(x) for x in self.exponential_components())
-        return component_psd(n, c, a)
+        return np.real(component_psd(n, c, a))  # conjugate pairs: the imaginary parts cancel
 
     def tree_flatten(self):
         return (self.gd_n0,), self._shape
@@ -254,10 +358,24 @@ _FITS = {}
 
 
 def _fit_cached(w1, w2, n1, n2, tol):
+    """(c, a, Q, error, filter) of the unit spectrum, fitted once per shape (hashable: PyTree aux data).
+
+    A two-slope spectrum with its kink inside the band gets oscillatory atoms (:func:`fit_two_slope`):
+    complex c, a (conjugate pairs), Q None and the real shaping filter (A, B, C) of its atoms; every
+    other shape real components and ``filter`` None.
+    """
     key = (w1, w2, n1, n2, tol)
     if key not in _FITS:
         steep = max(w1, w2) > STEEP_WAVINESS
-        c, a, q, err = fit_exponential_components((n1, n2), lambda n: _target(n, 1.0, w1, w2), tol, steep=steep)
-        q = None if q is None else tuple(tuple(float(x) for x in row) for row in q)  # hashable: PyTree aux data
-        _FITS[key] = (tuple(float(x) for x in c), tuple(float(x) for x in a), q, err)
+        unit = lambda n: _target(n, 1.0, w1, w2)  # noqa: E731
+        if w1 != w2 and n1 < N0 < n2:
+            c_r, a_r, q_r, atoms, err = fit_two_slope((n1, n2), unit, tol, steep=steep)
+            c_o, a_o = oscillatory_components(atoms)
+            filt = tuple(tuple(map(float, np.ravel(m))) + (np.shape(m),) for m in shaping_filter(a_r, q_r, atoms))
+            _FITS[key] = (tuple(complex(x) for x in np.concatenate([c_r, c_o])),
+                          tuple(complex(x) for x in np.concatenate([a_r, a_o])), None, err, filt)
+        else:
+            c, a, q, err = fit_exponential_components((n1, n2), unit, tol, steep=steep)
+            q = None if q is None else tuple(tuple(float(x) for x in row) for row in q)
+            _FITS[key] = (tuple(float(x) for x in c), tuple(float(x) for x in a), q, err, None)
     return _FITS[key]

@@ -85,3 +85,91 @@ def component_psd(n, c, a):
     """One-sided G(n) [m^3] at n [cycles/m] of components (c [m^2], a [rad/m]), signs as given."""
     om2 = (2 * np.pi * np.atleast_1d(np.asarray(n, dtype=float))[:, None]) ** 2
     return (4 * a[None, :] / (a[None, :] ** 2 + om2)) @ c
+
+
+# -- oscillatory atoms: a two-slope spectrum's kink ------------------------------------------------
+#
+# A spectrum with a kink (ISO 8608 two-slope: slope w1 below n0, w2 above) cannot be followed to
+# 1 % by real-pole atoms: every knee they form has the fixed width of a first-order filter (about
+# a decade), and their sums are smooth on that scale. Second-order atoms with complex poles
+# (damping ratio zeta < 1) have knees as sharp as zeta makes them. On pole b [rad/m]:
+#
+#   low-pass   H(p) = 1 / (p^2 + 2 zeta b p + b^2),  one-sided G(n) = 2 / ((b^2 - Omega^2)^2 + (2 zeta b Omega)^2)
+#   band-pass  H(p) = p / (p^2 + 2 zeta b p + b^2),  G(n) = 2 Omega^2 / ((b^2 - Omega^2)^2 + (2 zeta b Omega)^2)
+#
+# (G = 2 q |H(i Omega)|^2 for white noise of intensity q = 1 m^2 rad/m, the convention of the atoms
+# above). Each is non-negative by construction, and each is one independent filter driven by its
+# own white noise. Its autocorrelation is a conjugate pair of exponential components: with the
+# poles p_pm = -zeta b pm i b sqrt(1 - zeta^2), the partial fractions H = sum r_k / (p - p_k) and
+# a_k = -p_k, the filter is h = sum_k r_k z_k with z_k' = -a_k z_k + w (one real noise), so
+# E[h(s) h(s + ds)] = sum_l c_l e^{-a_l |ds|}, c_l = sum_k q r_k r_l / (a_k + a_l): the formula of
+# ``variances_from_intensity`` with the complex symmetric Q = q r r^T. The pair (c, a), (conj c,
+# conj a) sums to a real correlation.
+
+OSCILLATORY_ZETAS = (0.05, 0.1, 0.2, 0.35, 0.5, 0.7)
+"""Damping ratios of the oscillatory atoms (dimensionless)."""
+
+
+def oscillatory_atom_psd(n, b, zetas=OSCILLATORY_ZETAS):
+    """One-sided G(n) [m^3] of the oscillatory atoms at n [cycles/m]: (len(n), 2 len(zetas) len(b)),
+    ordered zeta-major, low-pass then band-pass per zeta (block comment above)."""
+    om2 = (2 * np.pi * np.asarray(n, dtype=float)[:, None]) ** 2
+    cols = []
+    for z in zetas:
+        den = (b[None, :] ** 2 - om2) ** 2 + (2 * z * b[None, :]) ** 2 * om2
+        cols += [2.0 / den, 2.0 * om2 / den]
+    return np.hstack(cols)
+
+
+def oscillatory_atoms(weights, b, zetas=OSCILLATORY_ZETAS):
+    """The used atoms as (kind, b [rad/m], zeta, q [m^2 rad/m]) from weights in the order of
+    :func:`oscillatory_atom_psd` (kind "low" or "band")."""
+    atoms = []
+    k = 0
+    for z in zetas:
+        for kind in ("low", "band"):
+            for bj in b:
+                if weights[k] > 0:
+                    atoms.append((kind, float(bj), float(z), float(weights[k])))
+                k += 1
+    return atoms
+
+
+def oscillatory_components(atoms):
+    """(c, a) complex [m^2], [rad/m]: two conjugate components per atom (block comment above)."""
+    c_all, a_all = [], []
+    for kind, b, z, q in atoms:
+        root = b * math.sqrt(1.0 - z * z)
+        p = np.array([complex(-z * b, root), complex(-z * b, -root)])
+        r = 1.0 / np.array([p[0] - p[1], p[1] - p[0]])
+        if kind == "band":
+            r = r * p
+        a = -p
+        c = np.sum(q * r[:, None] * r[None, :] / (a[:, None] + a[None, :]), axis=0)
+        c_all += list(c)
+        a_all += list(a)
+    return np.asarray(c_all, dtype=complex), np.asarray(a_all, dtype=complex)
+
+
+def shaping_filter(a_real, q_real, atoms):
+    """Real shaping filter (A [rad/m], B, C) in distance: dz/ds = A z + B w(s), h = C z, w unit white noise.
+
+    The real components first (A = -diag(a_k), B B^T = Q), then one companion block per
+    oscillatory atom ([[0, 1], [-b^2, -2 zeta b]], B = [0, sqrt(q)], C = [1, 0] low-pass or
+    [0, 1] band-pass). It is what the Monte-Carlo simulator draws such a profile from.
+    """
+    k = len(a_real)
+    size = k + 2 * len(atoms)
+    a_m, b_m, c_m = np.zeros((size, size)), np.zeros((size, k + len(atoms))), np.zeros(size)
+    if k:
+        a_m[:k, :k] = -np.diag(a_real)
+        lam, v = np.linalg.eigh(0.5 * (q_real + q_real.T))
+        b_m[:k, :k] = v * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+        c_m[:k] = 1.0
+    for j, (kind, b, z, q) in enumerate(atoms):
+        i = k + 2 * j
+        a_m[i, i + 1] = 1.0
+        a_m[i + 1, i], a_m[i + 1, i + 1] = -b * b, -2.0 * z * b
+        b_m[i + 1, k + j] = math.sqrt(q)
+        c_m[i if kind == "low" else i + 1] = 1.0
+    return a_m, b_m, c_m

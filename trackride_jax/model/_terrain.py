@@ -66,10 +66,19 @@ class TerrainModel(abc.ABC):
         """
         return None
 
+    def shaping_filter(self):
+        """(A [rad/m], B, C): a real shaping filter in distance, dz/ds = A z + B w, h = C z (w unit white
+        noise), as numpy arrays, or None (the default) when the components themselves are the filter.
+
+        Needed only by models with oscillatory (complex) components, whose OU form is not real: the
+        Monte-Carlo simulator draws their profiles from it. Concrete values only.
+        """
+        return None
+
     @property
     def variance(self) -> jax.Array:
         """The profile's mean square over all wavelengths, var(h) = R(0) = sum_k c_k [m^2]."""
-        return jnp.sum(self.exponential_components()[0])
+        return jnp.real(jnp.sum(self.exponential_components()[0]))  # conjugate pairs: a real sum
 
     def first_order(self):
         """(sigma2 [m^2], alpha [rad/m]) when the model has one component, else None.
@@ -90,7 +99,7 @@ class TerrainModel(abc.ABC):
         c, a = self.exponential_components()
         beta = a * speed
         omega = jnp.asarray(omega, dtype=jnp.float64)[..., None]
-        return jnp.sum(c / jnp.pi * beta / (omega**2 + beta**2), axis=-1)
+        return jnp.real(jnp.sum(c / jnp.pi * beta / (omega**2 + beta**2), axis=-1))  # conjugate pairs: real
 
 
 def check_terrain_model(terrain, name: str = "terrain") -> None:
@@ -116,6 +125,9 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
     if q is not None and jnp.shape(q) != (jnp.shape(a)[0],) * 2:
         raise InvalidParameterError(f"{name}: {type(terrain).__name__}.noise_intensity() must be a (K, K) matrix "
                                     f"with K = {jnp.shape(a)[0]}, got shape {jnp.shape(q)}")
+    if jnp.iscomplexobj(c) or jnp.iscomplexobj(a):
+        _check_oscillatory(terrain, c, a, q, name)
+        return
     if is_concrete(c, a) and (q is None or is_concrete(q)):
         c, a = np.asarray(c), np.asarray(a)
         if not np.all(np.isfinite(a) & (a > 0)):
@@ -130,6 +142,33 @@ def check_terrain_model(terrain, name: str = "terrain") -> None:
             check_noise_intensity(c, a, np.asarray(q), name)
 
 
+def _check_oscillatory(terrain, c, a, q, name):
+    """Oscillatory (complex) components: no Q, a shaping filter, conjugate pairs with Re a_k > 0.
+
+    A non-negative spectrum cannot be read off complex components; it is guaranteed by the filter
+    the model is built from (``shaping_filter``: the spectrum is |C (i Omega - A)^-1 B|^2 >= 0),
+    which must exist. The components must then be closed under conjugation (a real correlation).
+    """
+    kind = type(terrain).__name__
+    if q is not None:
+        raise InvalidParameterError(f"{name}: {kind} has complex components and a noise-intensity matrix; "
+                                    f"oscillatory components are defined by a real shaping filter instead")
+    if not is_concrete(c, a):
+        return
+    if terrain.shaping_filter() is None:
+        raise InvalidParameterError(f"{name}: {kind} has complex components but no shaping_filter(): its "
+                                    f"spectrum cannot be shown to be non-negative")
+    c, a = np.asarray(c, dtype=complex), np.asarray(a, dtype=complex)
+    if not np.all(np.isfinite(c) & np.isfinite(a) & (a.real > 0)):
+        raise InvalidParameterError(f"{name}: component wave-numbers must have a positive real part and be "
+                                    f"finite [rad/m], got {format_value(a)}")
+    order_a, order_c = np.lexsort((a.imag, a.real)), np.lexsort((-a.imag, a.real))
+    if not (np.allclose(a[order_a], np.conj(a[order_c]), rtol=1e-12, atol=0)
+            and np.allclose(c[order_a], np.conj(c[order_c]), rtol=1e-9, atol=1e-12 * np.max(np.abs(c)))):
+        raise InvalidParameterError(f"{name}: {kind}'s complex components must come in conjugate pairs (a real "
+                                    f"autocorrelation)")
+
+
 def components_or_nan(terrain):
     """(c, a) of ``terrain`` with every c_k NaN unless the values are valid (see :func:`check_terrain_model`).
 
@@ -139,8 +178,8 @@ def components_or_nan(terrain):
     give rms 0, alpha <= 0 finite values). On valid values it multiplies by 1 (no number changes).
     """
     c, a = terrain.exponential_components()
-    ok = jnp.all(jnp.isfinite(a) & (a > 0)) & jnp.all(jnp.isfinite(c))
-    if terrain.noise_intensity() is None:  # independent components: each a variance
+    ok = jnp.all(jnp.isfinite(a) & (jnp.real(a) > 0)) & jnp.all(jnp.isfinite(c))
+    if terrain.noise_intensity() is None and not jnp.iscomplexobj(c):  # independent components: each a variance
         ok = ok & jnp.all(c >= 0)
     return c * jnp.where(ok, 1.0, jnp.nan), a
 
@@ -178,7 +217,8 @@ def host_wavenumbers(terrain) -> np.ndarray:
     """The wave-numbers a_k [rad/m] of a concrete terrain as a numpy array (for eager sizing decisions)."""
     if type(terrain) is Terrain:
         return np.asarray(terrain.alpha, dtype=np.float64).reshape(1)
-    return np.asarray(terrain.exponential_components()[1], dtype=np.float64)
+    a = np.asarray(terrain.exponential_components()[1])
+    return a if np.iscomplexobj(a) else a.astype(np.float64)  # complex: oscillatory components (sizing uses |a|)
 
 
 def first_order_or_refuse(terrain, what: str):

@@ -8,7 +8,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..solvers._covariance import _system_matrices, check_inputs, component_variances, run_checked, sizer
+from ..solvers._covariance import (_system_matrices, check_inputs, component_variances, run_checked, sizer,
+                                   weight_components)
 from ..model._system import hull_acceleration_rows, vehicle_state_space
 from ..model._terrain import TerrainModel, components_or_nan
 from .._validate import check_rows
@@ -45,7 +46,7 @@ def rms_from_components(variances, unit):
     """
     if variances.shape[0] == 1:
         return rms_from_unit_variance(variances[0], unit[0])
-    return safe_sqrt(jnp.tensordot(variances, unit, axes=1))
+    return safe_sqrt(weight_components(variances, unit))  # real: conjugate pairs of oscillatory components
 
 
 def _output_variance_and_status(vehicle, terrain, speeds, rows, formulation, solver):

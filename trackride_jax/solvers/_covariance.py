@@ -132,10 +132,15 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
 
 
 def weight_components(variances, unit):
-    """sum_k c_k unit_k: the terrain's result from its unit components (``unit`` of shape (K, ...))."""
+    """sum_k c_k unit_k: the terrain's result from its unit components (``unit`` of shape (K, ...)).
+
+    Oscillatory components come in conjugate pairs (c, a), (conj c, conj a) whose unit results
+    are conjugate, so the sum is real: its real part is returned (the imaginary parts cancel).
+    """
     if variances.shape[0] == 1:
         return variances[0] * unit[0]
-    return jnp.tensordot(variances, unit, axes=1)
+    out = jnp.tensordot(variances, unit, axes=1)
+    return jnp.real(out) if jnp.iscomplexobj(out) else out
 
 
 def check_inputs(vehicle, terrain, speeds, formulation="exact", solver="auto", stationary=False, size=True):
@@ -263,7 +268,12 @@ def _elimination(fx, dx, lags, alpha, speeds, formulation, solver, balance=None,
         return z_xh, z_hh, dx @ z_xh.T + z_xh @ dx.T
 
     z_xh, z_hh, rhs = jax.vmap(per_speed)(speeds)
-    z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of the vehicle block for all speeds
+    if jnp.iscomplexobj(rhs):  # an oscillatory component: F_X is real, so solve the real and imaginary parts
+        s = rhs.shape[0]
+        both = _solve_stack(solver, fx, jnp.concatenate([jnp.real(rhs), jnp.imag(rhs)]))
+        z_xx = jax.lax.complex(both[:s], both[s:])
+    else:
+        z_xx = _solve_stack(solver, fx, rhs)  # one factorisation of the vehicle block for all speeds
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
     bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), z_hh], axis=-1)
     z = jnp.concatenate([top, bottom], axis=-2)
@@ -312,6 +322,8 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
 
     rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
     ops = (fx, dx, lags, alpha, speeds, rows_op, balance)
+    if jnp.iscomplexobj(alpha):  # an oscillatory terrain component: block elimination in complex arithmetic
+        return _oscillatory_with_status(fx, solver, formulation, elimination_with, ops)
     if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
         if isinstance(solver, (Modal, BartelsStewart)):
             raise InvalidParameterError(
@@ -338,6 +350,42 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
             status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
         else:
             out = design_map(elimination_with(solver), ops)
+    status = jax.lax.stop_gradient(status)
+    return out * jnp.where(status == OK, 1.0, jnp.nan), status
+
+
+def _oscillatory_with_status(fx, solver, formulation, elimination_with, ops):
+    """:func:`variance_with_status` for a complex wave-number a = p + i q (p > 0): one member of a
+    conjugate pair of terrain components c e^{-a |ds|} + conj (``model._terrain``).
+
+    Every step of block elimination is analytic in beta = a V, so it holds verbatim in complex
+    arithmetic; the Lyapunov equation of the real F_X is solved for the real and imaginary parts
+    of its right-hand side. The modal closed form assumes a real beta (conjugate modes give
+    conjugate terms) and is not used: :class:`Auto` takes Bartels-Stewart (Kronecker off the CPU),
+    an explicit ``Modal`` solver is refused by name. The result is complex; the caller weights
+    it with the complex c and keeps the real part.
+    """
+    if formulation != "exact":
+        raise InvalidParameterError("formulation='paper' is defined for the first-order terrain only")
+    if isinstance(solver, Modal):
+        raise InvalidParameterError(
+            "solver='modal' needs real terrain wave-numbers; this terrain model has oscillatory (complex) "
+            "components: use solver='auto' (block elimination for them) or 'bartels-stewart' / 'kronecker'")
+    if isinstance(solver, Auto):
+        lyap = (BartelsStewart if on_cpu() else Kronecker)(max_squarings=solver.max_squarings)
+    else:
+        lyap = solver
+    if on_cpu():
+        lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
+        status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
+        out = design_map(elimination_with(lyap), ops)
+    else:
+        if isinstance(lyap, BartelsStewart):
+            raise InvalidParameterError(
+                f"solver={lyap.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
+                "use solver='auto' (the default: Kronecker there) or 'kronecker'")
+        out = elimination_with(lyap)(ops)
+        status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
     status = jax.lax.stop_gradient(status)
     return out * jnp.where(status == OK, 1.0, jnp.nan), status
 

@@ -100,7 +100,8 @@ def squarings_needed(fx, dx, lags, speeds, alpha, formulation: str, minimum: int
     """
     fx, dx, lags, speeds = (np.asarray(x, dtype=float) for x in (fx, dx, lags, speeds))
     col = np.max(np.sum(np.abs(fx), axis=-2), axis=-1)
-    norm = np.maximum(col, np.sum(np.abs(dx), axis=(-2, -1)) + float(np.max(alpha)) * float(np.max(speeds)))
+    alpha = float(np.max(np.abs(np.asarray(alpha))))  # |a_k|: an oscillatory component's modulus
+    norm = np.maximum(col, np.sum(np.abs(dx), axis=(-2, -1)) + alpha * float(np.max(speeds)))
     span = np.max(np.diff(lags, axis=-1), axis=-1) if formulation == "exact" else lags[..., -1] - lags[..., 0]
     need = squarings_for(float(np.max(norm * span)) / float(np.min(speeds)))
     for bucket in _SQUARING_BUCKETS:
@@ -117,7 +118,7 @@ def _propagate(fx, dx, beta, delta, h0, max_squarings, balance=None):
     computed as T e^{T^-1 M T} T^-1, exactly, from a matrix with a smaller norm (fewer squarings).
     """
     nx = fx.shape[0]
-    m = jnp.zeros((nx + 1, nx + 1), dtype=fx.dtype)
+    m = jnp.zeros((nx + 1, nx + 1), dtype=jnp.result_type(fx, beta, h0))  # complex for an oscillatory component
     m = m.at[:nx, :nx].set(fx).at[:nx, nx].set(dx @ h0).at[nx, nx].set(-beta)
     if balance is None:
         e = expm_fixed(m * delta, max_squarings)
@@ -150,7 +151,7 @@ def exact_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS,
         nxt = e_k @ u_x + phi_k
         return nxt, nxt
 
-    u0 = jnp.zeros(fx.shape[0], dtype=fx.dtype)
+    u0 = jnp.zeros(fx.shape[0], dtype=phi.dtype)
     _, u_rest = jax.lax.scan(step, u0, (e_x, phi))
     u_x = jnp.concatenate([u0[None], u_rest], axis=0).T  # (n_x, N): column k is u_k^x
     g_hh = q * jnp.exp(-beta * jnp.abs(gap))

@@ -93,9 +93,28 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     tau = np.asarray(vehicle.lag_distances) / float(speed)
     # the terrain's PSD from its exponential components, in numpy (model docstring: S_h of each
     # component is c_k / pi beta_k / (omega^2 + beta_k^2), beta_k = a_k V)
-    c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
-    beta = a_k * float(speed)
-    q = 2.0 * c_k * beta
+    # A model with oscillatory (complex) components: its PSD from its real shaping filter instead,
+    # S_h(omega) = |C (j omega / V - A)^-1 B|^2 / (2 pi V), which does not use the components at all.
+    filt = terrain.shaping_filter()
+    speed_f = float(speed)
+    if filt is None:
+        c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
+        beta = a_k * speed_f
+        q = 2.0 * c_k * beta
+
+        def terrain_psd(w):
+            return float(np.sum(q / (2 * np.pi) / (w**2 + beta**2)))
+    else:
+        a_t, b_t, c_t = (np.asarray(m, dtype=float) for m in filt)
+        lam_t, u_t = np.linalg.eig(a_t)  # distinct poles (one block per atom): C (s - A)^-1 B in modal form
+        left, right = c_t @ u_t, np.linalg.solve(u_t, b_t)
+        # break points at the filter's poles: modulus, and the half-power band of each resonance
+        beta = np.concatenate([np.abs(lam_t), np.abs(lam_t.imag) + np.abs(lam_t.real),
+                               np.clip(np.abs(lam_t.imag) - np.abs(lam_t.real), 0.0, None)]) * speed_f
+
+        def terrain_psd(w):
+            g = (left / (1j * (w / speed_f) - lam_t)) @ right
+            return float(np.sum(np.abs(g) ** 2)) / (2 * np.pi * speed_f)
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
@@ -107,7 +126,7 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         y = c[:nx] @ x + c[nx:] @ e
         if weighting is not None:
             y = y * weighting(w)
-        return (abs(y) ** 2) * float(np.sum(q / (2 * np.pi) / (w**2 + beta**2)))
+        return (abs(y) ** 2) * terrain_psd(w)
 
     out = []
     for c in rows:

@@ -7,7 +7,9 @@ sigma^2 = c_k), and the profile is the sum of the K independent components. Corr
 components (a terrain with a noise-intensity matrix Q, spectra steeper than n^-2) are one
 K-dimensional OU process sampled exactly the same way: h_{n+1} = diag(rho) h_n + xi_n with
 cov(xi)_kl = Q_kl (1 - e^{-(a_k + a_l) ds}) / (a_k + a_l), started from the stationary
-covariance P_kl = Q_kl / (a_k + a_l), both factored by a symmetric eigen-decomposition. Every
+covariance P_kl = Q_kl / (a_k + a_l), both factored by a symmetric eigen-decomposition. A model
+with oscillatory (complex) components is drawn from its real shaping filter
+(``TerrainModel.shaping_filter``), sampled exactly in the same way (Van Loan). Every
 wheel reads the same profile at its own offset behind the leading wheel; offsets are rounded
 to the grid (``lags_used`` reports them, and an exact comparison should use those lags). The
 vehicle block is integrated with its exact first-order-hold (FOH) discretisation
@@ -88,9 +90,25 @@ def _correlated_profile(key, n_points, rho, step_factor, start_factor):
     return jnp.concatenate([jnp.sum(first)[None], rest])
 
 
+def _filtered_profile(key, n_points, transition, step_factor, start_factor, out):
+    """h = out @ z of a linear shaping filter sampled exactly: z' = transition z + step_factor xi."""
+    z = jax.random.normal(key, (n_points, step_factor.shape[1]))
+    first = start_factor @ z[0]
+
+    def step(x, zn):
+        x = transition @ x + step_factor @ zn
+        return x, out @ x
+
+    _, rest = jax.lax.scan(step, first, z[1:])
+    return jnp.concatenate([(out @ first)[None], rest])
+
+
 def _profile(key, n_points, sigma, rho, factors=None):
     """The terrain: the sum of one independent OU profile per exponential component (sigma, rho of shape (K,)),
-    or of K correlated components when ``factors`` = (step_factor, start_factor) is given."""
+    or of K correlated components when ``factors`` = (step_factor, start_factor) is given, or the output
+    of a shaping filter when ``factors`` = (transition, step_factor, start_factor, out)."""
+    if factors is not None and len(factors) == 4:
+        return _filtered_profile(key, n_points, *factors)
     if factors is not None:
         return _correlated_profile(key, n_points, rho, *factors)
     if sigma.shape[0] == 1:
@@ -151,6 +169,11 @@ def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
     if n_steps <= n_burn + 10:
         raise InvalidParameterError(f"duration ({duration} s) must exceed burn_in ({burn_in} s) by many steps of dt={dt} s")
     phi, g0, g1 = foh_discretisation(fx, dx, dt)
+    filt = terrain.shaping_filter()
+    if filt is not None:  # oscillatory components: the model's real shaping filter, sampled exactly
+        return dict(phi=phi, g0=g0, g1=g1, rows=rows, offsets=jnp.asarray(offsets), sigma=jnp.zeros(1),
+                    rho=jnp.zeros(1), n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max()),
+                    factors=_filter_factors(filt, ds)), offsets * ds
     c_k, a_k = (np.asarray(x, dtype=float) for x in terrain.exponential_components())
     rho = jnp.asarray(np.exp(-a_k * ds))
     q = terrain.noise_intensity()
@@ -164,6 +187,27 @@ def _setup(vehicle, terrain, speed, dt, duration, burn_in, rows):
         factors = (jnp.asarray(_psd_factor(q * -np.expm1(-s * ds) / s)), jnp.asarray(_psd_factor(q / s)))
     return dict(phi=phi, g0=g0, g1=g1, rows=rows, offsets=jnp.asarray(offsets), sigma=sigma, rho=rho,
                 n_steps=n_steps, n_burn=n_burn, max_offset=int(offsets.max()), factors=factors), offsets * ds
+
+
+def _filter_factors(filt, ds):
+    """(transition, step_factor, start_factor, out) of a shaping filter (A, B, C) on a grid of step ds [m].
+
+    Exact sampling of dz/ds = A z + B w: z_{n+1} = e^{A ds} z_n + xi_n with cov(xi) = int_0^ds
+    e^{A u} B B^T e^{A^T u} du (Van Loan's block exponential), started from the stationary
+    covariance P (A P + P A^T + B B^T = 0, scipy); both factored by a symmetric eigen-decomposition.
+    """
+    from scipy.linalg import expm as expm_host, solve_continuous_lyapunov
+
+    a_t, b_t, c_t = (np.asarray(m, dtype=float) for m in filt)
+    n = a_t.shape[0]
+    bb = b_t @ b_t.T
+    block = np.block([[-a_t, bb], [np.zeros((n, n)), a_t.T]]) * ds
+    e = expm_host(block)
+    transition = e[n:, n:].T
+    step_cov = transition @ e[:n, n:]
+    start_cov = solve_continuous_lyapunov(a_t, -bb)
+    return (jnp.asarray(transition), jnp.asarray(_psd_factor(step_cov)), jnp.asarray(_psd_factor(start_cov)),
+            jnp.asarray(c_t))
 
 
 def _psd_factor(m):

@@ -65,6 +65,7 @@ def _variances(static, data, vehicle):
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
         var = jnp.tensordot(data["component_weights"], unit, axes=1)
+        var = jnp.real(var) if jnp.iscomplexobj(var) else var  # conjugate pairs of oscillatory components
     return jnp.maximum(var, 0.0)
 
 

@@ -346,20 +346,21 @@ class TuningProblem:
         self.solver = get_solver(solver)
         # data (dynamic jit arguments)
         # terrains as exponential components: one unit solve per distinct wave-number, weighted per terrain
-        components = [tuple(np.asarray(x, dtype=float) for x in t.exponential_components()) for t in terrains]
+        # (complex for oscillatory components: conjugate pairs, weighted and summed to a real variance)
+        components = [tuple(_host_array(x) for x in t.exponential_components()) for t in terrains]
         one_component = all(a.shape == (1,) for _, a in components)
         alphas, index = np.unique(np.concatenate([a for _, a in components]), return_inverse=True)
-        weights = np.zeros((len(terrains), alphas.size))
+        weights = np.zeros((len(terrains), alphas.size), dtype=alphas.dtype)
         start = 0
         for t, (c, a) in enumerate(components):
             np.add.at(weights[t], index[start:start + a.size], c)
             start += a.size
         f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
         data = dict(
-            speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=f64(alphas),
+            speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=_host_array(alphas),
             alpha_index=np.asarray(index.reshape(-1) if one_component else np.zeros(len(terrains)), dtype=np.int64),
             sigma2s=f64([float(c[0]) for c, _ in components] if one_component else np.ones(len(terrains))),
-            component_weights=f64(weights), terrain_weights=f64(self.terrain_weights),
+            component_weights=_host_array(weights), terrain_weights=f64(self.terrain_weights),
             stations=f64(stations), pitch_length=f64(self.pitch_length), iso_pitch_factor=f64(iso_pitch_factor or 0.0),
             travel_limit=f64(self.travel_limit if travel is not None else np.full(n, np.inf)),
             travel_sigmas=f64(self.travel_sigmas), stop_sigmas=f64(self.stop_sigmas),
@@ -475,7 +476,7 @@ class TuningProblem:
 
         n = self.vehicle.n_wheels
         big = self.vehicle.replace(k_s=np.full(n, self.k_bounds[1]), c_s=np.full(n, self.c_bounds[1]))
-        beta = float(np.max(alphas)) * float(np.max(self.mission.speeds))
+        beta = float(np.max(np.abs(alphas))) * float(np.max(self.mission.speeds))  # |a|: oscillatory components
         lags = np.asarray(self.vehicle.lag_distances)
         delta = float(np.max(np.diff(lags))) / float(np.min(self.mission.speeds))
         scale, worst = None, 0.0
@@ -627,7 +628,7 @@ class TuningProblem:
                     speeds=[float(v) for v in self.mission.speeds],
                     speed_weights=[float(w) for w in self.mission.shares],
                     terrains=[[float(t.sigma2), float(t.alpha)] if isinstance(t, Terrain) else
-                              [type(t).__name__] + [[float(x) for x in np.asarray(part)] for part in
+                              [type(t).__name__] + [[_plain_number(x) for x in np.asarray(part)] for part in
                                                     t.exponential_components()] for t in self.terrains],
                     terrain_weights=[float(w) for w in self.terrain_weights],
                     travel_limit=None if self.travel_limit is None else [float(x) for x in self.travel_limit],
@@ -641,3 +642,14 @@ class TuningProblem:
             if value is not None:
                 out[key] = value if np.ndim(value) == 0 else [float(x) for x in np.asarray(value)]
         return out
+
+
+def _host_array(x):
+    """A float64 numpy array, or complex128 for oscillatory terrain components (never a dropped imaginary part)."""
+    x = np.asarray(x)
+    return x.astype(np.complex128) if np.iscomplexobj(x) else x.astype(np.float64)
+
+
+def _plain_number(x):
+    """float, or [real, imag] for a complex value (JSON-friendly settings)."""
+    return [float(np.real(x)), float(np.imag(x))] if np.iscomplexobj(x) else float(x)
