@@ -196,13 +196,12 @@ def test_two_slope_terrain_everywhere_against_independent_references():
     for i, speed in enumerate(SPEEDS):
         freq = np.sqrt(tr.frequency_domain_variance(v, terrain, float(speed), rows, rtol=1e-9))
         np.testing.assert_allclose(value[i], freq, rtol=1e-6)
-    # every Lyapunov solver of the complex block elimination agrees; the modal form is refused by name
-    # (measured 2.4e-9 apart on this design, whose wheel 2 has no damper: the components cancel,
-    # sum |c_k| / sum c_k = 6, and the frequency integral lies between the two)
-    kron = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows, solver="kronecker"))
-    np.testing.assert_allclose(kron, value, rtol=1e-8)
-    with pytest.raises(tr.InvalidParameterError, match="modal"):
-        tr.rms_outputs(v, terrain, SPEEDS, rows, solver="modal")
+    # every method in complex arithmetic agrees: the modal closed form (the default here) and block
+    # elimination with each Lyapunov solver (measured <= 3e-9 apart on this design, whose wheel 2 has no
+    # damper: the components cancel, sum |c_k| / sum c_k = 6; the frequency integral lies among them)
+    for solver in ("kronecker", "bartels-stewart", "modal"):
+        other = np.asarray(tr.rms_outputs(v, terrain, SPEEDS, rows, solver=solver))
+        np.testing.assert_allclose(other, value, rtol=1e-8, err_msg=solver)
     # traced G_d(n0) inside jit, and d rms / d G = rms / (2 G)
     gd = float(terrain.gd_n0)
     f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
@@ -238,3 +237,14 @@ def test_oscillatory_components_are_refused_where_they_cannot_be_honoured(tmp_pa
     tr.io.save_terrain(path, t)  # an ISO terrain is written by its definition and fitted again
     back = tr.io.load_terrain(path)
     assert back.waviness == (1.5, 3.0) and back.fit_error == t.fit_error
+
+
+def test_detrended_roughness_of_oscillatory_components_by_its_quadrature():
+    # the quadrature branch (complex components) against the closed form (incomplete gamma) on the
+    # same correlation: a real model's components passed as complex numbers with zero imaginary part
+    from trackride_jax.analysis._mobility import _detrended_variance
+    t = tr.ISO8608Terrain("C", 3.0, band=(0.05, 3.0))
+    c, a = (np.asarray(x) for x in t.exponential_components())
+    for length in (2.0, 6.1, 40.0):
+        np.testing.assert_allclose(_detrended_variance(c.astype(complex), a.astype(complex), length),
+                                   _detrended_variance(c, a, length), rtol=1e-9)

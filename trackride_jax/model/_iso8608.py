@@ -41,8 +41,8 @@ oscillatory atoms as well: second-order filters with complex poles (damping rati
 on a dense grid around n0 (:func:`fit_two_slope`, default tolerance 0.8 %). Their components
 are complex, in conjugate pairs (the correlation stays real), and the model carries their real
 shaping filter (:meth:`ISO8608Terrain.shaping_filter`), which proves the spectrum non-negative
-and drives the Monte-Carlo simulator. The covariance methods solve the complex components by
-block elimination (the modal closed form needs a real wave-number), so a two-slope terrain
+and drives the Monte-Carlo simulator. The covariance methods solve the complex components in
+complex arithmetic (``solvers._covariance._oscillatory_with_status``), so a two-slope terrain
 costs more per component than the others. Outside the band the fit is not a power
 law: below n1 it flattens (the long-wavelength cut-off that keeps the variance finite), above
 n2 it falls as n^-2 (w <= 2) or n^-4.

@@ -117,6 +117,13 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
     result for the whole terrain is sum_k c_k (result for a unit component at a_k), exactly.
     The status depends on the design only (one for all components).
     """
+    pairs = conjugate_pairs(wavenumbers)
+    if pairs is not None:  # oscillatory components: solve one member of each conjugate pair, conjugate the other
+        kept, source, flip = pairs
+        out, status = component_variances(fx, dx, lags, wavenumbers[kept], speeds, rows, formulation, solver,
+                                          balance, default_squarings)
+        out = out[source]
+        return jnp.where(flip.reshape((-1,) + (1,) * (out.ndim - 1)), jnp.conj(out), out), status
     if wavenumbers.shape[0] == 1:  # the first-order terrain: exactly the one-component arithmetic
         out, status = variance_with_status(fx, dx, lags, wavenumbers[0], speeds, rows, formulation, solver,
                                            balance, default_squarings)
@@ -129,6 +136,34 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
     # that looks valid (a negative speed runs the terrain backwards through the same formulas)
     valid = jnp.isfinite(speeds) & (speeds > 0)
     return out * jnp.where(valid, 1.0, jnp.nan).reshape((1, -1) + (1,) * (out.ndim - 2)), status
+
+
+def conjugate_pairs(wavenumbers):
+    """(kept, source, flip) for concrete complex wave-numbers with conjugate pairs, else None.
+
+    ``kept`` indexes the members solved (real ones and those with Im a > 0), ``source[k]`` the
+    solved member that gives component k, ``flip[k]`` whether k is its conjugate: the unit result
+    of conj(a) is the conjugate of that of a (every coefficient of the system is real), so half
+    of the complex work is skipped, exactly. Traced wave-numbers (values unknown) return None.
+    """
+    if not jnp.iscomplexobj(wavenumbers) or not is_concrete(wavenumbers):
+        return None
+    a = np.asarray(wavenumbers)
+    kept = np.nonzero(a.imag >= 0)[0]
+    source = np.empty(a.size, dtype=np.int64)
+    flip = a.imag < 0
+    position = {k: i for i, k in enumerate(kept)}
+    for k in range(a.size):
+        if not flip[k]:
+            source[k] = position[k]
+            continue
+        match = kept[np.abs(a[kept] - np.conj(a[k])) <= 1e-13 * abs(a[k])]
+        if match.size == 0:
+            return None  # not closed under conjugation: solve every member
+        source[k] = position[int(match[0])]
+    if kept.size == a.size:
+        return None
+    return jnp.asarray(kept), jnp.asarray(source), jnp.asarray(flip)
 
 
 def weight_components(variances, unit):
@@ -322,8 +357,8 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
 
     rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
     ops = (fx, dx, lags, alpha, speeds, rows_op, balance)
-    if jnp.iscomplexobj(alpha):  # an oscillatory terrain component: block elimination in complex arithmetic
-        return _oscillatory_with_status(fx, solver, formulation, elimination_with, ops)
+    if jnp.iscomplexobj(alpha):  # an oscillatory terrain component: complex arithmetic
+        return _oscillatory_with_status(fx, solver, formulation, elimination_with, ops, want_z)
     if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
         if isinstance(solver, (Modal, BartelsStewart)):
             raise InvalidParameterError(
@@ -354,38 +389,51 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     return out * jnp.where(status == OK, 1.0, jnp.nan), status
 
 
-def _oscillatory_with_status(fx, solver, formulation, elimination_with, ops):
+def _oscillatory_with_status(fx, solver, formulation, elimination_with, ops, want_z):
     """:func:`variance_with_status` for a complex wave-number a = p + i q (p > 0): one member of a
     conjugate pair of terrain components c e^{-a |ds|} + conj (``model._terrain``).
 
-    Every step of block elimination is analytic in beta = a V, so it holds verbatim in complex
-    arithmetic; the Lyapunov equation of the real F_X is solved for the real and imaginary parts
-    of its right-hand side. The modal closed form assumes a real beta (conjugate modes give
-    conjugate terms) and is not used: :class:`Auto` takes Bartels-Stewart (Kronecker off the CPU),
-    an explicit ``Modal`` solver is refused by name. The result is complex; the caller weights
-    it with the complex c and keeps the real part.
+    Both methods are analytic in beta = a V and hold verbatim in complex arithmetic: the modal
+    closed form in its full-covariance version (``_modal.modal_covariance_unit``; the output
+    recurrence of ``modal_output_variance_unit`` pairs conjugate modes, which needs a real beta),
+    and block elimination, whose Lyapunov equation in the real F_X is solved for the real and
+    imaginary parts of its right-hand side. The choice per design is that of the real path
+    (:class:`Auto`: the modal form where the eigenbasis is well conditioned). The result is
+    complex; the caller weights it with the complex c and keeps the real part.
     """
     if formulation != "exact":
         raise InvalidParameterError("formulation='paper' is defined for the first-order terrain only")
-    if isinstance(solver, Modal):
-        raise InvalidParameterError(
-            "solver='modal' needs real terrain wave-numbers; this terrain model has oscillatory (complex) "
-            "components: use solver='auto' (block elimination for them) or 'bartels-stewart' / 'kronecker'")
-    if isinstance(solver, Auto):
-        lyap = (BartelsStewart if on_cpu() else Kronecker)(max_squarings=solver.max_squarings)
-    else:
-        lyap = solver
-    if on_cpu():
-        lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
-        status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
-        out = design_map(elimination_with(lyap), ops)
-    else:
-        if isinstance(lyap, BartelsStewart):
+
+    def modal(ops_):
+        fx_, dx_, lags_, alpha_, speeds_, rows_, _, lam, v, w = ops_
+        z = modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=attach_decomposition(fx_, lam, v, w))
+        return z if want_z else _contract(z, rows_)
+
+    if not on_cpu():  # as the real path: Kronecker block elimination, Lyapunov stationarity test
+        if isinstance(solver, (Modal, BartelsStewart)):
             raise InvalidParameterError(
-                f"solver={lyap.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
+                f"solver={solver.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
                 "use solver='auto' (the default: Kronecker there) or 'kronecker'")
+        lyap = Kronecker(max_squarings=solver.max_squarings) if isinstance(solver, Auto) else solver
         out = elimination_with(lyap)(ops)
         status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
+    else:
+        lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
+        status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
+        if isinstance(solver, Auto):
+            fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
+            if solver.method is None:
+                out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
+            elif solver.method == "modal":  # an eager call's first pass (``resolve_auto``)
+                out = modal(ops + (lam, v, w))
+                status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
+            else:
+                out = design_map(fallback, ops)
+        elif isinstance(solver, Modal):
+            out = modal(ops + (lam, v, w))
+            status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
+        else:
+            out = design_map(elimination_with(solver), ops)
     status = jax.lax.stop_gradient(status)
     return out * jnp.where(status == OK, 1.0, jnp.nan), status
 

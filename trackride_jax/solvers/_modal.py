@@ -97,12 +97,19 @@ def _modal_blocks(fx, dx, lags, alpha, speeds, decomposition=None):
 def modal_covariance_unit(fx, dx, lags, alpha, speeds, decomposition=None):
     """Z (S, n, n) of the augmented state for unit sigma2, exact formulation, by the closed form.
 
+    ``alpha`` may be complex (Re alpha > 0: an oscillatory terrain component); Z is then complex.
+
     ``decomposition``: (lambda, V, W) of ``fx`` if already computed (differentiable in ``fx``,
     see ``_auto.attach_decomposition``); by default :func:`eig` is called.
     """
     v, s, k, e = _modal_blocks(fx, dx, lags, alpha, speeds, decomposition)
-    z_xx = jnp.real(jnp.einsum("ia,sab,jb->sij", v, s, v))
-    z_xh = jnp.real(jnp.einsum("ia,sak->sik", v, k))
+    z_xx = jnp.einsum("ia,sab,jb->sij", v, s, v)
+    z_xh = jnp.einsum("ia,sak->sik", v, k)
+    if not jnp.iscomplexobj(alpha):  # real beta: conjugate modes give conjugate terms, the sum is real
+        z_xx, z_xh = jnp.real(z_xx), jnp.real(z_xh)
+    # complex alpha (one member of a conjugate pair of oscillatory terrain components): every formula
+    # above is an algebraic identity in beta with Re beta > 0 (the integrals I, J converge), so Z is
+    # their analytic continuation, complex; the caller weights it with the complex c_k and keeps Re
     top = jnp.concatenate([z_xx, z_xh], axis=-1)
     bottom = jnp.concatenate([jnp.swapaxes(z_xh, -1, -2), e], axis=-1)
     z = jnp.concatenate([top, bottom], axis=-2)

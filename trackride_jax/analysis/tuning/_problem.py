@@ -355,6 +355,8 @@ class TuningProblem:
         for t, (c, a) in enumerate(components):
             np.add.at(weights[t], index[start:start + a.size], c)
             start += a.size
+        if np.iscomplexobj(alphas):  # the cost keeps Re(sum_a W_a U_a) and U(conj a) = conj U(a): fold the pairs
+            alphas, weights = _fold_conjugates(alphas, weights)
         f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
         data = dict(
             speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=_host_array(alphas),
@@ -653,3 +655,19 @@ def _host_array(x):
 def _plain_number(x):
     """float, or [real, imag] for a complex value (JSON-friendly settings)."""
     return [float(np.real(x)), float(np.imag(x))] if np.iscomplexobj(x) else float(x)
+
+
+def _fold_conjugates(alphas, weights):
+    """Drop each wave-number with Im a < 0 whose conjugate is present, moving its weight onto it.
+
+    Re(w+ U + w- conj U) = Re((w+ + conj w-) U) for any weights, so the folded sum is the same real
+    variance with half the complex solves (the cost takes the real part).
+    """
+    keep = np.ones(alphas.size, dtype=bool)
+    weights = weights.copy()
+    for k in np.nonzero(alphas.imag < 0)[0]:
+        match = np.nonzero((alphas.imag > 0) & (np.abs(alphas - np.conj(alphas[k])) <= 1e-13 * abs(alphas[k])))[0]
+        if match.size:
+            weights[:, match[0]] += np.conj(weights[:, k])
+            keep[k] = False
+    return alphas[keep], weights[:, keep]
