@@ -17,7 +17,12 @@ dh_k/ds = -a_k h_k + W_k with E[W W^T] = Q delta, and the model gives the positi
 semi-definite intensity matrix Q (:meth:`TerrainModel.noise_intensity`), with
 c_k = sum_l Q_kl / (a_k + a_l); Q >= 0 is what proves the spectrum non-negative, and the
 Monte-Carlo simulator draws the correlated components from it (independent ones: one profile
-per component). Driven at speed V [m/s], component k is the time process
+per component). A kink in the spectrum (ISO 8608 two-slope) needs *oscillatory* components:
+complex a_k (Re a_k > 0) and c_k in conjugate pairs, from second-order filters with complex
+poles; the correlation stays real, the covariance methods solve them in complex arithmetic and
+keep the real part, and such a model gives its real shaping filter
+(:meth:`TerrainModel.shaping_filter`), which proves its spectrum non-negative and drives the
+Monte-Carlo simulator. Driven at speed V [m/s], component k is the time process
 dh_k/dt = -a_k V h_k + W_k with two-sided PSD c_k / pi * a_k V / (omega^2 + (a_k V)^2)
 [m^2 s/rad] (paper eqs. 5-6 for K = 1).
 
@@ -54,7 +59,9 @@ class TerrainModel(abc.ABC):
     def exponential_components(self) -> tuple[jax.Array, jax.Array]:
         """(c, a): component variances c_k [m^2] and wave-numbers a_k [rad/m], each of shape (K,).
 
-        The profile's autocorrelation is sum_k c_k exp(-a_k abs(ds)) (module docstring).
+        The profile's autocorrelation is sum_k c_k exp(-a_k abs(ds)) (module docstring). Real
+        arrays with a_k > 0, or complex ones (oscillatory components: conjugate pairs with
+        Re a_k > 0, and the model must give :meth:`shaping_filter`).
         """
 
     def noise_intensity(self):
