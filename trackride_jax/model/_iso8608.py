@@ -42,7 +42,7 @@ on a dense grid around n0 (:func:`fit_two_slope`, default tolerance 0.8 %). Thei
 are complex, in conjugate pairs (the correlation stays real), and the model carries their real
 shaping filter (:meth:`ISO8608Terrain.shaping_filter`), which proves the spectrum non-negative
 and drives the Monte-Carlo simulator. The covariance methods solve the complex components in
-complex arithmetic (``solvers._covariance._oscillatory_with_status``), so a two-slope terrain
+complex arithmetic (``solvers._covariance.variance_with_status``), so a two-slope terrain
 costs more per component than the others. Outside the band the fit is not a power
 law: below n1 it flattens (the long-wavelength cut-off that keeps the variance finite), above
 n2 it falls as n^-2 (w <= 2) or n^-4.

@@ -151,6 +151,12 @@ def oscillatory_components(atoms):
     return np.asarray(c_all, dtype=complex), np.asarray(a_all, dtype=complex)
 
 
+def psd_factor(m):
+    """F with F F^T = M for a symmetric positive semi-definite M (eigen-decomposition; rounding negatives -> 0)."""
+    lam, v = np.linalg.eigh(0.5 * (m + m.T))
+    return v * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+
+
 def shaping_filter(a_real, q_real, atoms):
     """Real shaping filter (A [rad/m], B, C) in distance: dz/ds = A z + B w(s), h = C z, w unit white noise.
 
@@ -163,8 +169,7 @@ def shaping_filter(a_real, q_real, atoms):
     a_m, b_m, c_m = np.zeros((size, size)), np.zeros((size, k + len(atoms))), np.zeros(size)
     if k:
         a_m[:k, :k] = -np.diag(a_real)
-        lam, v = np.linalg.eigh(0.5 * (q_real + q_real.T))
-        b_m[:k, :k] = v * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+        b_m[:k, :k] = psd_factor(q_real)
         c_m[:k] = 1.0
     for j, (kind, b, z, q) in enumerate(atoms):
         i = k + 2 * j

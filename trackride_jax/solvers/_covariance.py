@@ -142,7 +142,8 @@ def conjugate_pairs(wavenumbers):
     """(kept, source, flip) for concrete complex wave-numbers with conjugate pairs, else None.
 
     ``kept`` indexes the members solved (real ones and those with Im a > 0), ``source[k]`` the
-    solved member that gives component k, ``flip[k]`` whether k is its conjugate: the unit result
+    solved member that gives component k, ``flip[k]`` whether k is its conjugate (numpy arrays,
+    host-side preprocessing of static values): the unit result
     of conj(a) is the conjugate of that of a (every coefficient of the system is real), so half
     of the complex work is skipped, exactly. Traced wave-numbers (values unknown) return None.
     """
@@ -163,7 +164,7 @@ def conjugate_pairs(wavenumbers):
         source[k] = position[int(match[0])]
     if kept.size == a.size:
         return None
-    return jnp.asarray(kept), jnp.asarray(source), jnp.asarray(flip)
+    return kept, source, flip
 
 
 def weight_components(variances, unit):
@@ -348,17 +349,24 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
             return z if want_z else _contract(z, rows_)
         return run
 
+    # A complex alpha (one member of a conjugate pair of oscillatory terrain components, Re alpha > 0)
+    # takes the same dispatch: both methods are analytic in beta = alpha V and hold verbatim in complex
+    # arithmetic (block elimination solves the real F_X's Lyapunov equation for the real and imaginary
+    # parts of its right-hand side). Only the modal output recurrence pairs conjugate modes, which
+    # needs a real beta: there the full covariance is contracted instead. The result is complex;
+    # the caller weights it with the complex c_k and keeps the real part.
+    oscillatory = jnp.iscomplexobj(alpha)
+
     def modal(ops):
         fx_, dx_, lags_, alpha_, speeds_, rows_, _, lam, v, w = ops
         dec = attach_decomposition(fx_, lam, v, w)
-        if want_z:
-            return modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=dec)
+        if want_z or oscillatory:
+            z = modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=dec)
+            return z if want_z else _contract(z, rows_)
         return modal_output_variance_unit(fx_, dx_, lags_, alpha_, speeds_, rows_, decomposition=dec)
 
     rows_op = jnp.zeros((0, fx.shape[0] + dx.shape[1]), fx.dtype) if want_z else rows
     ops = (fx, dx, lags, alpha, speeds, rows_op, balance)
-    if jnp.iscomplexobj(alpha):  # an oscillatory terrain component: complex arithmetic
-        return _oscillatory_with_status(fx, solver, formulation, elimination_with, ops, want_z)
     if not on_cpu():  # no eig on accelerators: Kronecker block elimination, Lyapunov stationarity test
         if isinstance(solver, (Modal, BartelsStewart)):
             raise InvalidParameterError(
@@ -382,55 +390,6 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
                 out = design_map(fallback, ops)
         elif isinstance(solver, Modal):
             out = modal(ops + (lam, v, w)) if modal_form else elimination_with(solver)(ops)
-            status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
-        else:
-            out = design_map(elimination_with(solver), ops)
-    status = jax.lax.stop_gradient(status)
-    return out * jnp.where(status == OK, 1.0, jnp.nan), status
-
-
-def _oscillatory_with_status(fx, solver, formulation, elimination_with, ops, want_z):
-    """:func:`variance_with_status` for a complex wave-number a = p + i q (p > 0): one member of a
-    conjugate pair of terrain components c e^{-a |ds|} + conj (``model._terrain``).
-
-    Both methods are analytic in beta = a V and hold verbatim in complex arithmetic: the modal
-    closed form in its full-covariance version (``_modal.modal_covariance_unit``; the output
-    recurrence of ``modal_output_variance_unit`` pairs conjugate modes, which needs a real beta),
-    and block elimination, whose Lyapunov equation in the real F_X is solved for the real and
-    imaginary parts of its right-hand side. The choice per design is that of the real path
-    (:class:`Auto`: the modal form where the eigenbasis is well conditioned). The result is
-    complex; the caller weights it with the complex c and keeps the real part.
-    """
-    if formulation != "exact":
-        raise InvalidParameterError("formulation='paper' is defined for the first-order terrain only")
-
-    def modal(ops_):
-        fx_, dx_, lags_, alpha_, speeds_, rows_, _, lam, v, w = ops_
-        z = modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=attach_decomposition(fx_, lam, v, w))
-        return z if want_z else _contract(z, rows_)
-
-    if not on_cpu():  # as the real path: Kronecker block elimination, Lyapunov stationarity test
-        if isinstance(solver, (Modal, BartelsStewart)):
-            raise InvalidParameterError(
-                f"solver={solver.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
-                "use solver='auto' (the default: Kronecker there) or 'kronecker'")
-        lyap = Kronecker(max_squarings=solver.max_squarings) if isinstance(solver, Auto) else solver
-        out = elimination_with(lyap)(ops)
-        status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
-    else:
-        lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
-        status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
-        if isinstance(solver, Auto):
-            fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
-            if solver.method is None:
-                out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
-            elif solver.method == "modal":  # an eager call's first pass (``resolve_auto``)
-                out = modal(ops + (lam, v, w))
-                status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
-            else:
-                out = design_map(fallback, ops)
-        elif isinstance(solver, Modal):
-            out = modal(ops + (lam, v, w))
             status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
         else:
             out = design_map(elimination_with(solver), ops)

@@ -31,6 +31,7 @@ from scipy import stats
 
 from ..solvers._covariance import check_inputs
 from .._errors import InvalidParameterError, format_value
+from ..model._spectral_fit import psd_factor as _psd_factor
 from ..model._system import augmented_size, hull_acceleration_rows, vehicle_state_space
 
 
@@ -210,10 +211,6 @@ def _filter_factors(filt, ds):
             jnp.asarray(c_t))
 
 
-def _psd_factor(m):
-    """F with F F^T = M for a symmetric positive semi-definite M (eigen-decomposition; rounding negatives -> 0)."""
-    lam, v = np.linalg.eigh(0.5 * (m + m.T))
-    return v * np.sqrt(np.clip(lam, 0.0, None))[None, :]
 
 
 def monte_carlo_rms(vehicle, terrain, speed, *, rows=None, runs=8, duration=60.0, dt=1e-3,

@@ -661,13 +661,16 @@ def _fold_conjugates(alphas, weights):
     """Drop each wave-number with Im a < 0 whose conjugate is present, moving its weight onto it.
 
     Re(w+ U + w- conj U) = Re((w+ + conj w-) U) for any weights, so the folded sum is the same real
-    variance with half the complex solves (the cost takes the real part).
+    variance with half the complex solves (the cost takes the real part). The pairs are those of
+    ``solvers._covariance.conjugate_pairs``.
     """
-    keep = np.ones(alphas.size, dtype=bool)
-    weights = weights.copy()
-    for k in np.nonzero(alphas.imag < 0)[0]:
-        match = np.nonzero((alphas.imag > 0) & (np.abs(alphas - np.conj(alphas[k])) <= 1e-13 * abs(alphas[k])))[0]
-        if match.size:
-            weights[:, match[0]] += np.conj(weights[:, k])
-            keep[k] = False
-    return alphas[keep], weights[:, keep]
+    from ...solvers._covariance import conjugate_pairs
+
+    pairs = conjugate_pairs(alphas)
+    if pairs is None:
+        return alphas, weights
+    kept, source, flip = pairs
+    folded = weights[:, kept].copy()
+    for k in np.nonzero(flip)[0]:
+        folded[:, source[k]] += np.conj(weights[:, k])
+    return alphas[kept], folded
