@@ -51,6 +51,27 @@ def scipy_augmented_forcing(vehicle, terrain, speed):
     return f, g
 
 
+def scipy_refined_output_rms(vehicle, terrain, speed, rows, rounds=8):
+    """rms of rows @ X_a from scipy alone, for designs at the edge of float64: the full augmented
+    equation (:func:`scipy_augmented_forcing`) solved by one dense LU of its Kronecker operator and
+    ``rounds`` rounds of iterative refinement (a path the package does not share: it solves the
+    vehicle block by elimination)."""
+    import scipy.linalg as sl
+
+    f, g = scipy_augmented_forcing(vehicle, terrain, speed)
+    n = f.shape[0]
+    lu = sl.lu_factor(np.kron(np.eye(n), f) + np.kron(f, np.eye(n)))  # vec(F X + X F^T), column-major
+
+    def solve(q):
+        return sl.lu_solve(lu, -q.reshape(-1, order="F")).reshape(n, n, order="F")
+
+    z = solve(g)
+    for _ in range(rounds):
+        z = z + solve(f @ z + z @ f.T + g)
+    rows = np.atleast_2d(np.asarray(rows))
+    return np.sqrt(np.einsum("oi,ij,oj->o", rows, z, rows))
+
+
 def scipy_output_rms(vehicle, terrain, speed, rows):
     """rms of rows @ X_a from scipy alone: :func:`scipy_augmented_forcing` and scipy's Lyapunov solver."""
     import scipy.linalg as sl

@@ -77,3 +77,36 @@ def test_bad_shapes_and_solver():
         tr.solve_continuous_lyapunov(a, np.ones((4, 4)))
     with pytest.raises(ValueError, match="unknown solver 'lu'.*bartels-stewart"):
         tr.solve_continuous_lyapunov(a, q, solver="lu")
+
+
+def _refined_scipy(a, q, rounds=8):
+    """A X + X A^T + Q = 0 by one scipy LU of the Kronecker operator plus iterative refinement."""
+    n = a.shape[0]
+    lu = sl.lu_factor(np.kron(np.eye(n), a) + np.kron(a, np.eye(n)))  # vec(A X + X A^T), column-major
+
+    def solve(c):
+        return sl.lu_solve(lu, -c.reshape(-1, order="F")).reshape(n, n, order="F")
+
+    x = solve(q)
+    for _ in range(rounds):
+        x = x + solve(a @ x + x @ a.T + q)
+    return x
+
+
+def test_nearly_undamped_huge_norm_matrix_refined_or_refused():
+    """F_X of a design with a mode of damping ratio 3e-13 in ||F_X|| = 4.5e7 (hull pitch inertia
+    1e-2 kg m^2, c_s = 150 N s/m): one Bartels-Stewart solve has an error beyond 100 % there, so its
+    refinement cannot converge and the call raises; Kronecker (LU) converges and matches a refined
+    solve of the same equation by scipy (dense Kronecker LU, refined), as does the modal solver
+    (its eigenvalues refined by the Rayleigh quotient); variances at rtol 1e-5."""
+    v = tr.Vehicle(hull_mass=8000.0, hull_pitch_inertia=1e-2, wheel_mass=300.0, wheel_x=np.linspace(-1.5, 1.5, 3),
+                   k_s=1e5, c_s=150.0, k_w=8e5, k_tt=5e4)
+    ss = tr.vehicle_state_space(v)
+    a, d = np.asarray(ss.F_X), np.asarray(ss.D_X)
+    q = d @ d.T
+    with pytest.raises(tr.SolveInaccurateError, match="bartels-stewart"):
+        tr.solve_continuous_lyapunov(a, q, solver="bartels-stewart")
+    ref = _refined_scipy(a, q)
+    for solver in ("kronecker", "modal"):
+        x = np.asarray(tr.solve_continuous_lyapunov(a, q, solver=solver))
+        np.testing.assert_allclose(np.diag(x), np.diag(ref), rtol=1e-5)

@@ -18,7 +18,7 @@ import pytest
 import scipy.linalg as sl
 
 import trackride_jax as tr
-from helpers import critical_damping, rel_err, scipy_augmented_forcing, scipy_output_rms
+from helpers import critical_damping, rel_err, scipy_output_rms, scipy_refined_output_rms
 
 TERRAIN = tr.Terrain(0.01, 1.5)
 SPEEDS = jnp.array([1.5, 8.0, 20.0])  # one set of speeds: the shared compiled functions below compile once
@@ -367,23 +367,53 @@ def test_shapes_and_values_of_secondary_arguments_are_checked():
         tr.rms_outputs(v, TERRAIN, [5.0], np.full((1, 25), np.nan))
 
 
+def _nearly_undamped(c_s=1.5e4, k_tt=5e4, wheel_x=np.linspace(-1.5, 1.5, 3)):
+    """Hull pitch inertia 1e-2 kg m^2 and wheels on a line: a mode in which the dampers barely
+    deflect (damping ratio 3e-11 at c_s = 1.5e4 N s/m, 3e-13 at 150) in a system of norm 4.5e7."""
+    return tr.Vehicle(hull_mass=8000.0, hull_pitch_inertia=1e-2, wheel_mass=300.0, wheel_x=wheel_x,
+                      k_s=1e5, c_s=c_s, k_w=8e5, k_tt=k_tt)
+
+
 # scipy's rcond (7e-21) reflects the states' mixed units, not the solve's accuracy (checked in 40 digits)
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
-def test_nearly_undamped_mode_of_a_huge_norm_system_by_default():
-    """A mode with damping ratio 3e-11 in a system of norm 4.5e7 (hull pitch inertia 1e-2 kg m^2,
-    wheels on a line: the dampers barely deflect in that mode). Its variance goes as 1 / Re(lambda),
-    and LAPACK's eigenvalues are accurate in the matrix norm only (here 1 % in Re lambda, 0.5 % in
-    the pitch rms); the default path must match scipy's dense Kronecker solve of the same equation
-    (plain LU, accurate to ~2e-6 on this design: against a 40-digit solve of the same matrices,
-    bounce 2.2e-6, pitch 1.1e-6)."""
-    v = tr.Vehicle(hull_mass=8000.0, hull_pitch_inertia=1e-2, wheel_mass=300.0, wheel_x=np.linspace(-1.5, 1.5, 3),
-                   k_s=1e5, c_s=1.5e4, k_w=8e5, k_tt=5e4)
-    speed = 5.0
-    f, g = scipy_augmented_forcing(v, TERRAIN, speed)
-    n = f.shape[0]
-    kron = np.kron(np.eye(n), f) + np.kron(f, np.eye(n))  # vec(F X + X F^T), column-major
-    z = sl.solve(kron, -g.reshape(-1, order="F")).reshape(n, n, order="F")
-    rows = np.asarray(tr.hull_acceleration_rows(v))
-    ref = np.sqrt(np.einsum("oi,ij,oj->o", rows, z, rows))
-    out = tr.rms_hull_accelerations(v, TERRAIN, speed)
-    np.testing.assert_allclose([float(out.bounce), float(out.pitch)], ref, rtol=2e-5)
+@pytest.mark.parametrize("solver", ["auto", "bartels-stewart", "kronecker"])
+def test_nearly_undamped_mode_of_a_huge_norm_system(solver):
+    """The variance of a mode of damping ratio 3e-11 goes as 1 / Re(lambda); LAPACK's eigenvalues are
+    accurate in the matrix norm only (1 % in Re lambda, 0.5 % in the pitch rms before the Rayleigh
+    refinement of ``_auto.decompose``), and one Bartels-Stewart solve of the vehicle block was 5 %
+    low (before iterative refinement). Every solver must match scipy's refined dense Kronecker
+    solve of the full equation (``helpers.scipy_refined_output_rms``: within 3e-6 of a 40-digit
+    solve of the same matrices on this design; the package's default within 2e-7)."""
+    v = _nearly_undamped()
+    ref = scipy_refined_output_rms(v, TERRAIN, 5.0, tr.hull_acceleration_rows(v))
+    out = tr.rms_hull_accelerations(v, TERRAIN, 5.0, solver=solver)
+    np.testing.assert_allclose([float(out.bounce), float(out.pitch)], ref, rtol=1e-5)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
+def test_an_unconverged_lyapunov_solve_is_an_error_not_a_number():
+    """Damping ratio 3e-13 (c_s = 150 N s/m): Bartels-Stewart's refinement diverges (one solve's error
+    exceeds 100 %), so solver='bartels-stewart' raises eagerly and gives NaN inside jit instead of a
+    wrong number; Kronecker and the default still solve it (against scipy's refined solve)."""
+    v = _nearly_undamped(c_s=150.0)
+    with pytest.raises(tr.SolveInaccurateError, match="hull pitch mode"):
+        tr.rms_hull_accelerations(v, TERRAIN, 5.0, solver="bartels-stewart")
+    traced = jax.jit(lambda veh: tr.rms_hull_accelerations(veh, TERRAIN, 5.0, solver="bartels-stewart").pitch)(v)
+    assert np.isnan(float(traced))
+    ref = scipy_refined_output_rms(v, TERRAIN, 5.0, tr.hull_acceleration_rows(v))
+    for solver in ("auto", "kronecker"):
+        out = tr.rms_hull_accelerations(v, TERRAIN, 5.0, solver=solver)
+        np.testing.assert_allclose([float(out.bounce), float(out.pitch)], ref, rtol=1e-5)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
+def test_default_falls_back_to_kronecker_where_bartels_stewart_cannot_converge():
+    """Four identical wheels, k_tt = 0 (nearly repeated wheel modes: the modal form is refused) AND the
+    nearly undamped pitch mode (Bartels-Stewart does not converge): the eager default reruns such a
+    design with Kronecker and matches scipy's refined solve."""
+    v = _nearly_undamped(c_s=150.0, k_tt=0.0, wheel_x=np.array([-1.5, -0.5, 0.5, 1.5]))
+    with pytest.raises(tr.SolveInaccurateError):
+        tr.rms_hull_accelerations(v, TERRAIN, 5.0, solver="bartels-stewart")
+    ref = scipy_refined_output_rms(v, TERRAIN, 5.0, tr.hull_acceleration_rows(v))
+    out = tr.rms_hull_accelerations(v, TERRAIN, 5.0)
+    np.testing.assert_allclose([float(out.bounce), float(out.pitch)], ref, rtol=1e-5)

@@ -19,6 +19,7 @@ from .solvers._covariance import stationary_covariance as stationary_covariance
 from ._errors import Float64Required as Float64Required
 from ._errors import InvalidParameterError as InvalidParameterError
 from ._errors import ModalIllConditionedError as ModalIllConditionedError
+from ._errors import SolveInaccurateError as SolveInaccurateError
 from ._errors import NotStationaryError as NotStationaryError
 from .solvers._forcing import FORMULATIONS as FORMULATIONS
 from .verify._frequency import frequency_domain_variance as frequency_domain_variance

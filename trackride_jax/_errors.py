@@ -23,6 +23,13 @@ class ModalIllConditionedError(InvalidParameterError):
     would lose accuracy there); ``solver="auto"`` (the default) handles such designs."""
 
 
+class SolveInaccurateError(ValueError):
+    """The stationary covariance of a design cannot be computed to float64 accuracy by the chosen
+    method: the iterative refinement of its Lyapunov solve did not converge (a mode damped far too
+    lightly for the size of the system matrix). ``solver="auto"`` (the default) takes the modal
+    closed form wherever it is exact, which handles most such designs."""
+
+
 class Float64Required(RuntimeError):
     """JAX is running with 64-bit floats disabled; trackride_jax refuses to compute in float32."""
 

@@ -58,7 +58,7 @@ MAX_EIGENVECTOR_CONDITION = float(np.sqrt(VALUE_TOLERANCE / UNIT_ROUNDOFF))  # 3
 MIN_RELATIVE_GAP = UNIT_ROUNDOFF / GRADIENT_TOLERANCE  # 1.1e-8
 
 # status codes of a design, returned by the kernels and turned into errors by the eager callers
-OK, NOT_STATIONARY, MODAL_ILL_CONDITIONED = 0, 1, 2
+OK, NOT_STATIONARY, MODAL_ILL_CONDITIONED, SOLVE_INACCURATE = 0, 1, 2, 3
 
 
 def decompose(a):

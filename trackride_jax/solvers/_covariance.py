@@ -22,11 +22,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validate import check_formulation, check_speeds  # noqa: F401  (re-exported: 0.1 import path)
-from ._diagnose import ill_conditioned_message, not_stationary_message
-from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete,
-                      require_x64)
+from ._diagnose import ill_conditioned_message, inaccurate_message, not_stationary_message
+from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, SolveInaccurateError,
+                      is_concrete, require_x64)
 from ._forcing import DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, squarings_needed
-from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, attach_decomposition, design_cond, design_map,
+from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE, attach_decomposition, design_cond, design_map,
                     mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
@@ -82,6 +82,8 @@ def raise_for_status(status, vehicle, offset: int = 0, total: int | None = None)
     who = f"vehicles: design {offset + i} (of {total or status.shape[0]})" if stacked else "vehicle"
     if code == MODAL_ILL_CONDITIONED:
         raise ModalIllConditionedError(ill_conditioned_message(who, design))
+    if code == SOLVE_INACCURATE:
+        raise SolveInaccurateError(inaccurate_message(who, design))
     raise NotStationaryError(not_stationary_message(who, design))
 
 
@@ -134,7 +136,8 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
 
     The response is linear in the terrain's autocorrelation sum_k c_k e^{-a_k |ds|}, so the
     result for the whole terrain is sum_k c_k (result for a unit component at a_k), exactly.
-    The status depends on the design only (one for all components).
+    The status depends on the design (one for all components), except SOLVE_INACCURATE, which
+    any component's unconverged solve sets for the whole result.
     """
     pairs = conjugate_pairs(wavenumbers)
     if pairs is not None:  # oscillatory components: solve one member of each conjugate pair, conjugate the other
@@ -150,7 +153,7 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
     else:
         out, status = jax.vmap(lambda a: variance_with_status(fx, dx, lags, a, speeds, rows, formulation, solver,
                                                               balance, default_squarings))(wavenumbers)
-        status = status[0]
+        status = jnp.max(status, axis=0)  # a design's own status, or SOLVE_INACCURATE where any component was
     # a traced speed that is not positive and finite cannot raise: its results are NaN, never a number
     # that looks valid (a negative speed runs the terrain backwards through the same formulas)
     valid = jnp.isfinite(speeds) & (speeds > 0)
@@ -269,19 +272,34 @@ def rerun_refused(kernel, solver, result, status, vehicle, size):
     ``kernel(vehicle, solver)`` returns (result, status) with a leading design axis for a stack;
     ``size(solver, vehicle)`` sizes the forcing's squarings. Only an ``Auto(method="modal")``
     call is rerun, and only the refused designs of a stack (their results replace the NaNs).
+    A design whose Bartels-Stewart solve then does not converge (SOLVE_INACCURATE: a nearly
+    undamped mode in a system of large norm, ``_lyapunov.refined_solve``) is run once more with
+    :class:`Kronecker`, whose LU keeps such a mode's digits far better (measured: 6e-6 before
+    refinement where Bartels-Stewart is 5 % off).
     """
     if not (isinstance(solver, Auto) and solver.method == "modal" and is_concrete(status, vehicle)):
         return result, status
+    elimination = dataclasses.replace(solver, method="elimination")
+    result, status = _rerun_where(kernel, result, status, vehicle, MODAL_ILL_CONDITIONED,
+                                  lambda part: size(elimination, part))
+    if on_cpu():
+        kronecker = Kronecker(max_squarings=solver.max_squarings)
+        result, status = _rerun_where(kernel, result, status, vehicle, SOLVE_INACCURATE,
+                                      lambda part: size(kronecker, part))
+    return result, status
+
+
+def _rerun_where(kernel, result, status, vehicle, code, solver_for):
+    """The designs whose status is ``code`` again with ``solver_for(those designs)``."""
     st = np.asarray(status)
-    refused = st == MODAL_ILL_CONDITIONED
+    refused = st == code
     if not np.any(refused):
         return result, status
-    elimination = dataclasses.replace(solver, method="elimination")
     if st.ndim == 0:
-        return kernel(vehicle, size(elimination, vehicle))
+        return kernel(vehicle, solver_for(vehicle))
     idx = np.nonzero(refused)[0]
     part = jax.tree.map(lambda a: a[idx], vehicle)
-    new_result, new_status = kernel(part, size(elimination, part))
+    new_result, new_status = kernel(part, solver_for(part))
     result = jax.tree.map(lambda a, b: jnp.asarray(a).at[idx].set(b), result, new_result)
     st = st.copy()
     st[idx] = np.asarray(new_status)
@@ -412,6 +430,10 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
             status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
         else:
             out = design_map(elimination_with(solver), ops)
+    # a Lyapunov solve whose refinement did not converge is NaN (``_lyapunov.refined_solve``); a
+    # stationary design with a non-finite result is marked, so that an eager call raises
+    finite = jnp.all(jnp.isfinite(jax.lax.stop_gradient(out)))
+    status = jnp.where((status == OK) & ~finite, SOLVE_INACCURATE, status)
     status = jax.lax.stop_gradient(status)
     return out * jnp.where(status == OK, 1.0, jnp.nan), status
 

@@ -100,6 +100,20 @@ def not_stationary_message(who: str, vehicle) -> str:
             f"Cause: {cause}. k_s={format_value(k_s)}, c_s={format_value(c_s)}, k_w={format_value(k_w)}")
 
 
+def inaccurate_message(who: str, vehicle) -> str:
+    """Why block elimination could not solve ``vehicle`` to float64 accuracy: its least damped mode
+    against the size of F_X (the refinement of ``_lyapunov.refined_solve`` did not converge)."""
+    fx = np.asarray(vehicle_state_space(vehicle).F_X)
+    lam, v, _, _, _ = _modes(fx)
+    a = int(np.argmax(lam.real))
+    norm = float(np.max(np.sum(np.abs(fx), axis=1)))
+    return (f"the Lyapunov solve of {who} did not converge to float64 accuracy: its "
+            f"{_dof_name(vehicle, v[:, a])} mode, {_describe(lam[a])}, is damped too lightly for the size of "
+            f"the system matrix (|Re lambda| / ||F_X|| = {abs(lam[a].real) / norm:.3g}), so the result would "
+            "be a wrong number. Use solver='auto' (the default: the modal closed form where it is exact) "
+            "or solver='kronecker'.")
+
+
 def ill_conditioned_message(who: str, vehicle) -> str:
     """Why ``solver="modal"`` refuses ``vehicle``: the nearly repeated (or defective) pair of modes."""
     fx = np.asarray(vehicle_state_space(vehicle).F_X)

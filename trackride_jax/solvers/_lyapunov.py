@@ -44,8 +44,9 @@ from jax.scipy.linalg import lu_factor, lu_solve, schur, solve_triangular
 
 import numpy as np
 
-from ._auto import design_map, mode_diagnostics, on_cpu
-from .._errors import InvalidParameterError, ModalIllConditionedError, NotStationaryError, is_concrete, require_x64
+from ._auto import decompose, design_map, mode_diagnostics, on_cpu
+from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, SolveInaccurateError,
+                       is_concrete, require_x64)
 
 
 def _check_squarings(solver) -> None:
@@ -73,6 +74,63 @@ class LyapunovSolver(abc.ABC):
         """X with A X + X A^T + Q = 0 (``transpose``: A^T X + X A + Q = 0) from ``factor(a)``."""
 
 
+REFINEMENT_TOLERANCE = 1e-5  # a solve whose last refinement still moved X by more than this (relative) is NaN
+
+
+def refined_solve(solve_once, a, q, steps):
+    """X with A X + X A^T + Q = 0 from ``solve_once`` (one solve with fixed factors), improved by up
+    to ``steps`` rounds of iterative refinement: R = A X + X A^T + Q, X <- X + solve_once(R).
+
+    Why: a solver that is backward stable in the norm of A has a relative error up to about
+    u ||A|| / |Re lambda| in the part of X carried by a nearly undamped mode. Measured on
+    ``Vehicle(hull_mass=8000, hull_pitch_inertia=1e-2, wheel_mass=300, wheel_x=linspace(-1.5, 1.5, 3),
+    k_s=1e5, c_s=1.5e4, k_w=8e5, k_tt=5e4)`` (a mode of damping ratio 3e-11 in ||F_X|| = 5e7): one
+    Bartels-Stewart solve gives the pitch rms 5 % low; each round multiplies the error by about
+    0.1 (5e-4, 4e-6, 1e-7 after 2, 4, 6 rounds; a 40-digit solve is the reference), until the
+    rounding of R sets a floor near 1e-7. Kronecker's LU starts at 6e-6 there. An exact diagonal
+    balancing of A by powers of two (Parlett-Reinsch) was tried as well and measured worse on that
+    design (4-13 % before refinement, depending on the sweep order), so A is used as it is.
+    The corrections (max-norm, relative to X) then stall near 1e-6 on that design: the rounding of
+    R, whose products |A| |X| are far larger than X there, is what is left. Rounds stop once a
+    correction is below 4 u of X (ordinary designs: after the first round) or, within
+    ``REFINEMENT_TOLERANCE``, has stopped shrinking (no longer halves).
+
+    Returns:
+        X, or NaN where the last correction still exceeds ``REFINEMENT_TOLERANCE`` of X (a mode
+        too lightly damped for float64: the result would be a silently wrong number).
+    """
+    x = solve_once(q)
+    if steps == 0:
+        return x
+    tiny = 4.0 * jnp.finfo(jnp.float64).eps
+
+    def size_of(dx, x):
+        size = jnp.max(jnp.abs(dx)) / jnp.maximum(jnp.max(jnp.abs(x)), jnp.finfo(jnp.float64).tiny)
+        return jnp.where(jnp.isnan(size), jnp.inf, size)
+
+    def cond(state):
+        k, _, size, previous = state
+        stalled = (size <= REFINEMENT_TOLERANCE) & (size > 0.5 * previous)
+        return (k < steps) & (size > tiny) & ~stalled
+
+    def body(state):
+        k, x, size, _ = state
+        dx = solve_once(a @ x + x @ a.T + q)
+        return k + 1, x + dx, size_of(dx, x), size
+
+    inf = jnp.array(jnp.inf, jnp.float64)
+    _, x, size, _ = jax.lax.while_loop(cond, body, (0, x, inf, inf))
+    return jnp.where(size <= REFINEMENT_TOLERANCE, x, jnp.nan)
+
+
+def _check_refinement(solver) -> None:
+    m = solver.refinement_steps
+    if isinstance(m, bool) or not isinstance(m, int) or m < 0:
+        raise InvalidParameterError(
+            f"{type(solver).__name__}: refinement_steps must be an integer >= 0 (rounds of iterative "
+            f"refinement of each Lyapunov solve), got {m!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class Kronecker(LyapunovSolver):
     """Vectorised solve: (A (x) I + I (x) A) vec(X) = -vec(Q), by one LU of the n^2 x n^2 operator.
@@ -82,6 +140,10 @@ class Kronecker(LyapunovSolver):
     it runs unchanged on GPU/TPU (the accelerator-ready solver). Memory O(n^4): fine for the
     vehicle block (n = 2N + 4, 18 for seven wheels).
 
+    Each solve is improved by up to ``refinement_steps`` rounds of iterative refinement
+    (:func:`refined_solve`; stops early when a correction is below rounding, NaN when it does not
+    converge): a nearly undamped mode in a system of large norm keeps its digits.
+
     ``max_squarings`` (all solvers): squarings of the forcing's matrix exponentials inside
     ``jit`` (see the module docstring); e.g. ``Kronecker(max_squarings=32)`` for lag steps of
     hours in traced code. Eager calls size it themselves.
@@ -89,19 +151,25 @@ class Kronecker(LyapunovSolver):
 
     name: str = "kronecker"
     max_squarings: int | None = None
+    refinement_steps: int = 8
 
     def __post_init__(self):
         _check_squarings(self)
+        _check_refinement(self)
 
     def factor(self, a):
         n = a.shape[-1]
         eye = jnp.eye(n, dtype=a.dtype)
-        return lu_factor(jnp.kron(a, eye) + jnp.kron(eye, a))
+        return a, lu_factor(jnp.kron(a, eye) + jnp.kron(eye, a))
 
     def solve(self, factors, q, transpose=False):
+        a, lu = factors
         n = q.shape[-1]
-        x = lu_solve(factors, -q.reshape(n * n), trans=1 if transpose else 0)
-        return x.reshape(n, n)
+
+        def once(c):
+            return lu_solve(lu, -c.reshape(n * n), trans=1 if transpose else 0).reshape(n, n)
+
+        return refined_solve(once, a.T if transpose else a, q, self.refinement_steps)
 
 
 def _triangular_lyapunov(t, c):
@@ -127,31 +195,39 @@ class BartelsStewart(LyapunovSolver):
     """Schur-based solve (Bartels & Stewart, 1972) with the complex Schur form A = U T U^H.
 
     ``factor`` computes the Schur form once per A; each solve transforms Q, back-substitutes
-    column by column on the triangular factor (O(n^3)) and transforms back. The adjoint
-    A^T S + S A + Q = 0 reuses the same factors: for real A, A^T = U T^H U^H, and reversing
-    the index order turns the lower-triangular T^H into an upper-triangular matrix.
-    JAX runs ``schur`` on the CPU only; use :class:`Kronecker` on accelerators.
+    column by column on the triangular factor (O(n^3)), transforms back, and is improved by up to
+    ``refinement_steps`` rounds of iterative refinement (:func:`refined_solve`; stops early when a
+    correction is below rounding, NaN when it does not converge). The adjoint A^T S + S A + Q = 0 reuses the same factors:
+    for real A, A^T = U T^H U^H, and reversing the index order turns the lower-triangular T^H
+    into an upper-triangular matrix. JAX runs ``schur`` on the CPU only; use :class:`Kronecker`
+    on accelerators.
     """
 
     name: str = "bartels-stewart"
     max_squarings: int | None = None
+    refinement_steps: int = 8
 
     def __post_init__(self):
         _check_squarings(self)
+        _check_refinement(self)
 
     def factor(self, a):
         t, u = schur(a.astype(jnp.complex128), output="complex")
-        return t, u
+        return a, t, u
 
     def solve(self, factors, q, transpose=False):
-        t, u = factors
-        c = jnp.conj(u).T @ q.astype(t.dtype) @ u
-        if not transpose:
-            y = _triangular_lyapunov(t, c)
-        else:  # T^H Y + Y T + C = 0; flip indices so that the triangular factor is upper.
-            flip = lambda m: m[::-1, ::-1]
-            y = flip(_triangular_lyapunov(flip(jnp.conj(t).T), flip(c)))
-        return jnp.real(u @ y @ jnp.conj(u).T)
+        a, t, u = factors
+
+        def once(c):
+            c = jnp.conj(u).T @ c.astype(t.dtype) @ u
+            if not transpose:
+                y = _triangular_lyapunov(t, c)
+            else:  # T^H Y + Y T + C = 0; flip indices so that the triangular factor is upper.
+                flip = lambda m: m[::-1, ::-1]  # noqa: E731
+                y = flip(_triangular_lyapunov(flip(jnp.conj(t).T), flip(c)))
+            return jnp.real(u @ y @ jnp.conj(u).T)
+
+        return refined_solve(once, a.T if transpose else a, q, self.refinement_steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,8 +253,8 @@ class Modal(LyapunovSolver):
         _check_squarings(self)
 
     def factor(self, a):
-        lam, v = jnp.linalg.eig(a)
-        return lam, v, jnp.linalg.inv(v)
+        lam, v, w = decompose(a)[:3]  # eigenvalues refined to the accuracy the stationarity test assumes
+        return lam, v, w
 
     def solve(self, factors, q, transpose=False):
         lam, v, w = factors
@@ -336,6 +412,8 @@ def solve_continuous_lyapunov(a, q, solver="auto", allow_unstable: bool = False)
         InvalidParameterError: complex, non-numeric, NaN or infinite entries; non-square or
             mismatched shapes; an unknown solver.
         NotStationaryError: ``a`` is not stable (eager only; see ``allow_unstable``).
+        SolveInaccurateError: the solver's iterative refinement did not converge (a nearly undamped
+            mode in a matrix of large norm; eager only, NaN inside ``jit``).
     """
     require_x64()
     solver = get_solver(solver)
@@ -382,8 +460,15 @@ def solve_continuous_lyapunov(a, q, solver="auto", allow_unstable: bool = False)
     try:
         hash(solver)
     except TypeError:  # a user's unhashable solver object cannot be a static argument: run it eagerly
-        return _solve_masked(solver, a, q, mask)
-    return _solve_masked_jit(solver, a, q, mask)
+        x = _solve_masked(solver, a, q, mask)
+    else:
+        x = _solve_masked_jit(solver, a, q, mask)
+    if concrete and is_concrete(q) and not bool(np.all(np.isfinite(np.asarray(x)))):
+        raise SolveInaccurateError(
+            f"solver={getattr(solver, 'name', type(solver).__name__)!r} could not solve A X + X A^T + Q = 0 to "
+            "float64 accuracy (its iterative refinement did not converge: a mode of a is damped far too lightly "
+            "for the norm of a); try solver='kronecker'")
+    return x
 
 
 # Compiled: an eager call runs one program per solver and shape, not one per primitive; a traced
