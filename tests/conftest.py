@@ -1,4 +1,5 @@
-"""Test session settings: float64 for every test, and compiled programs released per module.
+"""Test session settings: float64 for every test, XLA's backend optimisation off, and compiled
+programs released per module.
 
 Each XLA CPU executable holds memory mappings for its code; a full run compiles thousands of
 programs, and two full CI runs segfaulted inside XLA (one in the persistent cache write, one in
@@ -15,7 +16,8 @@ two workers (``-n auto --dist loadfile``) none either (95 % after 27 min, then o
 on the largest modules): each worker ran at about one core, while the serial run already uses
 about 1.3 (user / wall time, measured on two modules). What would shorten the suite is fewer
 distinct programs (shared shapes, vehicles and speed grids across tests), not caching or
-parallel workers.
+parallel workers. Compiling each program faster does: XLA's backend optimisation is off for the
+session (below; 2026-12-20: about half the wall time of the modules measured).
 """
 
 import gc
@@ -26,6 +28,18 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import)
+
+import os  # noqa: E402
+
+# XLA's backend (LLVM) optimisation off for the test session: the same HLO programs, compiled
+# about twice as fast (JAX's ``jax_disable_most_optimizations``: LLVM -O0 and no expensive LLVM
+# passes; no fast-math either way, so the arithmetic is the same). The suite is dominated by
+# compiling thousands of distinct small programs, not by running them. Measured on this 2-core
+# machine, back to back: test_frequency 54 -> 30 s, test_gradients 109 -> 41 s, test_montecarlo
+# 17.5 -> 8.4 s, test_metrics 108 -> 66 s. ``TRACKRIDE_TEST_OPTIMIZED=1`` runs the suite with the
+# production compiler settings; test_trust checks that both settings give the same numbers.
+if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
+    jax.config.update("jax_disable_most_optimizations", True)
 
 
 @pytest.fixture(scope="module", autouse=True)

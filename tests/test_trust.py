@@ -300,6 +300,41 @@ def test_users_own_jit_vmap_over_designs_does_not_hang():
         assert proc.stdout.strip().endswith("done")
 
 
+_PRODUCTION_SCRIPT = textwrap.dedent("""
+    import json, jax, jax.numpy as jnp
+    import trackride_jax as tr
+    assert not jax.config.read("jax_disable_most_optimizations")
+    t = tr.Terrain(0.01, 1.5); speeds = jnp.array([1.5, 8.0, 20.0])
+    def cost(v, solver):
+        r = tr.rms_hull_accelerations(v, t, speeds, solver=solver)
+        return jnp.sum(r.bounce ** 2 + 3.0 * r.pitch ** 2)
+    out = {}
+    value_and_grad = jax.jit(jax.value_and_grad(cost), static_argnums=1)  # one program, both branches
+    for name, v in (("paper", tr.paper_vehicle()), ("repeated", tr.paper_vehicle().replace(k_tt=0.0))):
+        value, g = value_and_grad(v, "auto")
+        out[name] = [float(value)] + [float(x) for x in g.k_s] + [float(x) for x in g.c_s]
+    print(json.dumps(out))
+""")
+
+
+def test_the_test_sessions_compiler_settings_do_not_change_the_numbers():
+    """The suite compiles with XLA's backend optimisation off (conftest.py: about twice as fast); a
+    fresh process with the production settings gives the same values and gradients to 1e-12
+    (jitted default: an ordinary design takes its modal branch, a repeated-mode one its
+    Bartels-Stewart branch)."""
+    import json
+
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", _PRODUCTION_SCRIPT], capture_output=True, text=True, timeout=300,
+                          env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    production = json.loads(proc.stdout.strip().splitlines()[-1])
+    for name, v in (("paper", tr.paper_vehicle()), ("repeated", tr.paper_vehicle().replace(k_tt=0.0))):
+        value, g = _value_and_grad(v, SPEEDS, "auto")
+        here = [float(value)] + [float(x) for x in g.k_s] + [float(x) for x in g.c_s]
+        np.testing.assert_allclose(here, production[name], rtol=1e-12, atol=0, err_msg=name)
+
+
 def test_sensitivities_of_a_repeated_mode_design_match_finite_differences():
     v = tr.paper_vehicle().replace(k_tt=0.0)  # identical wheels, no track tension: repeated modes
     speeds = [4.0, 12.0]
