@@ -141,8 +141,9 @@ class Kronecker(LyapunovSolver):
     vehicle block (n = 2N + 4, 18 for seven wheels).
 
     Each solve is improved by up to ``refinement_steps`` rounds of iterative refinement
-    (:func:`refined_solve`; stops early when a correction is below rounding, NaN when it does not
-    converge): a nearly undamped mode in a system of large norm keeps its digits.
+    (``trackride_jax.solvers._lyapunov.refined_solve``; stops early when a correction is below
+    rounding, NaN when it does not converge): a nearly undamped mode in a system of large norm
+    keeps its digits.
 
     ``max_squarings`` (all solvers): squarings of the forcing's matrix exponentials inside
     ``jit`` (see the module docstring); e.g. ``Kronecker(max_squarings=32)`` for lag steps of
@@ -196,9 +197,10 @@ class BartelsStewart(LyapunovSolver):
 
     ``factor`` computes the Schur form once per A; each solve transforms Q, back-substitutes
     column by column on the triangular factor (O(n^3)), transforms back, and is improved by up to
-    ``refinement_steps`` rounds of iterative refinement (:func:`refined_solve`; stops early when a
-    correction is below rounding, NaN when it does not converge). The adjoint A^T S + S A + Q = 0 reuses the same factors:
-    for real A, A^T = U T^H U^H, and reversing the index order turns the lower-triangular T^H
+    ``refinement_steps`` rounds of iterative refinement
+    (``trackride_jax.solvers._lyapunov.refined_solve``; stops early when a correction is below
+    rounding, NaN when it does not converge). The adjoint A^T S + S A + Q = 0 reuses the same
+    factors: for real A, A^T = U T^H U^H, and reversing the index order turns the lower-triangular T^H
     into an upper-triangular matrix. JAX runs ``schur`` on the CPU only; use :class:`Kronecker`
     on accelerators.
     """
