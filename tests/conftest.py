@@ -17,7 +17,10 @@ on the largest modules): each worker ran at about one core, while the serial run
 about 1.3 (user / wall time, measured on two modules). What would shorten the suite is fewer
 distinct programs (shared shapes, vehicles and speed grids across tests), not caching or
 parallel workers. Compiling each program faster does: XLA's backend optimisation is off for the
-session (below; 2026-12-20: about half the wall time of the modules measured).
+session (below). Measured 2026-12-20, full suite: clearing only once the process holds a third of
+the mapping limit (every 8-10 modules) cut the compilations 2412 -> 1956 but not the time (1261 s
+against 1126 s; the same 132 compilations of test_tuning took 125 s instead of 79 s), so every
+module still ends with a clear.
 """
 
 import gc
@@ -32,12 +35,14 @@ import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import
 import os  # noqa: E402
 
 # XLA's backend (LLVM) optimisation off for the test session: the same HLO programs, compiled
-# about twice as fast (JAX's ``jax_disable_most_optimizations``: LLVM -O0 and no expensive LLVM
-# passes; no fast-math either way, so the arithmetic is the same). The suite is dominated by
-# compiling thousands of distinct small programs, not by running them. Measured on this 2-core
-# machine, back to back: test_frequency 54 -> 30 s, test_gradients 109 -> 41 s, test_montecarlo
-# 17.5 -> 8.4 s, test_metrics 108 -> 66 s. ``TRACKRIDE_TEST_OPTIMIZED=1`` runs the suite with the
-# production compiler settings; test_trust checks that both settings give the same numbers.
+# faster (JAX's ``jax_disable_most_optimizations``: LLVM -O0 and no expensive LLVM passes; no
+# fast-math either way, so the arithmetic is the same). The suite is dominated by compiling
+# thousands of distinct small programs, not by running them. Measured on this 2-core machine
+# (2026-12-20): one default kernel (both methods) 2.2 -> 1.25 s to compile; modules back to back
+# test_frequency 54 -> 30 s, test_gradients 109 -> 41 s, test_montecarlo 17.5 -> 8.4 s; the whole
+# suite 1126 s (XLA compilation 676 s) against 1345-1441 s (1018 s) before. Modules vary: this
+# machine's timings spread by tens of percent. ``TRACKRIDE_TEST_OPTIMIZED=1`` runs the suite with
+# the production compiler settings; test_trust checks that both give the same numbers (1e-12).
 if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
     jax.config.update("jax_disable_most_optimizations", True)
 
