@@ -51,23 +51,28 @@ def scipy_augmented_forcing(vehicle, terrain, speed):
     return f, g
 
 
-def scipy_refined_output_rms(vehicle, terrain, speed, rows, rounds=8):
-    """rms of rows @ X_a from scipy alone, for designs at the edge of float64: the full augmented
-    equation (:func:`scipy_augmented_forcing`) solved by one dense LU of its Kronecker operator and
-    ``rounds`` rounds of iterative refinement (a path the package does not share: it solves the
-    vehicle block by elimination)."""
+def scipy_refined_lyapunov(a, q, rounds=8):
+    """A X + X A^T + Q = 0 by scipy alone, for matrices at the edge of float64: one dense LU of the
+    Kronecker operator and ``rounds`` rounds of iterative refinement."""
     import scipy.linalg as sl
 
-    f, g = scipy_augmented_forcing(vehicle, terrain, speed)
-    n = f.shape[0]
-    lu = sl.lu_factor(np.kron(np.eye(n), f) + np.kron(f, np.eye(n)))  # vec(F X + X F^T), column-major
+    n = a.shape[0]
+    lu = sl.lu_factor(np.kron(np.eye(n), a) + np.kron(a, np.eye(n)))  # vec(A X + X A^T), column-major
 
-    def solve(q):
-        return sl.lu_solve(lu, -q.reshape(-1, order="F")).reshape(n, n, order="F")
+    def solve(c):
+        return sl.lu_solve(lu, -c.reshape(-1, order="F")).reshape(n, n, order="F")
 
-    z = solve(g)
+    x = solve(q)
     for _ in range(rounds):
-        z = z + solve(f @ z + z @ f.T + g)
+        x = x + solve(a @ x + x @ a.T + q)
+    return x
+
+
+def scipy_refined_output_rms(vehicle, terrain, speed, rows, rounds=8):
+    """rms of rows @ X_a from scipy alone, for designs at the edge of float64: the full augmented
+    equation (:func:`scipy_augmented_forcing`) solved by :func:`scipy_refined_lyapunov` (a path the
+    package does not share: it solves the vehicle block by elimination)."""
+    z = scipy_refined_lyapunov(*scipy_augmented_forcing(vehicle, terrain, speed), rounds)
     rows = np.atleast_2d(np.asarray(rows))
     return np.sqrt(np.einsum("oi,ij,oj->o", rows, z, rows))
 

@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg as sl
 
 import trackride_jax as tr
-from helpers import SOLVERS, rel_err
+from helpers import SOLVERS, rel_err, scipy_refined_lyapunov
 
 
 def _stable(n, seed):
@@ -79,20 +79,6 @@ def test_bad_shapes_and_solver():
         tr.solve_continuous_lyapunov(a, q, solver="lu")
 
 
-def _refined_scipy(a, q, rounds=8):
-    """A X + X A^T + Q = 0 by one scipy LU of the Kronecker operator plus iterative refinement."""
-    n = a.shape[0]
-    lu = sl.lu_factor(np.kron(np.eye(n), a) + np.kron(a, np.eye(n)))  # vec(A X + X A^T), column-major
-
-    def solve(c):
-        return sl.lu_solve(lu, -c.reshape(-1, order="F")).reshape(n, n, order="F")
-
-    x = solve(q)
-    for _ in range(rounds):
-        x = x + solve(a @ x + x @ a.T + q)
-    return x
-
-
 def test_nearly_undamped_huge_norm_matrix_refined_or_refused():
     """F_X of a design with a mode of damping ratio 3e-13 in ||F_X|| = 4.5e7 (hull pitch inertia
     1e-2 kg m^2, c_s = 150 N s/m): one Bartels-Stewart solve has an error beyond 100 % there, so its
@@ -106,7 +92,7 @@ def test_nearly_undamped_huge_norm_matrix_refined_or_refused():
     q = d @ d.T
     with pytest.raises(tr.SolveInaccurateError, match="bartels-stewart"):
         tr.solve_continuous_lyapunov(a, q, solver="bartels-stewart")
-    ref = _refined_scipy(a, q)
+    ref = scipy_refined_lyapunov(a, q)
     for solver in ("kronecker", "modal"):
         x = np.asarray(tr.solve_continuous_lyapunov(a, q, solver=solver))
         np.testing.assert_allclose(np.diag(x), np.diag(ref), rtol=1e-5)

@@ -255,8 +255,7 @@ class Modal(LyapunovSolver):
         _check_squarings(self)
 
     def factor(self, a):
-        lam, v, w = decompose(a)[:3]  # eigenvalues refined to the accuracy the stationarity test assumes
-        return lam, v, w
+        return decompose(a)[:3]  # (lambda, V, W = V^-1), eigenvalues refined as the stationarity test assumes
 
     def solve(self, factors, q, transpose=False):
         lam, v, w = factors
