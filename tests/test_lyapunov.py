@@ -80,7 +80,7 @@ def test_bad_shapes_and_solver():
 
 
 def test_nearly_undamped_huge_norm_matrix_refined_or_refused():
-    """F_X of a design with a mode of damping ratio 3e-13 in ||F_X|| = 4.5e7 (hull pitch inertia
+    """F_X of a design with a mode of damping ratio 1.9e-11 in ||F_X|| = 4.5e7 (hull pitch inertia
     1e-2 kg m^2, c_s = 150 N s/m): one Bartels-Stewart solve has an error beyond 100 % there, so its
     refinement cannot converge and the call raises; Kronecker (LU) converges and matches a refined
     solve of the same equation by scipy (dense Kronecker LU, refined), as does the modal solver

@@ -404,7 +404,7 @@ def test_shapes_and_values_of_secondary_arguments_are_checked():
 
 def _nearly_undamped(c_s=1.5e4, k_tt=5e4, wheel_x=np.linspace(-1.5, 1.5, 3)):
     """Hull pitch inertia 1e-2 kg m^2 and wheels on a line: a mode in which the dampers barely
-    deflect (damping ratio 3e-11 at c_s = 1.5e4 N s/m, 3e-13 at 150) in a system of norm 4.5e7."""
+    deflect (damping ratio 2.9e-11 at c_s = 1.5e4 N s/m, 1.9e-11 at 150) in a system of norm 4.5e7."""
     return tr.Vehicle(hull_mass=8000.0, hull_pitch_inertia=1e-2, wheel_mass=300.0, wheel_x=wheel_x,
                       k_s=1e5, c_s=c_s, k_w=8e5, k_tt=k_tt)
 
@@ -427,7 +427,7 @@ def test_nearly_undamped_mode_of_a_huge_norm_system(solver):
 
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
 def test_an_unconverged_lyapunov_solve_is_an_error_not_a_number():
-    """Damping ratio 3e-13 (c_s = 150 N s/m): Bartels-Stewart's refinement diverges (one solve's error
+    """c_s = 150 N s/m (damping ratio 1.9e-11): Bartels-Stewart's refinement diverges (one solve's error
     exceeds 100 %), so solver='bartels-stewart' raises eagerly and gives NaN inside jit instead of a
     wrong number; Kronecker and the default still solve it (against scipy's refined solve)."""
     v = _nearly_undamped(c_s=150.0)
