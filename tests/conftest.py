@@ -24,15 +24,28 @@ module still ends with a clear.
 """
 
 import gc
+import os
 
-import jax
-import pytest
+# XLA's CPU fusion emitters off for the test session (must be in XLA_FLAGS before JAX creates its
+# CPU client, hence before ``import jax``): XLA then emits each fusion by its classic elemental
+# LLVM emitter instead of the newer MLIR-based pipeline, which costs most of the compile time of
+# the package's small programs. Measured on this 2-core machine (2026-12-20; with the backend
+# optimisation off as below): the jitted value_and_grad of a default 18-speed sweep compiles in
+# 2.0-3.0 s instead of 5.1 s, one ``ride_response`` in 0.4-0.5 s instead of 1.3 s; test_covariance
+# + test_gradients 136 -> 61 s back to back. The numbers differ from the production build's only
+# by rounding (2e-15 relative on that sweep: another summation order); test_trust compares the two
+# in a fresh production-settings process (1e-12). A user's own XLA_FLAGS are kept.
+TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
+if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1" and "xla_cpu_use_fusion_emitters" not in os.environ.get(
+        "XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
 import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import)
-
-import os  # noqa: E402
 
 # XLA's backend (LLVM) optimisation off for the test session: the same HLO programs, compiled
 # faster (JAX's ``jax_disable_most_optimizations``: LLVM -O0 and no expensive LLVM passes; no

@@ -11,6 +11,12 @@ import trackride_jax as tr
 from helpers import rel_err, scipy_output_rms, vehicle_n3
 
 SPEEDS = np.array([4.0, 12.0])
+# A jitted call with G_d(n0) traced, a batched sweep and the eager call are distinct compiled
+# programs. With the test session's compiler settings (tests/conftest.py) their rounding differs
+# by up to 3e-11 on the steep and two-slope terrains, whose cancelling components amplify rounding
+# (the values carry ~1e-9 of it, see below); with the production settings they agree to the last
+# bit. 1e-10 is still a decade below the 1e-9 agreement asked of the independent references.
+JIT_RTOL = 1e-10
 
 
 def _against_independent_references(v, terrain, rows):
@@ -27,7 +33,7 @@ def _against_independent_references(v, terrain, rows):
     gd = float(terrain.gd_n0)
     f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
         terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
-    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=JIT_RTOL)
     np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
     return value
 
@@ -98,7 +104,7 @@ def test_steep_terrain_everywhere_against_independent_references():
     value = _against_independent_references(v, terrain, rows)  # signed weights, correlated noise
     # sweeps, a tuning mission and the sensitivity report take it as any terrain model
     sweep = tr.sweep_hull_accelerations(tr.stack_vehicles([v]), terrain, SPEEDS)
-    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=JIT_RTOL)
     problem = tr.TuningProblem(v, [terrain], tr.MissionProfile(SPEEDS), measure="hull")
     np.testing.assert_allclose(problem.baseline_metrics.bounce[0], value[:, 0], rtol=1e-10)
     sens = tr.sensitivities(v, terrain, [12.0])
@@ -206,7 +212,7 @@ def test_two_slope_terrain_everywhere_against_independent_references():
     gd = float(terrain.gd_n0)
     f = jax.jit(lambda g: tr.rms_hull_accelerations(v, terrain.__class__.tree_unflatten(
         terrain.tree_flatten()[1], (g,)), SPEEDS).bounce)
-    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(f(jnp.float64(gd)), value[:, 0], rtol=JIT_RTOL)
     np.testing.assert_allclose(jax.jacfwd(f)(jnp.float64(gd)), value[:, 0] / (2 * gd), rtol=1e-9)
     # gradient in the design against central differences (step 1e-3 k: the values carry ~1e-9 of
     # rounding from the cancelling components, so FD noise and truncation are both ~1e-6; measured <= 1.9e-6)
@@ -219,7 +225,7 @@ def test_two_slope_terrain_everywhere_against_independent_references():
     np.testing.assert_allclose(grad, fd, rtol=1e-5)
     # sweeps and a tuning mission take it as any terrain model
     sweep = tr.sweep_hull_accelerations(tr.stack_vehicles([v]), terrain, SPEEDS)
-    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(sweep.bounce[0], value[:, 0], rtol=JIT_RTOL)
     problem = tr.TuningProblem(v, [terrain], tr.MissionProfile(SPEEDS), measure="hull")  # balanced forcing
     np.testing.assert_allclose(problem.baseline_metrics.bounce[0], value[:, 0], rtol=1e-9)
     # Monte-Carlo: profiles drawn from the shaping filter (burn-in 20 s: the vehicle starts at rest on a

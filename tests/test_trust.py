@@ -303,7 +303,9 @@ def test_users_own_jit_vmap_over_designs_does_not_hang():
 _PRODUCTION_SCRIPT = textwrap.dedent("""
     import json, jax, jax.numpy as jnp
     import trackride_jax as tr
+    import os
     assert not jax.config.read("jax_disable_most_optimizations")
+    assert "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")
     t = tr.Terrain(0.01, 1.5); speeds = jnp.array([1.5, 8.0, 20.0])
     def cost(v, solver):
         r = tr.rms_hull_accelerations(v, t, speeds, solver=solver)
@@ -318,13 +320,17 @@ _PRODUCTION_SCRIPT = textwrap.dedent("""
 
 
 def test_the_test_sessions_compiler_settings_do_not_change_the_numbers():
-    """The suite compiles with XLA's backend optimisation off (conftest.py: about twice as fast); a
-    fresh process with the production settings gives the same values and gradients to 1e-12
+    """The suite compiles with XLA's backend optimisation and its CPU fusion emitters off (conftest.py:
+    several times faster); a fresh process with the production settings gives the same values and
+    gradients to 1e-12
     (jitted default: an ordinary design takes its modal branch, a repeated-mode one its
     Bartels-Stewart branch)."""
     import json
 
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    from conftest import TEST_XLA_FLAGS
+
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=os.environ.get("XLA_FLAGS", "").replace(TEST_XLA_FLAGS, ""))
+    env.pop("TRACKRIDE_TEST_OPTIMIZED", None)
     proc = subprocess.run([sys.executable, "-c", _PRODUCTION_SCRIPT], capture_output=True, text=True, timeout=300,
                           env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
