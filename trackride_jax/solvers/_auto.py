@@ -209,12 +209,14 @@ def design_cond(ok, fast, safe, operands):
         leaves, treedef = jax.tree_util.tree_flatten(pullback)
         if record:  # only a real trace's pullback is rebuilt in the backward pass
             pullback_defs[name] = treedef
+            if name == "fast":  # its residuals' shapes, so the other branch need not trace ``fast`` again
+                cache.setdefault("fast", [jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)) for x in leaves])
         return out, leaves
 
     def pull(name, leaves, ct):
         return jax.tree_util.tree_unflatten(pullback_defs[name], leaves)(ct)[0]
 
-    def fast_residual_shapes():  # traced lazily: a plain forward call needs none of this
+    def fast_residual_shapes():  # from the fast branch's own trace (``run``), else traced once here
         if "fast" not in cache:
             cache["fast"] = jax.eval_shape(lambda o: run(fast, "fast", o, record=False), operands)[1]
         return cache["fast"]

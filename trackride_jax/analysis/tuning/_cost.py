@@ -153,6 +153,11 @@ def _objective(static, data, u):
 
 
 @functools.partial(jax.jit, static_argnums=0)
+def _objective_jit(static, data, u):
+    return _objective(static, data, u)
+
+
+@functools.partial(jax.jit, static_argnums=0)
 def _cost_at_position(static, data, u):
     return _objective(static, data, u)[0]
 

@@ -16,7 +16,7 @@ from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
 from ..._validate import check_positive_setting as _positive
 from ...model._vehicle import Vehicle
-from ._cost import _objective
+from ._cost import _objective_jit
 from ._parametrisation import _position_to_values
 from ._problem import ConstraintReport, TuningMetrics, TuningProblem
 from ._spec import ADAM_B2, OPTIMIZERS
@@ -126,7 +126,7 @@ def _make_optimizer(kind, hyper, memory_size):
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _step(static, kind, memory_size, data, hyper, u, opt_state):
     """One optimiser step: value, gradient and diagnostics at u, then the update."""
-    fun = lambda x: _objective(static, data, x)
+    fun = functools.partial(_objective_jit, static, data)
     (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
     opt = _make_optimizer(kind, hyper, memory_size)
     if kind == "lbfgs":
