@@ -35,10 +35,13 @@ import os
 # + test_gradients 136 -> 61 s back to back. The numbers differ from the production build's only
 # by rounding (2e-15 relative on that sweep: another summation order); test_trust compares the two
 # in a fresh production-settings process (1e-12). A user's own XLA_FLAGS are kept.
+# Both settings (this one and the backend optimisation below) are also put in the environment, so
+# that the Python processes the tests start (CLI commands, a sharded run) compile the same way.
 TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
-if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1" and "xla_cpu_use_fusion_emitters" not in os.environ.get(
-        "XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
+    if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+    os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -138,7 +138,7 @@ def test_sharded_over_four_host_devices_matches_unsharded(batched):
     # (unsharded, this process) goes in as float64 literals (repr round-trips exactly).
     code = _FOUR_DEVICES.format(designs_src=_DESIGNS_SRC, bounce=np.asarray(batched.bounce).tolist(),
                                 pitch=np.asarray(batched.pitch).tolist(), speeds=SPEEDS.tolist())
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4".strip()}
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "OK" in proc.stdout, proc.stdout + proc.stderr
 

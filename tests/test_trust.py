@@ -331,6 +331,7 @@ def test_the_test_sessions_compiler_settings_do_not_change_the_numbers():
 
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=os.environ.get("XLA_FLAGS", "").replace(TEST_XLA_FLAGS, ""))
     env.pop("TRACKRIDE_TEST_OPTIMIZED", None)
+    env.pop("JAX_DISABLE_MOST_OPTIMIZATIONS", None)
     proc = subprocess.run([sys.executable, "-c", _PRODUCTION_SCRIPT], capture_output=True, text=True, timeout=300,
                           env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
