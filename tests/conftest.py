@@ -1,5 +1,5 @@
-"""Test session settings: float64 for every test, XLA's backend optimisation off, and compiled
-programs released per module.
+"""Test session settings: float64 for every test, XLA's backend optimisation and CPU fusion emitters
+off, and compiled programs released per module.
 
 Each XLA CPU executable holds memory mappings for its code; a full run compiles thousands of
 programs, and two full CI runs segfaulted inside XLA (one in the persistent cache write, one in
@@ -52,11 +52,13 @@ import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import
 
 # XLA's backend (LLVM) optimisation off for the test session: the same HLO programs, compiled
 # faster (JAX's ``jax_disable_most_optimizations``: LLVM -O0 and no expensive LLVM passes; no
-# fast-math either way, so the arithmetic is the same). The suite is dominated by compiling
+# fast-math either way; with the emitter setting above the rounding may differ from production's
+# in the last bits, see there). The suite is dominated by compiling
 # thousands of distinct small programs, not by running them. Measured on this 2-core machine
 # (2026-12-20): one default kernel (both methods) 2.2 -> 1.25 s to compile; modules back to back
 # test_frequency 54 -> 30 s, test_gradients 109 -> 41 s, test_montecarlo 17.5 -> 8.4 s; the whole
-# suite 1126 s (XLA compilation 676 s) against 1345-1441 s (1018 s) before. Modules vary: this
+# suite 1126 s (XLA compilation 676 s) against 1345-1441 s (1018 s) before; with the emitter
+# setting and two tracing savings in the package as well, 702 s (303 s compiling). Modules vary: this
 # machine's timings spread by tens of percent. ``TRACKRIDE_TEST_OPTIMIZED=1`` runs the suite with
 # the production compiler settings; test_trust checks that both give the same numbers (1e-12).
 if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
