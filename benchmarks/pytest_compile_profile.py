@@ -8,7 +8,10 @@ were compiled how often (from ``jax_log_compiles``).
 
 Usage (from the repository root)::
 
-    PYTHONPATH=benchmarks python -m pytest -q -p pytest_compile_profile [tests/...]
+    PYTHONPATH=benchmarks python -m pytest -q -n 0 -p pytest_compile_profile [tests/...]
+
+(``-n 0``: one process; the suite otherwise runs on pytest-xdist workers, whose figures this
+plugin does not collect.)
 
 A summary (per module, then the 15 most expensive compiled functions) is printed at the end;
 ``COMPILE_PROFILE=path.json`` also writes the raw figures. Measurement only: it changes no

@@ -20,11 +20,16 @@ parallel workers. Compiling each program faster does: XLA's backend optimisation
 session (below). Measured 2026-12-20, full suite: clearing only once the process holds a third of
 the mapping limit (every 8-10 modules) cut the compilations 2412 -> 1956 but not the time (1261 s
 against 1126 s; the same 132 compilations of test_tuning took 125 s instead of 79 s), so every
-module still ends with a clear.
+module still ends with a clear. Later the same day, with each compilation several times cheaper
+(the settings below) the serial run kept only ~1.1 of the two cores busy, and pytest-xdist with two
+workers (whole modules, longest first: ``pytest_collection_modifyitems`` below) took 479 s
+against 702 s serial, so the suite now runs that way (pyproject.toml).
 """
 
 import gc
 import os
+import subprocess
+import sys
 
 # XLA's CPU fusion emitters off for the test session (must be in XLA_FLAGS before JAX creates its
 # CPU client, hence before ``import jax``): XLA then emits each fusion by its classic elemental
@@ -37,10 +42,29 @@ import os
 # in a fresh production-settings process (1e-12). A user's own XLA_FLAGS are kept.
 # Both settings (this one and the backend optimisation below) are also put in the environment, so
 # that the Python processes the tests start (CLI commands, a sharded run) compile the same way.
+# XLA aborts the process on a flag it does not know, so the flag is first tried in a short child
+# process (~1 s; a jaxlib that lacks it just runs the suite without it). Test workers started by
+# pytest-xdist inherit the environment, so only the first process tries it.
 TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _with_test_flags(flags: str) -> str:
+    return f"{flags} {TEST_XLA_FLAGS}".strip()
+
+
+def _xla_accepts_test_flags() -> bool:
+    env = dict(os.environ, XLA_FLAGS=_with_test_flags(os.environ.get("XLA_FLAGS", "")), JAX_PLATFORMS="cpu")
+    try:
+        proc = subprocess.run([sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
+                              env=env, capture_output=True, timeout=120)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return proc.returncode == 0
+
+
 if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
-    if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+    if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "") and _xla_accepts_test_flags():
+        os.environ["XLA_FLAGS"] = _with_test_flags(os.environ.get("XLA_FLAGS", ""))
     os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
 import jax  # noqa: E402
@@ -70,3 +94,23 @@ def _release_compiled_programs():
     yield
     jax.clear_caches()
     gc.collect()
+
+
+# The modules that take longest first (wall seconds measured 2026-12-20, serial run: readme 99,
+# trust 92, tuning 80, iso8608 50, metrics 50, static_modal 46, cli_contract 36, extensions 34,
+# covariance 34, ...), the others after them in file order. pytest-xdist (pyproject.toml: whole
+# modules per worker, ``--dist loadfile``, in this order) then starts the long modules first and
+# fills in with the short ones, instead of leaving one worker alone with a long module at the end.
+# The order within a module is kept.
+_LONGEST_FIRST = ("test_readme", "test_trust", "test_tuning", "test_iso8608", "test_metrics", "test_static_modal",
+                  "test_cli_contract", "test_extensions", "test_covariance", "test_frequency", "test_sensitivity",
+                  "test_gradients", "test_pareto", "test_cli", "test_batch", "test_mobility", "test_statespace")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+
+    def module_rank(item):
+        return rank.get(item.nodeid.split("::")[0].rsplit("/", 1)[-1].removesuffix(".py"), len(rank))
+
+    items.sort(key=module_rank)  # a stable sort: every module's own order is kept
