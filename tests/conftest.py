@@ -22,7 +22,7 @@ the mapping limit (every 8-10 modules) cut the compilations 2412 -> 1956 but not
 against 1126 s; the same 132 compilations of test_tuning took 125 s instead of 79 s), so every
 module still ends with a clear. Later the same day, with each compilation several times cheaper
 (the settings below) the serial run kept only ~1.1 of the two cores busy, and pytest-xdist with two
-workers (whole modules, longest first: ``pytest_collection_modifyitems`` below) took 479 s
+workers (whole modules, longest first: ``pytest_collection_modifyitems`` below) took 479-665 s (three runs)
 against 702 s serial, so the suite now runs that way (pyproject.toml).
 """
 
