@@ -62,7 +62,8 @@ def _xla_accepts_test_flags() -> bool:
     return proc.returncode == 0
 
 
-if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
+PRODUCTION_SETTINGS = os.environ.get("TRACKRIDE_TEST_OPTIMIZED") == "1"
+if not PRODUCTION_SETTINGS:
     if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "") and _xla_accepts_test_flags():
         os.environ["XLA_FLAGS"] = _with_test_flags(os.environ.get("XLA_FLAGS", ""))
     os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
@@ -85,7 +86,7 @@ import trackride_jax  # noqa: E402,F401  (the package also enables x64 on import
 # setting and two tracing savings in the package as well, 702 s (303 s compiling). Modules vary: this
 # machine's timings spread by tens of percent. ``TRACKRIDE_TEST_OPTIMIZED=1`` runs the suite with
 # the production compiler settings; test_trust checks that both give the same numbers (1e-12).
-if os.environ.get("TRACKRIDE_TEST_OPTIMIZED") != "1":
+if not PRODUCTION_SETTINGS:  # also when jax was imported before this file (a plugin) and missed the variable
     jax.config.update("jax_disable_most_optimizations", True)
 
 
@@ -110,7 +111,4 @@ _LONGEST_FIRST = ("test_readme", "test_trust", "test_tuning", "test_iso8608", "t
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
 
-    def module_rank(item):
-        return rank.get(item.nodeid.split("::")[0].rsplit("/", 1)[-1].removesuffix(".py"), len(rank))
-
-    items.sort(key=module_rank)  # a stable sort: every module's own order is kept
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: each module's own order is kept

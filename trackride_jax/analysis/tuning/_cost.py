@@ -154,12 +154,13 @@ def _objective(static, data, u):
 
 @functools.partial(jax.jit, static_argnums=0)
 def _objective_jit(static, data, u):
+    """(cost, parts) at position u: one compiled function whose trace every caller shares (the
+    tuning step's value and gradient, optax's line search, :meth:`TuningProblem.objective`)."""
     return _objective(static, data, u)
 
 
-@functools.partial(jax.jit, static_argnums=0)
 def _cost_at_position(static, data, u):
-    return _objective(static, data, u)[0]
+    return _objective_jit(static, data, u)[0]
 
 
 @functools.partial(jax.jit, static_argnums=0)
