@@ -198,6 +198,41 @@ def test_batched_sweeps_mix_modal_and_fallback_designs():
         tr.sweep_hull_accelerations(bad, TERRAIN, speeds)
 
 
+def test_filters_that_repeat_modes_for_every_design_take_block_elimination_directly():
+    """Wk with We, or one filter at two stations, appends an exactly repeated pole: the static rule
+    (no modal branch compiled) agrees with the per-design eigenvalue test on random designs, and
+    the values are Bartels-Stewart's."""
+    from trackride_jax.model._system import filtered_system
+    from trackride_jax.outputs._registry import FILTERS
+    from trackride_jax.solvers._auto import mode_diagnostics
+    from trackride_jax.solvers._covariance import elimination_for_repeated_modes, filters_repeat_modes
+
+    wk, we, ap = FILTERS["wk"], FILTERS["we"], FILTERS["absorbed_power"]
+    assert filters_repeat_modes([(wk, 1), (we, 1)]) and filters_repeat_modes([(wk, 2)])
+    assert filters_repeat_modes([(ap, 3)]) and not filters_repeat_modes([(wk, 1), (ap, 1)])
+    assert not filters_repeat_modes([(wk, 1)]) and not filters_repeat_modes([])
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        v = tr.paper_vehicle(k_s=rng.uniform(5e4, 5e5, 7), c_s=rng.uniform(2e3, 1e5, 7))
+        fx, dx = tr.vehicle_state_space(v)
+        rows = tr.station_acceleration_rows(v, [-1.5, 0.0])
+        for blocks, repeated in (([(rows, wk)], True), ([(rows[:1], wk), (tr.pitch_acceleration_row(v), we)], True),
+                                 ([(rows[:1], wk)], False)):
+            fx_ext, _, _ = filtered_system(fx, dx, blocks)
+            modal_ok = bool(mode_diagnostics(fx_ext)[4])
+            assert filters_repeat_modes([(f, r.shape[0]) for r, f in blocks]) == repeated
+            assert not (repeated and modal_ok)  # the static rule never skips a design the test would accept
+        assert modal_ok  # one Wk station on an ordinary design: the modal form stays in use
+    assert elimination_for_repeated_modes(tr.Auto(), [(wk, 2)]).method == "elimination"
+    assert elimination_for_repeated_modes(tr.Auto(method="modal"), [(wk, 2)]).method == "modal"  # a user's choice
+    v = tr.paper_vehicle()
+    speeds = np.array([4.0, 12.0])
+    for name in ("wk_vertical", "absorbed_power"):
+        out = tr.ride_metric(v, TERRAIN, speeds, name, station=[-1.5, 1.0])
+        ref = tr.ride_metric(v, TERRAIN, speeds, name, station=[-1.5, 1.0], solver="bartels-stewart")
+        assert rel_err(out, ref) < 1e-12
+
+
 # -- solve_continuous_lyapunov ---------------------------------------------------------------
 
 def _rotated(d, seed=0):

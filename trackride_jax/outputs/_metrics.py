@@ -29,8 +29,9 @@ from ..model._filters import COMFORT_BANDS
 from ..model._terrain import components_or_nan
 from ..model._system import (filtered_system, mass_damping_stiffness, per_static_load, static_wheel_loads,
                              vehicle_state_space)
-from ..solvers._covariance import (_system_matrices, check_inputs, check_system, component_variances, modal_only,
-                                   resolve_auto, run_checked, sizer, weight_components)
+from ..solvers._covariance import (_system_matrices, check_inputs, check_system, component_variances,
+                                   elimination_for_repeated_modes, modal_only, resolve_auto, run_checked, sizer,
+                                   weight_components)
 from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ._registry import (FILTERS, OUTPUTS, STATION_NAMES, dynamic_wheel_load_rows, get_output,  # noqa: F401
                         pitch_acceleration_row, resolve_stations, station_acceleration_rows,
@@ -86,6 +87,9 @@ def _group_variance(vehicle, terrain, speeds, stations, specs, filter_name, form
             fx, dx, _ = _extended_system_jit(v, stations, specs, filter_name)
             return fx, dx
         size = sizer(extended, terrain, speeds, formulation, minimum=FILTERED_MAX_SQUARINGS)
+        # one filter on k >= 2 rows appends k copies of its poles: repeated modes for every design
+        copies = sum(spec.n_rows(vehicle.n_wheels, stations.shape[0]) for spec in specs)
+        solver = elimination_for_repeated_modes(solver, [(FILTERS[filter_name], copies)])
         if concrete:
             solver = resolve_auto(solver, formulation)
             if not modal_only(formulation, solver):

@@ -33,7 +33,9 @@ anyway, so the choice costs nothing on the modal path):
    (gradients) agreement the tests ask of the default path. A critically damped mode (a
    Jordan block: kappa -> inf) and exactly repeated modes (identical wheels with k_tt = 0:
    gap -> 0) fail it; ordinary designs (the paper's vehicle: kappa_max = 1.45, gap_min / rho
-   = 0.016, also with ISO or absorbed-power filters appended) take the modal form.
+   = 0.016, also with ISO or absorbed-power filters appended) take the modal form. Filters that
+   repeat a mode for every design (one filter on several rows, Wk with We) fail it always; the
+   callers then take block elimination without the ``cond`` (``_covariance.filters_repeat_modes``).
 
 :func:`design_cond` then runs ``lax.cond(ok, modal, fallback)`` per design, with the two
 properties a plain ``lax.cond`` lacks: reverse-mode that keeps the taken branch's residuals

@@ -26,8 +26,8 @@ from ._diagnose import ill_conditioned_message, inaccurate_message, not_stationa
 from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, SolveInaccurateError,
                       is_concrete, require_x64)
 from ._forcing import DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, squarings_needed
-from ._auto import (MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE, attach_decomposition, design_cond, design_map,
-                    mode_diagnostics, on_cpu)
+from ._auto import (MIN_RELATIVE_GAP, MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE, attach_decomposition,
+                    design_cond, design_map, mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
@@ -255,6 +255,40 @@ def resolve_auto(solver, formulation="exact"):
         return solver
     modal_first = formulation == "exact" and on_cpu()
     return dataclasses.replace(solver, method="modal" if modal_first else "elimination")
+
+
+def filters_repeat_modes(filters) -> bool:
+    """True when output filters appended to a vehicle block repeat a mode for every design.
+
+    ``filters``: (filter, copies) pairs, each filter (``model._filters.Filter``, constant
+    matrices) appended ``copies`` times (``model._system.filtered_system`` appends one copy per
+    filtered row). The extended matrix is block lower triangular, so each copy's poles are
+    eigenvalues of it whatever the design: two copies of one filter (e.g. Wk at two stations),
+    or two filters with a common pole (Wk and We share their band-limiting poles,
+    0.4 Hz and 100 Hz), give an exactly repeated eigenvalue (a gap of rounding size, far below
+    ``MIN_RELATIVE_GAP`` times the spectral radius, which is at least the largest pole), so the
+    modal closed form never passes ``_auto``'s test on such a system.
+    """
+    poles = [np.linalg.eigvals(np.asarray(f.A, dtype=float)) for f, copies in filters for _ in range(int(copies))]
+    poles = np.concatenate(poles) if poles else np.zeros(0)
+    if poles.size < 2:
+        return False
+    gap = np.abs(poles[:, None] - poles[None, :]) + np.where(np.eye(poles.size, dtype=bool), np.inf, 0.0)
+    return bool(np.min(gap) < MIN_RELATIVE_GAP * np.max(np.abs(poles)))
+
+
+def elimination_for_repeated_modes(solver, filters):
+    """An undecided :class:`Auto` on a filter-extended system whose filters repeat a mode for every
+    design (:func:`filters_repeat_modes`) takes block elimination directly (``method="elimination"``).
+
+    Its per-design test would refuse the modal form for every design, so the result is the one
+    the ``cond`` (traced) or the modal pass and its rerun (eager) would give, with one method
+    compiled and run instead of two. Any other solver, or an ``Auto`` whose method is set, is
+    returned unchanged.
+    """
+    if isinstance(solver, Auto) and solver.method is None and filters_repeat_modes(filters):
+        return dataclasses.replace(solver, method="elimination")
+    return solver
 
 
 def sizer(system_fn, terrain, speeds, formulation, minimum=DEFAULT_MAX_SQUARINGS):

@@ -12,7 +12,7 @@ from ...model._static import mode_properties, static_equilibrium
 from ...model._system import (filtered_system, hull_acceleration_rows, per_static_load, static_wheel_loads,
                               vehicle_state_space)
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
-from ...solvers._covariance import output_variance_of_blocks
+from ...solvers._covariance import elimination_for_repeated_modes, output_variance_of_blocks
 from ._parametrisation import _position_to_values, _values_to_vehicle
 
 
@@ -54,11 +54,14 @@ def _output_blocks(static, vehicle, stations):
 def _variances(static, data, vehicle):
     """Variances of every output, shape (T, S, n_out) (terrain, speed, output) in SI units^2."""
     fx, dx = vehicle_state_space(vehicle)
-    fx_ext, dx_ext, rows = filtered_system(fx, dx, _output_blocks(static, vehicle, data["stations"]))
+    blocks = _output_blocks(static, vehicle, data["stations"])
+    fx_ext, dx_ext, rows = filtered_system(fx, dx, blocks)
+    # Wk with We, or one filter at several stations, repeat modes for every design: no modal branch
+    solver = elimination_for_repeated_modes(static.solver, [(f, r.shape[0]) for r, f in blocks if f is not None])
 
     def per_alpha(alpha):  # modal: the closed form; other solvers: the balanced, sized block elimination
         return output_variance_of_blocks(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
-                                         "exact", static.solver, balance=data["balance"])
+                                         "exact", solver, balance=data["balance"])
 
     unit = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
     if static.one_component:

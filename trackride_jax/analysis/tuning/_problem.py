@@ -222,9 +222,9 @@ class TuningProblem:
             package (:class:`~trackride_jax.Auto`): the closed form in modal coordinates (no
             matrix exponential, no Lyapunov solve; fastest) where the filter-extended system's
             eigenbasis is well conditioned and its modes distinct (ISO weightings at several
-            stations, or Wk with We, share their band-limiting poles and repeat eigenvalues),
-            block elimination with a balanced, sized forcing otherwise (Bartels-Stewart on a
-            CPU, Kronecker on accelerators). ``"modal"`` always takes the closed form and gives
+            stations, or Wk with We, share their band-limiting poles and repeat eigenvalues for
+            every design: such a cost compiles block elimination only), block elimination with a
+            balanced, sized forcing otherwise (Bartels-Stewart on a CPU, Kronecker on accelerators). ``"modal"`` always takes the closed form and gives
             NaN where it cannot be exact. Same results to rounding. On a CPU whose cores are shared, the
             Kronecker operator's LU (324 x 324 for seven wheels) goes through multi-threaded
             LAPACK and slows down several-fold.
