@@ -33,6 +33,7 @@ import pytest
 _PER_TEST: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 _COUNT: collections.Counter = collections.Counter()
 _SECONDS: collections.Counter = collections.Counter()
+_BY_TEST: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 _CURRENT: dict[str, str | None] = {"test": None}
 _EVENTS = (("backend_compile", "compile_s"), ("jaxpr_trace", "trace_s"), ("to_mlir", "lower_s"))
 
@@ -59,6 +60,9 @@ class _CompileLog(logging.Handler):
         if match:
             _COUNT[match.group(1)] += 1
             _SECONDS[match.group(1)] += float(match.group(2))
+            test = _CURRENT["test"]
+            if test is not None:  # which test compiled what (the JSON's "by_test")
+                _BY_TEST[test][match.group(1)] += float(match.group(2))
 
 
 def pytest_configure(config):
@@ -101,4 +105,5 @@ def pytest_terminal_summary(terminalreporter):
     if path:
         with open(path, "w") as fh:
             json.dump({"tests": {k: dict(v) for k, v in _PER_TEST.items()}, "compiles": dict(_COUNT),
-                       "compile_seconds": dict(_SECONDS)}, fh, indent=1)
+                       "compile_seconds": dict(_SECONDS),
+                       "by_test": {k: dict(v) for k, v in _BY_TEST.items()}}, fh, indent=1)

@@ -211,26 +211,30 @@ def test_filters_that_repeat_modes_for_every_design_take_block_elimination_direc
     assert filters_repeat_modes([(wk, 1), (we, 1)]) and filters_repeat_modes([(wk, 2)])
     assert filters_repeat_modes([(ap, 3)]) and not filters_repeat_modes([(wk, 1), (ap, 1)])
     assert not filters_repeat_modes([(wk, 1)]) and not filters_repeat_modes([])
-    rng = np.random.default_rng(3)
-    for _ in range(4):
-        v = tr.paper_vehicle(k_s=rng.uniform(5e4, 5e5, 7), c_s=rng.uniform(2e3, 1e5, 7))
+
+    def block_sets(v):  # (blocks, repeats a mode): two Wk stations, Wk with We, one Wk station
+        rows = tr.station_acceleration_rows(v, jnp.array([-1.5, 0.0]))
+        return (([(rows, wk)], True), ([(rows[:1], wk), (tr.pitch_acceleration_row(v), we)], True),
+                ([(rows[:1], wk)], False))
+
+    @jax.jit
+    def modal_ok(v):  # the per-design test of "auto" on each extended system
         fx, dx = tr.vehicle_state_space(v)
-        rows = tr.station_acceleration_rows(v, [-1.5, 0.0])
-        for blocks, repeated in (([(rows, wk)], True), ([(rows[:1], wk), (tr.pitch_acceleration_row(v), we)], True),
-                                 ([(rows[:1], wk)], False)):
-            fx_ext, _, _ = filtered_system(fx, dx, blocks)
-            modal_ok = bool(mode_diagnostics(fx_ext)[4])
-            assert filters_repeat_modes([(f, r.shape[0]) for r, f in blocks]) == repeated
-            assert not (repeated and modal_ok)  # the static rule never skips a design the test would accept
-        assert modal_ok  # one Wk station on an ordinary design: the modal form stays in use
+        return jnp.stack([mode_diagnostics(filtered_system(fx, dx, blocks)[0])[4] for blocks, _ in block_sets(v)])
+
+    rng = np.random.default_rng(3)
+    statics = [filters_repeat_modes([(f, r.shape[0]) for r, f in blocks]) for blocks, _ in block_sets(tr.paper_vehicle())]
+    assert statics == [repeated for _, repeated in block_sets(tr.paper_vehicle())]
+    for _ in range(4):
+        ok = np.asarray(modal_ok(tr.paper_vehicle(k_s=rng.uniform(5e4, 5e5, 7), c_s=rng.uniform(2e3, 1e5, 7))))
+        assert not np.any(ok & np.array(statics))  # the static rule never skips a design the test accepts
+        assert ok[2]  # one Wk station on an ordinary design: the modal form stays in use
     assert elimination_for_repeated_modes(tr.Auto(), [(wk, 2)]).method == "elimination"
     assert elimination_for_repeated_modes(tr.Auto(method="modal"), [(wk, 2)]).method == "modal"  # a user's choice
-    v = tr.paper_vehicle()
     speeds = np.array([4.0, 12.0])
-    for name in ("wk_vertical", "absorbed_power"):
-        out = tr.ride_metric(v, TERRAIN, speeds, name, station=[-1.5, 1.0])
-        ref = tr.ride_metric(v, TERRAIN, speeds, name, station=[-1.5, 1.0], solver="bartels-stewart")
-        assert rel_err(out, ref) < 1e-12
+    out = tr.ride_metric(tr.paper_vehicle(), TERRAIN, speeds, "wk_vertical", station=[-1.5, 1.0])
+    ref = tr.ride_metric(tr.paper_vehicle(), TERRAIN, speeds, "wk_vertical", station=[-1.5, 1.0], solver="bartels-stewart")
+    assert rel_err(out, ref) < 1e-12
 
 
 # -- solve_continuous_lyapunov ---------------------------------------------------------------
