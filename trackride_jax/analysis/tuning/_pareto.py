@@ -85,9 +85,10 @@ def _with_limit(problem, kind, limit, weight):
         data["travel_limit"] = jnp.asarray(q.travel_limit)
     else:
         q.load_fraction = float(limit)
-        data["load_fraction"] = jnp.asarray(float(limit))
+        data["load_fraction"] = jnp.asarray(np.float64(limit))
     q.penalty_weight = float(weight)
-    data["penalty_weight"] = jnp.asarray(float(weight))
+    # strongly typed like the problem's own arrays (a weakly typed scalar would recompile the cost)
+    data["penalty_weight"] = jnp.asarray(np.float64(weight))
     q._data = data
     return q
 
