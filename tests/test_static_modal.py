@@ -71,7 +71,10 @@ def _lowest_hull_frequency(vehicle):
 def test_modal_constraints_in_tuning_hold_and_are_reported():
     v = vehicle_n3().replace(c_s=[12000.0, 9000.0, 9000.0])
     mission = tr.MissionProfile([4.0, 12.0])
-    free = tr.tune(tr.TuningProblem(v, tr.Terrain(0.01, 1.5), mission))
+    # "free": a hull-frequency limit far below any mode (never active, penalty 0), so that both problems
+    # have the same structure and share one compiled tuning step
+    free = tr.tune(tr.TuningProblem(v, tr.Terrain(0.01, 1.5), mission, min_hull_frequency=1e-6))
+    assert free.metrics.penalty == 0.0
     f_free = _lowest_hull_frequency(free.vehicle)
     limit = 1.15 * f_free  # above the unconstrained optimum's: the constraint must bind
     p = tr.TuningProblem(v, tr.Terrain(0.01, 1.5), mission, min_hull_frequency=limit, min_wheel_damping=0.2)

@@ -322,8 +322,9 @@ def test_cli_interrupt_writes_checkpoint_and_resume_continues(tmp_path, monkeypa
     vfile = tmp_path / "three.toml"
     tio.save_vehicle(vfile, damped_n3())
     out = tmp_path / "run"
+    # the same problem as test_cli_tune_writes_files_that_read_back (no hull-mode limit): one compiled step
     argv = ["tune", "--vehicle", str(vfile), "--speeds", "3,8,14", "--travel-limit", str(TRAVEL), "--steps", "30",
-            "--out", str(out)]
+            "--min-hull-frequency", "0", "--out", str(out)]
 
     def interrupt(self, info):
         if info.step == 12:
