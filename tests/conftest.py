@@ -90,6 +90,14 @@ if not PRODUCTION_SETTINGS:  # also when jax was imported before this file (a pl
     jax.config.update("jax_disable_most_optimizations", True)
 
 
+# Python's cyclic garbage collector less often (a young-generation collection every 100 000 net
+# allocations instead of 700): tracing and lowering allocate millions of short-lived objects, and
+# the default thresholds spent 1.6-1.8 s per 40 s of tests in ~1400 collections (gc.callbacks;
+# test_static_modal + test_pareto, 2026-12-20), 0.25 s in 6 with these (wall 38.6 / 41.6 s
+# -> 36.5 / 34.9 s, alternating runs). Every module still ends with a full collection (below).
+gc.set_threshold(100_000, 50, 1000)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
     yield
