@@ -40,12 +40,16 @@ import sys
 # + test_gradients 136 -> 61 s back to back. The numbers differ from the production build's only
 # by rounding (2e-15 relative on that sweep: another summation order); test_trust compares the two
 # in a fresh production-settings process (1e-12). A user's own XLA_FLAGS are kept.
+# The second flag skips XLA's HLO verifier, the invariant check XLA runs after its HLO passes (it
+# checks the compiler's own output and changes nothing): 15-20 % of the compile time of a tuning
+# step (7.8-8.2 s -> 6.0-6.9 s, four alternating runs each, 2026-12-20). The production-settings
+# check in test_trust runs without either flag, so the verifier still sees what it compiles.
 # Both settings (this one and the backend optimisation below) are also put in the environment, so
 # that the Python processes the tests start (CLI commands, a sharded run) compile the same way.
 # XLA aborts the process on a flag it does not know, so the flag is first tried in a short child
 # process (~1 s; a jaxlib that lacks it just runs the suite without it). Test workers started by
 # pytest-xdist inherit the environment, so only the first process tries it.
-TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
+TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_disable_hlo_passes=hlo-verifier"
 
 
 def _with_test_flags(flags: str) -> str:
