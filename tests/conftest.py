@@ -1,5 +1,5 @@
-"""Test session settings: float64 for every test, XLA's backend optimisation and CPU fusion emitters
-off, and compiled programs released per module.
+"""Test session settings: float64 for every test, XLA's backend optimisation, CPU fusion emitters and
+HLO verifier off, the garbage collector less often, and compiled programs released per module.
 
 Each XLA CPU executable holds memory mappings for its code; a full run compiles thousands of
 programs, and two full CI runs segfaulted inside XLA (one in the persistent cache write, one in
@@ -23,7 +23,10 @@ against 1126 s; the same 132 compilations of test_tuning took 125 s instead of 7
 module still ends with a clear. Later the same day, with each compilation several times cheaper
 (the settings below) the serial run kept only ~1.1 of the two cores busy, and pytest-xdist with two
 workers (whole modules, longest first: ``pytest_collection_modifyitems`` below) took 479-665 s (three runs)
-against 702 s serial, so the suite now runs that way (pyproject.toml).
+against 702 s serial, so the suite now runs that way (pyproject.toml). With the HLO verifier and the
+collector settings below, and fewer distinct programs (package: no modal branch where filters repeat
+a mode; tests: problems that share a compiled tuning step), 319-444 s (three runs, 2026-12-20; this
+machine's speed varies by tens of percent between runs).
 """
 
 import gc
@@ -109,15 +112,17 @@ def _release_compiled_programs():
     gc.collect()
 
 
-# The modules that take longest first (wall seconds measured 2026-12-20, serial run: readme 99,
-# trust 92, tuning 80, iso8608 50, metrics 50, static_modal 46, cli_contract 36, extensions 34,
-# covariance 34, ...), the others after them in file order. pytest-xdist (pyproject.toml: whole
-# modules per worker, ``--dist loadfile``, in this order) then starts the long modules first and
-# fills in with the short ones, instead of leaving one worker alone with a long module at the end.
+# The modules that take longest first (sum of their test durations under pytest-xdist, 2026-12-20:
+# trust 117 s, tuning 80, readme 70, covariance 63, metrics 62, iso8608 60, extensions 59,
+# cli_contract 53, frequency 48, gradients 45, ...), the others after them in file order.
+# pytest-xdist (pyproject.toml: whole modules per worker, ``--dist loadfile``, in this order) then
+# starts the long modules first and fills in with the short ones, instead of leaving one worker
+# alone with a long module at the end (measured: the two workers' sums 438 s and 438 s).
 # The order within a module is kept.
-_LONGEST_FIRST = ("test_readme", "test_trust", "test_tuning", "test_iso8608", "test_metrics", "test_static_modal",
-                  "test_cli_contract", "test_extensions", "test_covariance", "test_frequency", "test_sensitivity",
-                  "test_gradients", "test_pareto", "test_cli", "test_batch", "test_mobility", "test_statespace")
+_LONGEST_FIRST = ("test_trust", "test_tuning", "test_readme", "test_covariance", "test_metrics", "test_iso8608",
+                  "test_extensions", "test_cli_contract", "test_frequency", "test_gradients", "test_sensitivity",
+                  "test_static_modal", "test_pareto", "test_mobility", "test_cli", "test_batch", "test_lyapunov",
+                  "test_statespace", "test_paper_study")
 
 
 def pytest_collection_modifyitems(items):
