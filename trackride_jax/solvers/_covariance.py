@@ -26,8 +26,8 @@ from ._diagnose import ill_conditioned_message, inaccurate_message, not_stationa
 from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, SolveInaccurateError,
                       is_concrete, require_x64)
 from ._forcing import DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, squarings_needed
-from ._auto import (MIN_RELATIVE_GAP, MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE, attach_decomposition,
-                    design_cond, design_map, mode_diagnostics, on_cpu)
+from ._auto import (MIN_RELATIVE_GAP, MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE,
+                    attach_decomposition, design_cond, design_map, mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
 from ._modal import modal_covariance_unit, modal_output_variance_unit
 from ..model._system import vehicle_state_space
@@ -269,7 +269,7 @@ def filters_repeat_modes(filters) -> bool:
     ``MIN_RELATIVE_GAP`` times the spectral radius, which is at least the largest pole), so the
     modal closed form never passes ``_auto``'s test on such a system.
     """
-    poles = [np.linalg.eigvals(np.asarray(f.A, dtype=float)) for f, copies in filters for _ in range(int(copies))]
+    poles = [np.tile(np.linalg.eigvals(np.asarray(f.A, dtype=float)), int(copies)) for f, copies in filters]
     poles = np.concatenate(poles) if poles else np.zeros(0)
     if poles.size < 2:
         return False

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..._errors import InvalidParameterError
 from ..._validate import check_positive_vector
-from ._problem import TuningProblem
+from ._problem import TuningProblem, _f64
 
 PARETO_KINDS = {"travel": ("travel_limit", "m", "worst 3-sigma travel"),
                 "load": ("load_fraction", "1", "worst rms dynamic / static wheel load")}
@@ -82,13 +82,12 @@ def _with_limit(problem, kind, limit, weight):
     n = problem.vehicle.n_wheels
     if kind == "travel":
         q.travel_limit = np.full(n, float(limit))
-        data["travel_limit"] = jnp.asarray(q.travel_limit)
+        data["travel_limit"] = jnp.asarray(_f64(q.travel_limit))
     else:
         q.load_fraction = float(limit)
-        data["load_fraction"] = jnp.asarray(np.float64(limit))
+        data["load_fraction"] = jnp.asarray(_f64(limit))
     q.penalty_weight = float(weight)
-    # strongly typed like the problem's own arrays (a weakly typed scalar would recompile the cost)
-    data["penalty_weight"] = jnp.asarray(np.float64(weight))
+    data["penalty_weight"] = jnp.asarray(_f64(weight))  # typed as the problem's own data: no recompile
     q._data = data
     return q
 

@@ -224,8 +224,9 @@ class TuningProblem:
             eigenbasis is well conditioned and its modes distinct (ISO weightings at several
             stations, or Wk with We, share their band-limiting poles and repeat eigenvalues for
             every design: such a cost compiles block elimination only), block elimination with a
-            balanced, sized forcing otherwise (Bartels-Stewart on a CPU, Kronecker on accelerators). ``"modal"`` always takes the closed form and gives
-            NaN where it cannot be exact. Same results to rounding. On a CPU whose cores are shared, the
+            balanced, sized forcing otherwise (Bartels-Stewart on a CPU, Kronecker on
+            accelerators). ``"modal"`` always takes the closed form and gives NaN where it
+            cannot be exact. Same results to rounding. On a CPU whose cores are shared, the
             Kronecker operator's LU (324 x 324 for seven wheels) goes through multi-threaded
             LAPACK and slows down several-fold.
 
@@ -357,7 +358,7 @@ class TuningProblem:
             start += a.size
         if np.iscomplexobj(alphas):  # the cost keeps Re(sum_a W_a U_a) and U(conj a) = conj U(a): fold the pairs
             alphas, weights = _fold_conjugates(alphas, weights)
-        f64 = lambda x: np.asarray(x, dtype=np.float64)  # strongly typed: no recompiles when values change
+        f64 = _f64
         data = dict(
             speeds=f64(mission.speeds), speed_weights=f64(mission.shares), alphas=_host_array(alphas),
             alpha_index=np.asarray(index.reshape(-1) if one_component else np.zeros(len(terrains)), dtype=np.int64),
@@ -644,6 +645,12 @@ class TuningProblem:
             if value is not None:
                 out[key] = value if np.ndim(value) == 0 else [float(x) for x in np.asarray(value)]
         return out
+
+
+def _f64(x):
+    """A float64 numpy array for the problem's data: strongly typed once it is a jax array (a weakly
+    typed scalar would be another jit signature, so the compiled cost would compile again)."""
+    return np.asarray(x, dtype=np.float64)
 
 
 def _host_array(x):
