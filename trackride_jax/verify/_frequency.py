@@ -119,14 +119,24 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
     eye = np.eye(nx)
+    # The state response at a frequency is the same for every output row, and quad asks each row's
+    # integral at the same nodes first (same break points): solve once per frequency, reuse per row.
+    responses = {}
+
+    def response(w):
+        hit = responses.get(w)
+        if hit is None:
+            e = np.exp(-1j * w * tau)
+            x = np.linalg.solve(1j * w * eye - fx, dx @ e)
+            hit = responses[w] = (x, e, None if weighting is None else weighting(w), terrain_psd(w))
+        return hit
 
     def integrand(w, c):
-        e = np.exp(-1j * w * tau)
-        x = np.linalg.solve(1j * w * eye - fx, dx @ e)
+        x, e, gain, s_h = response(w)
         y = c[:nx] @ x + c[nx:] @ e
-        if weighting is not None:
-            y = y * weighting(w)
-        return (abs(y) ** 2) * terrain_psd(w)
+        if gain is not None:
+            y = y * gain
+        return (abs(y) ** 2) * s_h
 
     out = []
     for c in rows:
