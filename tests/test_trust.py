@@ -34,12 +34,30 @@ _cost_jit = jax.jit(_cost, static_argnames="solver")
 _value_and_grad = jax.jit(jax.value_and_grad(_cost), static_argnames="solver")  # gradient: a Vehicle
 
 
-@functools.partial(jax.jit, static_argnames=("field", "solver"))
+_FIELDS = ("k_s", "c_s", "k_w")
+
+
+@functools.partial(jax.jit, static_argnames="solver")
+def _with_fields(vehicle, k_s, c_s, k_w, speeds, solver):
+    """(cost, its derivatives by k_s, c_s, k_w) with every wheel's k_s, c_s and k_w set to these scalars
+    inside the compiled code (no checks): one program per solver and vehicle size for every field."""
+    ones = jnp.ones(vehicle.n_wheels)
+
+    def cost(k, c, w):
+        return _cost(vehicle.replace(k_s=k * ones, c_s=c * ones, k_w=w * ones), speeds, solver)
+    return jax.value_and_grad(cost, argnums=(0, 1, 2))(k_s, c_s, k_w)
+
+
 def _with_field(vehicle, x, speeds, field, solver):
-    """(cost, d cost / d x) with every wheel's ``field`` set to x inside the compiled code (no checks)."""
-    def cost(x):
-        return _cost(vehicle.replace(**{field: x * jnp.ones(vehicle.n_wheels)}), speeds, solver)
-    return jax.value_and_grad(cost)(x)
+    """(cost, d cost / d x) with every wheel's ``field`` set to x, the other two of k_s, c_s, k_w at
+    their common value (the vehicles here have one value per field for every wheel)."""
+    args = []
+    for name in _FIELDS:
+        common = np.asarray(getattr(vehicle, name))
+        assert np.all(common == common[0]), name
+        args.append(jnp.asarray(x if name == field else common[0], dtype=jnp.float64))  # one signature
+    value, grads = _with_fields(vehicle, *args, speeds, solver)
+    return value, grads[_FIELDS.index(field)]
 
 
 def two_wheel(c):
