@@ -18,7 +18,6 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy import integrate
 
 from ..solvers._covariance import check_inputs
 from .._errors import InvalidParameterError
@@ -86,6 +85,8 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     Returns:
         The variances as a numpy array, shape (n_outputs,) [output units^2].
     """
+    from scipy import integrate  # here, not at import: scipy.integrate costs ~0.3 s of every start
+
     speed, _ = check_inputs(vehicle, terrain, speed, stationary=True)
     rows = np.asarray(_check_rows(vehicle, rows))
     fx, dx = (np.asarray(m) for m in vehicle_state_space(vehicle))

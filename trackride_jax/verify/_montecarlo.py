@@ -27,7 +27,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import expm
-from scipy import stats
 
 from ..solvers._covariance import check_inputs
 from .._errors import InvalidParameterError, format_value
@@ -234,6 +233,8 @@ def monte_carlo_rms(vehicle, terrain, speed, *, rows=None, runs=8, duration=60.0
     """
     if int(runs) < 2:
         raise InvalidParameterError(f"runs must be an integer >= 2, got {runs!r}")
+    from scipy import stats  # here, not at import: scipy.stats costs ~0.3 s of every start
+
     if not 0 < confidence < 1:
         raise InvalidParameterError(f"confidence must lie in (0, 1), got {confidence!r}")
     args, lags_used = _setup(vehicle, terrain, speed, dt, duration, burn_in, rows)
