@@ -50,8 +50,8 @@ import sys
 # Both settings (this one and the backend optimisation below) are also put in the environment, so
 # that the Python processes the tests start (CLI commands, a sharded run) compile the same way.
 # XLA aborts the process on a flag it does not know, so the flag is first tried in a short child
-# process (~1 s; a jaxlib that lacks it just runs the suite without it). Test workers started by
-# pytest-xdist inherit the environment, so only the first process tries it.
+# process (0.2 s, ``_PROBE`` below; a jaxlib that lacks it just runs the suite without it). Test
+# workers started by pytest-xdist inherit the environment, so only the first process tries it.
 TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_disable_hlo_passes=hlo-verifier"
 
 
@@ -59,11 +59,24 @@ def _with_test_flags(flags: str) -> str:
     return f"{flags} {TEST_XLA_FLAGS}".strip()
 
 
+# The probe creates an XLA CPU client, which parses XLA_FLAGS: jaxlib's own client factory (0.2 s), or
+# where a jaxlib lacks it, through jax (1.3 s: the import of jax).
+_PROBE = """
+try:
+    from jaxlib import xla_client
+    make_client = xla_client.make_cpu_client
+except (ImportError, AttributeError):
+    import jax.numpy as jnp
+    jnp.zeros(1).block_until_ready()
+else:
+    make_client()
+"""
+
+
 def _xla_accepts_test_flags() -> bool:
     env = dict(os.environ, XLA_FLAGS=_with_test_flags(os.environ.get("XLA_FLAGS", "")), JAX_PLATFORMS="cpu")
     try:
-        proc = subprocess.run([sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
-                              env=env, capture_output=True, timeout=120)
+        proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=120)
     except (OSError, subprocess.SubprocessError):
         return False
     return proc.returncode == 0
