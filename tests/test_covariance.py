@@ -173,8 +173,8 @@ def test_modal_output_variance_with_real_modes_matches_scipy(damping):
     terrain = tr.Terrain(1.0, 1.3)
     speeds = np.array([0.7, 6.0, 21.0])
     rows = np.random.default_rng(1).standard_normal((3, 3 * v.n_wheels + 4))
-    var = np.asarray(modal_output_variance_unit(fx, dx, v.lag_distances, terrain.alpha, jnp.asarray(speeds),
-                                                jnp.asarray(rows)))
+    var = np.asarray(jax.jit(modal_output_variance_unit)(fx, dx, v.lag_distances, terrain.alpha, jnp.asarray(speeds),
+                                                         jnp.asarray(rows)))  # one program, not ~170 eager ones
     for var_s, speed in zip(var, speeds):
         f, _ = tr.augmented_system(v, terrain, speed)
         z = sl.solve_continuous_lyapunov(np.asarray(f), -np.asarray(tr.forcing_matrix(v, terrain, speed)))
