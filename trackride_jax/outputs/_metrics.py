@@ -422,9 +422,15 @@ takes these and every other registry output without ``reduce``."""
 
 
 def _filter_response(filt, omega):
-    a, b, c = (jnp.asarray(m) for m in (filt.A, filt.B, filt.C))
+    return _filter_response_kernel(*(jnp.asarray(m, dtype=jnp.float64) for m in (filt.A, filt.B, filt.C, filt.D)),
+                                   omega)
+
+
+@jax.jit
+def _filter_response_kernel(a, b, c, d, omega):
+    """C (j omega I - A)^-1 B + D on a frequency grid, one compiled program."""
     eye = jnp.eye(a.shape[0])
-    return jax.vmap(lambda w: c @ jnp.linalg.solve(1j * w * eye - a, b.astype(jnp.complex128)) + filt.D)(omega)
+    return jax.vmap(lambda w: c @ jnp.linalg.solve(1j * w * eye - a, b.astype(jnp.complex128)) + d)(omega)
 
 
 def metric_psd(vehicle, terrain, speed, omega, metric="station_acceleration", station=0.0):

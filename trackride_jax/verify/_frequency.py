@@ -38,6 +38,14 @@ def frequency_response(vehicle, speed, omega, rows):
     Returns:
         H, complex, shape (F, n_outputs) [output units per m of terrain].
     """
+    return _frequency_response(vehicle, jnp.asarray(speed, dtype=jnp.float64), jnp.asarray(omega, dtype=jnp.float64),
+                               jnp.asarray(rows, dtype=jnp.float64))
+
+
+@jax.jit
+def _frequency_response(vehicle, speed, omega, rows):
+    """:func:`frequency_response` as one compiled program (eagerly, the vmap would compile and run
+    each of its operations on its own)."""
     fx, dx = vehicle_state_space(vehicle)
     nx = fx.shape[0]
     tau = vehicle.lag_distances / speed
