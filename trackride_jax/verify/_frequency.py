@@ -147,9 +147,9 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
             y = y * gain
         return (abs(y) ** 2) * s_h
 
+    breaks = np.unique(np.concatenate([[0.0], w_modes, beta, np.linspace(0, w_top, 400), [w_top]]))  # every row
     out = []
     for c in rows:
-        breaks = np.unique(np.concatenate([[0.0], w_modes, beta, np.linspace(0, w_top, 400), [w_top]]))
         total = 0.0
         for lo, hi in zip(breaks[:-1], breaks[1:]):
             val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)

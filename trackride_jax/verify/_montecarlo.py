@@ -231,10 +231,10 @@ def monte_carlo_rms(vehicle, terrain, speed, *, rows=None, runs=8, duration=60.0
     Returns:
         :class:`MonteCarloEstimate`.
     """
-    if int(runs) < 2:
-        raise InvalidParameterError(f"runs must be an integer >= 2, got {runs!r}")
     from scipy import stats  # here, not at import: scipy.stats costs ~0.3 s of every start
 
+    if int(runs) < 2:
+        raise InvalidParameterError(f"runs must be an integer >= 2, got {runs!r}")
     if not 0 < confidence < 1:
         raise InvalidParameterError(f"confidence must lie in (0, 1), got {confidence!r}")
     args, lags_used = _setup(vehicle, terrain, speed, dt, duration, burn_in, rows)
