@@ -258,3 +258,47 @@ def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_while_writing(tmp_path,
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, outer)
+
+
+def _interrupt_from_a_gc_callback(seconds):
+    """SIGINT sent from inside a garbage-collector callback (where JAX's own callback runs at every
+    collection); True when a KeyboardInterrupt reaches this code within ``seconds``."""
+    import gc
+    import signal
+    import time
+
+    sent = []
+
+    def callback(phase, info):
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(1000))  # more Python code in the callback: the handler runs here
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+    except KeyboardInterrupt:
+        return True
+    finally:
+        gc.callbacks.remove(callback)
+    return False
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped one, below
+def test_ctrl_c_inside_a_gc_callback_is_delivered_again_not_lost():
+    import signal
+
+    from trackride_jax.cli._common import interrupt_outside_gc_callbacks
+
+    outer = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        # Python's own handler raises inside the callback, where the exception is dropped
+        assert not _interrupt_from_a_gc_callback(0.3)
+        with interrupt_outside_gc_callbacks():  # what every command runs under (cli._main.main)
+            assert _interrupt_from_a_gc_callback(2.0)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, outer)

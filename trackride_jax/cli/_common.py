@@ -67,6 +67,57 @@ def terrain_words(args, terrain) -> str:
 
 
 @contextlib.contextmanager
+def interrupt_outside_gc_callbacks():
+    """Ctrl-C (SIGINT) raises KeyboardInterrupt as usual, but never inside a garbage-collector callback.
+
+    Python runs a signal handler in whatever Python code runs next, and a KeyboardInterrupt raised
+    inside a ``gc.callbacks`` function is printed as "Exception ignored" and dropped: the command
+    then ran on to the end with status 0. JAX registers such a callback, which runs at every
+    collection (measured: 4 of 5 Ctrl-C of ``trackride psd`` 0.7-2 s in were lost that way, while the
+    package was still being imported). Here an interrupt that arrives inside a callback while a
+    command runs is sent again 50 ms later, outside it; the import before :func:`main` starts is not
+    covered. Outside the main thread, or where SIGINT is ignored (a background job), nothing changes.
+    """
+    import gc
+    import os
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        yield
+        return
+
+    pending = []  # the timer of an interrupt to deliver again, until it fires
+
+    def again():
+        pending.clear()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def on_sigint(signum, frame):
+        codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+        while frame is not None:
+            if frame.f_code in codes:  # raising here would be dropped: deliver it again shortly
+                if not pending:
+                    pending.append(threading.Timer(0.05, again))
+                    pending[0].daemon = True
+                    pending[0].start()
+                return
+            frame = frame.f_back
+        if pending:
+            pending.pop().cancel()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if pending:  # the command ended before the interrupt came again: it still ends as interrupted
+            pending.pop().cancel()
+            raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def uninterrupted():
     """Defer Ctrl-C (SIGINT) while a command writes its output files, then raise it.
 

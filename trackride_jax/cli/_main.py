@@ -19,6 +19,7 @@ import sys
 
 from .._errors import InvalidParameterError
 from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
+from ._common import interrupt_outside_gc_callbacks
 from ._common import parse_speeds  # noqa: F401  (public: trackride_jax.cli.parse_speeds)
 from ._reproduce import run_reproduce  # noqa: F401  (public: trackride_jax.cli.run_reproduce)
 
@@ -100,7 +101,8 @@ def main(argv=None) -> int:
     args.argv = tuple(argv)  # the command line, for the provenance header of every file written
     try:
         _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
-        return args.func(args)
+        with interrupt_outside_gc_callbacks():
+            return args.func(args)
     except (InvalidParameterError, ValueError) as exc:
         print(f"trackride: error: {_in_option_words(str(exc), args)}", file=sys.stderr)
         return 2
