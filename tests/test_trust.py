@@ -89,6 +89,24 @@ def test_critically_damped_wheel_hop_default_is_exact(c_crit, rel):
     assert rel_err(_hull_rms(v, speeds, "bartels-stewart"), ref) < 1e-9
 
 
+def test_critically_damped_identical_wheels_split_by_a_rounding_step_are_stationary():
+    """Seven identical critically damped wheels without track tension (six 2x2 Jordan blocks at one
+    eigenvalue), one wheel mass moved by 1e-4 (a finite-difference step): geev's eigenvector condition
+    numbers reach 5e15 there, where first-order perturbation theory no longer bounds the eigenvalues.
+    Every mode is damped (numpy: Re <= -1.77); the default solves it, eagerly and in jit."""
+    c_crit = 2 * np.sqrt((115675.0 + 918000.0) * 450.0)  # critical damping of a wheel-hop mode on its own
+    mass = np.full(7, 450.0)
+    mass[4] *= 1 + 1e-4
+    v = tr.paper_vehicle().replace(k_tt=0.0, c_s=np.full(7, c_crit), wheel_mass=mass)
+    assert np.max(np.linalg.eigvals(np.asarray(tr.vehicle_state_space(v).F_X)).real) < -1.0
+    tr.check_stationary(v)
+    speeds = np.array([3.0, 16.0])
+    ref = _scipy_hull(v, speeds)
+    assert rel_err(_hull_rms(v, speeds), ref) < 1e-9
+    jitted = jax.jit(lambda s: jnp.stack(tr.rms_hull_accelerations(v, TERRAIN, s), axis=-1))(jnp.asarray(speeds))
+    assert rel_err(np.asarray(jitted), ref) < 1e-9
+
+
 def test_explicit_modal_refuses_a_critically_damped_design_eagerly_and_gives_nan_in_jit(c_crit):
     v = two_wheel(c_crit)
     with pytest.raises(tr.ModalIllConditionedError, match="nearly coincide"):

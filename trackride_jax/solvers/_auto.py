@@ -15,7 +15,12 @@ anyway, so the choice costs nothing on the modal path):
    balances the matrix before it computes the eigenvalues), so mixed units (m, rad, filter
    states) do not inflate it. Each mode is judged on its own, so a stiff but damped mode (tiny
    pitch inertia) and a lightly damped one (c_s = 1e-3 N s/m: damping ratios ~1e-9) are
-   accepted, while an undamped (Re = 0), free (lambda = 0) or unstable mode is refused.
+   accepted, while an undamped (Re = 0), free (lambda = 0) or unstable mode is refused. Beyond
+   kappa_a = u^(-1/2) (a mode numerically in a Jordan block: critically damped, and repeated on
+   identical wheels) the first-order bound is capped at 64 u^(1/2) scale_a, with scale_a =
+   |l_a|^T |F_X| |v_a| / |l_a|^T |v_a|: the size a perturbation of one rounding unit can move an
+   eigenvalue of a 2x2 Jordan block (the largest this model has); the two-sided Rayleigh quotient
+   of ``decompose`` is not used there.
 
 2. **Is the modal closed form exact for this design?** (``modal_ok``) The closed form maps
    through V and W = V^-1, so its rounding error grows like u kappa^2 with the componentwise
@@ -58,6 +63,8 @@ VALUE_TOLERANCE = 1e-11  # u kappa_max^2 at most this for the modal form (values
 GRADIENT_TOLERANCE = 1e-8  # u rho / gap_min at most this for the modal form (gradients)
 MAX_EIGENVECTOR_CONDITION = float(np.sqrt(VALUE_TOLERANCE / UNIT_ROUNDOFF))  # 300
 MIN_RELATIVE_GAP = UNIT_ROUNDOFF / GRADIENT_TOLERANCE  # 1.1e-8
+JORDAN_CONDITION = float(UNIT_ROUNDOFF ** -0.5)  # 9.5e7: beyond, first-order eigenvalue perturbation theory fails
+JORDAN_FACTOR = 64.0  # the cap of the stationarity bound: 64 u^(1/2) scale_a (see ``decompose``)
 
 # status codes of a design, returned by the kernels and turned into errors by the eager callers
 OK, NOT_STATIONARY, MODAL_ILL_CONDITIONED, SOLVE_INACCURATE = 0, 1, 2, 3
@@ -82,11 +89,26 @@ def decompose(a):
     # Rayleigh quotient l^H a v / l^H v of the computed vectors has an error second order in theirs
     # and a rounding error within ``bound`` below: the accuracy the stationarity test assumes.
     # Conjugate pairs stay exact conjugates and real modes real (their vectors are).
-    lam_rq = jnp.sum(lh * (a.astype(vr.dtype) @ vr).T, axis=1) / dots
-    lam = jnp.where(jnp.isfinite(lam_rq), lam_rq, lam)
     abs_l, abs_v = jnp.abs(vl), jnp.abs(vr)
-    kappa = jnp.sum(abs_l * abs_v, axis=0) / den
-    bound = UNIT_ROUNDOFF * jnp.sum(abs_l * (jnp.abs(a) @ abs_v), axis=0) / den
+    weight = jnp.sum(abs_l * abs_v, axis=0)
+    kappa = weight / den
+    scale = jnp.sum(abs_l * (jnp.abs(a) @ abs_v), axis=0) / jnp.maximum(weight, jnp.finfo(a.dtype).tiny)
+    # Both the quotient and the first-order bound below rest on first-order perturbation theory, which
+    # holds while u kappa_a << u^(1/2), i.e. kappa_a < u^(-1/2) = 9.5e7. Beyond, the mode is numerically
+    # one of a (near) Jordan block - a critically damped mode, repeated on identical wheels without track
+    # tension and split by a last-digit difference between them - and l^H v is of rounding size: the
+    # quotient divides by it (measured: -55.0 for a mode at -47.93, whose geev value was 3e-6 off), so
+    # geev's own value is kept there.
+    lam_rq = jnp.sum(lh * (a.astype(vr.dtype) @ vr).T, axis=1) / dots
+    lam = jnp.where(jnp.isfinite(lam_rq) & (kappa <= JORDAN_CONDITION), lam_rq, lam)
+    # The perturbation bound: u kappa_a scale_a to first order; for a mode in a Jordan block of size 2 (the
+    # largest this model has: a critically damped mode; a free mode, lambda = 0, of the second-order
+    # equations; identical wheels add blocks, not larger ones) a backward error eps of geev moves the
+    # eigenvalue by at most ~ (eps ||N||)^(1/2) <= ~ (n u)^(1/2) scale_a, whatever kappa_a. Without this
+    # cap, kappa_a of 5e15 (the design above) gave a bound of 53 for a mode at -47.9: a damped design
+    # refused as "not stationary". The cap is far above the split a Jordan block shows in rounding (a free
+    # mode, computed at +-1e-7, stays refused) and far below the real part of any damped mode of a vehicle.
+    bound = UNIT_ROUNDOFF * jnp.minimum(kappa, JORDAN_FACTOR * JORDAN_CONDITION) * scale
     return lam, vr, lh / dots[:, None], kappa, bound
 
 
