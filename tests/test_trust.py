@@ -131,8 +131,8 @@ def test_repeated_modes_gradients_are_exact():
     """Identical wheels and k_tt = 0: exactly repeated wheel-hop modes (the modal eig JVP is singular)."""
     v = tr.paper_vehicle().replace(k_tt=0.0)
     speeds = SPEEDS
-    g = np.asarray(_value_and_grad(v, speeds, "auto")[1].k_s)
-    g_bs = np.asarray(_value_and_grad(v, speeds, "bartels-stewart")[1].k_s)
+    grads, grads_bs = _value_and_grad(v, speeds, "auto")[1], _value_and_grad(v, speeds, "bartels-stewart")[1]
+    g, g_bs = np.asarray(grads.k_s), np.asarray(grads_bs.k_s)
     assert np.linalg.norm(g - g_bs) < 1e-6 * np.linalg.norm(g_bs)
     h = 1e-3 * float(v.k_s[2])
     e = np.zeros(7)
@@ -140,6 +140,18 @@ def test_repeated_modes_gradients_are_exact():
     f = lambda k: float(_cost_jit(v.replace(k_s=k), speeds, "bartels-stewart"))  # noqa: E731
     fd = (f(v.k_s + e) - f(v.k_s - e)) / (2 * h)
     assert abs(g[2] - fd) < 1e-6 * np.max(np.abs(g))
+    # the geometry: the lags (the forcing's terrain correlation between wheels, whose |tau_k - tau_j| has a
+    # kink on the diagonal) and wheel_x (the hull's pitch coupling), against Bartels-Stewart and differences
+    for field in ("lags", "wheel_x"):
+        g, g_bs = np.asarray(getattr(grads, field)), np.asarray(getattr(grads_bs, field))
+        np.testing.assert_allclose(g, g_bs, rtol=1e-6, atol=1e-9 * np.max(np.abs(g_bs)), err_msg=field)
+        base = np.asarray(getattr(v, field))
+        for i in (1, 4):  # an inner wheel: terms from both neighbours
+            step = np.zeros(7)
+            step[i] = 1e-5
+            f = lambda x: float(_cost_jit(v.replace(**{field: x}), speeds, "bartels-stewart"))  # noqa: E731
+            fd = (f(base + step) - f(base - step)) / 2e-5
+            assert abs(g[i] - fd) <= 1e-6 * np.max(np.abs(g)), (field, i, g[i], fd)
     with pytest.raises(tr.ModalIllConditionedError):
         tr.rms_hull_accelerations(v, TERRAIN, 10.0, solver="modal")
 
@@ -390,7 +402,7 @@ _PRODUCTION_SCRIPT = textwrap.dedent("""
     value_and_grad = jax.jit(jax.value_and_grad(cost), static_argnums=1)  # one program, both branches
     for name, v in (("paper", tr.paper_vehicle()), ("repeated", tr.paper_vehicle().replace(k_tt=0.0))):
         value, g = value_and_grad(v, "auto")
-        out[name] = [float(value)] + [float(x) for x in g.k_s] + [float(x) for x in g.c_s]
+        out[name] = [float(value)] + [float(x) for x in (*g.k_s, *g.c_s, *g.lags, *g.wheel_x)]
     print(json.dumps(out))
 """)
 
@@ -398,7 +410,7 @@ _PRODUCTION_SCRIPT = textwrap.dedent("""
 def test_the_test_sessions_compiler_settings_do_not_change_the_numbers():
     """The suite compiles with XLA's backend optimisation and its CPU fusion emitters off (conftest.py:
     several times faster); a fresh process with the production settings gives the same values and
-    gradients to 1e-12
+    gradients (stiffness, damping and geometry: lags, wheel_x) to 1e-12
     (jitted default: an ordinary design takes its modal branch, a repeated-mode one its
     Bartels-Stewart branch)."""
     import json
@@ -414,8 +426,12 @@ def test_the_test_sessions_compiler_settings_do_not_change_the_numbers():
     production = json.loads(proc.stdout.strip().splitlines()[-1])
     for name, v in (("paper", tr.paper_vehicle()), ("repeated", tr.paper_vehicle().replace(k_tt=0.0))):
         value, g = _value_and_grad(v, SPEEDS, "auto")
-        here = [float(value)] + [float(x) for x in g.k_s] + [float(x) for x in g.c_s]
-        np.testing.assert_allclose(here, production[name], rtol=1e-12, atol=0, err_msg=name)
+        here = [float(value)] + [float(x) for x in (*g.k_s, *g.c_s, *g.lags, *g.wheel_x)]
+        np.testing.assert_allclose(here[:15], production[name][:15], rtol=1e-12, atol=0, err_msg=name)
+        # the geometry (lags[0] has no effect: its derivative is rounding), against the largest of them
+        geometry = np.asarray(here[15:])
+        np.testing.assert_allclose(geometry, production[name][15:], rtol=1e-12, atol=1e-12 * np.max(np.abs(geometry)),
+                                   err_msg=name)
 
 
 def test_sensitivities_of_a_repeated_mode_design_match_finite_differences():

@@ -141,8 +141,8 @@ def exact_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS,
         G_xh (n_x, N) and G_hh (N, N); G_xx = 0. Q = 2 beta (unit sigma2) is included.
     """
     q = 2.0 * beta
-    gap = tau[None, :] - tau[:, None]  # gap[j, k] = tau_k - tau_j
-    u_h = jnp.triu(jnp.exp(-beta * jnp.abs(gap)))  # u_h[j, k], j <= k: terrain part of u_k
+    gap = _lag_distance(tau)  # |tau_k - tau_j|
+    u_h = jnp.triu(jnp.exp(-beta * gap))  # u_h[j, k], j <= k: terrain part of u_k
     dtau = jnp.diff(tau)
     e_x, phi = jax.vmap(lambda d, h0: _propagate(fx, dx, beta, d, h0, max_squarings, balance))(dtau, u_h[:, :-1].T)
 
@@ -154,8 +154,26 @@ def exact_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS,
     u0 = jnp.zeros(fx.shape[0], dtype=phi.dtype)
     _, u_rest = jax.lax.scan(step, u0, (e_x, phi))
     u_x = jnp.concatenate([u0[None], u_rest], axis=0).T  # (n_x, N): column k is u_k^x
-    g_hh = q * jnp.exp(-beta * jnp.abs(gap))
+    g_hh = q * jnp.exp(-beta * gap)
     return q * u_x, g_hh
+
+
+def _lag_distance(tau):
+    """|tau_k - tau_j| for the non-decreasing lags ``tau`` (N,), as an (N, N) array [s].
+
+    The sign is taken from the wheel order (k > j: tau_k - tau_j; k < j: its negative) and the
+    diagonal is exactly 0, so neither the value nor the derivative depends on how the difference
+    rounds. With ``jnp.abs`` the diagonal is differentiated through sign(tau_j - tau_j): XLA:CPU
+    compiles tau = lags / V into the difference as a product with 1/V (an FMA), so the diagonal is
+    +-1e-17 instead of 0, and the reverse pass recomputed that sign in two fusions with opposite
+    results; the terms no longer cancelled and d/d lags was wrong by up to 10x (measured with jaxlib
+    0.10.2: the default solver on identical wheels without track tension, rms bounce at 10 m/s,
+    d/d wheel_x[0] = -2.78 instead of -0.413; eager and the test session's compiler settings were right).
+    """
+    n = tau.shape[0]
+    row, col = jnp.arange(n)[:, None], jnp.arange(n)[None, :]
+    gap = tau[None, :] - tau[:, None]  # gap[j, k] = tau_k - tau_j
+    return jnp.where(col > row, gap, jnp.where(col < row, -gap, jnp.zeros_like(gap)))
 
 
 def paper_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS, balance=None):
