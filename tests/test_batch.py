@@ -115,6 +115,15 @@ def test_sharded_single_device_chunks_match(designs, batched):
     assert _rel(res.bounce, batched.bounce) < 1e-12 and _rel(res.pitch, batched.pitch) < 1e-12
 
 
+def test_sharded_chunks_after_a_chunk_the_modal_form_refused():
+    """A refused design (identical wheels, k_tt = 0: block elimination) in the first chunk, more chunks after."""
+    stack = stack_vehicles([tr.paper_vehicle().replace(k_tt=0.0), tr.paper_vehicle()])
+    res = sharded_sweep_hull_accelerations(stack, tr.paper_terrain(), SPEEDS, chunk_size=1, devices=jax.devices()[:1])
+    for i, v in enumerate(unstack_vehicles(stack)):
+        one = tr.rms_hull_accelerations(v, tr.paper_terrain(), SPEEDS)
+        assert _rel(res.bounce[i], one.bounce) < 1e-12 and _rel(res.pitch[i], one.pitch) < 1e-12
+
+
 _FOUR_DEVICES = """
 import jax, numpy as np
 import trackride_jax as tr

@@ -496,8 +496,8 @@ def sharded_sweep_hull_accelerations(vehicles: Vehicle, terrain: TerrainModel, s
         rms, status = np.array(_to_host(result)), np.array(_to_host(lam))
         if np.any(status[:keep] == MODAL_ILL_CONDITIONED):  # "auto": those designs again, by block elimination
             kept = jax.tree.map(lambda a: a[:keep], part)
-            kernel = lambda v, s: _sweep_kernel(v, terrain_h, flat, formulation, s, loop)  # noqa: E731
-            fixed, fixed_status = rerun_refused(kernel, solver, rms[:keep], status[:keep], kept,
+            one_step = lambda v, s: _sweep_kernel(v, terrain_h, flat, formulation, s, loop)  # noqa: E731
+            fixed, fixed_status = rerun_refused(one_step, solver, rms[:keep], status[:keep], kept,
                                                 sizer(_stacked_system, terrain, speeds, formulation))
             rms[:keep], status[:keep] = np.asarray(fixed), np.asarray(fixed_status)
         raise_for_status(status[:keep], jax.tree.map(lambda a: a[:keep], part), lo, b)
