@@ -26,9 +26,11 @@ def test_exact_matches_frequency_integral(name, speed, sigma2, alpha):
     defl = np.zeros(rows.shape[1])
     defl[0], defl[2], defl[4] = 1.0, float(v.wheel_x[0]), -1.0
     rows = np.vstack([rows, defl])
-    var_f = tr.frequency_domain_variance(v, terrain, speed, rows)
+    var_f = tr.frequency_domain_variance(v, terrain, speed, rows)  # rtol 1e-10 asked of the quadrature
     var_l = np.asarray(tr.rms_outputs(v, terrain, speed, rows)) ** 2
-    np.testing.assert_allclose(var_l, var_f, rtol=1e-6)
+    # measured <= 3e-11 on these cases (the wheels' phases make the tail beyond 50x the fastest mode
+    # oscillate; while quad's infinite-range rule integrated it, the paper vehicle was 6e-7 short)
+    np.testing.assert_allclose(var_l, var_f, rtol=1e-9)
 
 
 def test_paper_formulation_differs_from_frequency_integral():

@@ -113,6 +113,9 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
 
         def terrain_psd(w):
             return float(np.sum(q / (2 * np.pi) / (w**2 + beta**2)))
+
+        def terrain_psd_many(w):
+            return np.sum(q / (2 * np.pi) / (w[:, None] ** 2 + beta**2), axis=1)
     else:
         a_t, b_t, c_t = (np.asarray(m, dtype=float) for m in filt)
         lam_t, u_t = np.linalg.eig(a_t)  # distinct poles (one block per atom): C (s - A)^-1 B in modal form
@@ -124,6 +127,11 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         def terrain_psd(w):
             g = (left / (1j * (w / speed_f) - lam_t)) @ right
             return float(np.sum(np.abs(g) ** 2)) / (2 * np.pi * speed_f)
+
+        def terrain_psd_many(w):
+            inv = 1.0 / (1j * (w[:, None] / speed_f) - lam_t)  # (F, K)
+            g = np.einsum("...k,fk,kj->f...j", left, inv, right)  # as terrain_psd, per frequency
+            return np.sum(np.abs(g.reshape(w.shape[0], -1)) ** 2, axis=1) / (2 * np.pi * speed_f)
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
@@ -148,17 +156,78 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         return (abs(y) ** 2) * s_h
 
     breaks = np.unique(np.concatenate([[0.0], w_modes, beta, np.linspace(0, w_top, 400), [w_top]]))  # every row
+    w_far = _FAR * w_top
+    near_tail = _oscillating_tail(fx, dx, tau, rows, w_top, w_far, terrain_psd_many, weighting)
     out = []
-    for c in rows:
+    for c, tail_near in zip(rows, near_tail):
         total = 0.0
         for lo, hi in zip(breaks[:-1], breaks[1:]):
             val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)
             total += val
-        # beyond 50x the fastest mode the integrand decays at least like omega^-4 (omega^-2
-        # for outputs with c_h != 0): an absolute tolerance relative to the body suffices.
-        with warnings.catch_warnings():  # the oscillating tail is tiny; quad's warning is noise
+        # beyond 50x the fastest mode the integrand decays at least like omega^-4 (omega^-2 for outputs
+        # with c_h != 0) and oscillates (the wheels' phases): on [w_top, w_far] by fixed panels
+        # (_oscillating_tail), beyond by quad, whose infinite-range rule took only ~84 % of such a tail
+        # (the paper vehicle at 10 m/s: a variance 6e-7 short, whatever rtol). Beyond w_far = 20 w_top
+        # what is left of the tail is ~1e-4 of it: an absolute tolerance relative to the body suffices.
+        with warnings.catch_warnings():  # the oscillating remainder is tiny; quad's warning is noise
             warnings.simplefilter("ignore", integrate.IntegrationWarning)
-            tail, _ = integrate.quad(integrand, w_top, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
+            tail, _ = integrate.quad(integrand, w_far, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
                                      epsrel=rtol, limit=400)
-        out.append(2.0 * (total + tail))
+        out.append(2.0 * (total + tail_near + tail))
     return np.array(out)
+
+
+_FAR = 20.0  # the panels cover [w_top, 20 w_top]
+_GAUSS = np.polynomial.legendre.leggauss(10)  # nodes and weights on [-1, 1], exact to degree 19
+_CHUNK = 65536  # frequencies per vectorised step (bounds the memory to ~20 MB per step)
+
+
+def _oscillating_tail(fx, dx, tau, rows, w_lo, w_hi, terrain_psd_many, weighting):
+    """int_{w_lo}^{w_hi} S_y(omega) d omega per output row, by 10-point Gauss-Legendre panels.
+
+    |y|^2 carries the wheels' phases e^{j omega (tau_i - tau_j)}, so the integrand oscillates with
+    periods down to 2 pi / (tau_N - tau_1) however fast it decays; each panel spans at most half of
+    the shortest period (10 nodes integrate a half period of a sinusoid to ~1e-15). The state
+    response comes from one complex Schur form F_X = Z T Z^H (unitary: backward stable also for a
+    defective F_X) and a triangular solve per frequency, vectorised over frequencies.
+    """
+    from scipy import linalg  # here, not at import (as scipy.integrate above)
+
+    nx = fx.shape[0]
+    span = float(np.max(tau) - np.min(tau))
+    width = min(w_hi - w_lo, np.pi / span) if span > 0 else w_hi - w_lo
+    n_panels = int(np.ceil((w_hi - w_lo) / width))
+    edges = np.linspace(w_lo, w_hi, n_panels + 1)
+    x_gl, w_gl = _GAUSS
+    half = 0.5 * np.diff(edges)
+    nodes = ((edges[:-1] + edges[1:])[:, None] * 0.5 + half[:, None] * x_gl[None, :]).reshape(-1)
+    weights = (half[:, None] * w_gl[None, :]).reshape(-1)
+    t, z = linalg.schur(fx.astype(complex), output="complex")
+    zd = z.conj().T @ dx.astype(complex)  # (nx, N)
+    c_x = rows[:, :nx].astype(complex) @ z  # outputs on the Schur coordinates
+    c_h = rows[:, nx:].astype(complex)
+    total = np.zeros(rows.shape[0])
+    for lo in range(0, nodes.size, _CHUNK):
+        w, wt = nodes[lo:lo + _CHUNK], weights[lo:lo + _CHUNK]
+        e = np.exp(-1j * w[:, None] * tau[None, :])  # (F, N)
+        b = e @ zd.T  # (F, nx): Z^H D_X e per frequency
+        x = np.empty_like(b)
+        for i in range(nx - 1, -1, -1):  # (j omega - T) x = b, T upper triangular
+            x[:, i] = (b[:, i] + x[:, i + 1:] @ t[i, i + 1:]) / (1j * w - t[i, i])
+        y = x @ c_x.T + e @ c_h.T  # (F, n_outputs)
+        if weighting is not None:
+            y = y * _gains(weighting, w)[:, None]
+        total += (wt * terrain_psd_many(w)) @ (np.abs(y) ** 2)
+    return total
+
+
+def _gains(weighting, w):
+    """A weighting's complex gains at the frequencies ``w``: one vectorised call if it gives the
+    right shape, else one call per frequency (a weighting written for scalars)."""
+    try:
+        g = np.asarray(weighting(w), dtype=complex)
+        if g.shape == w.shape:
+            return g
+    except Exception:  # noqa: BLE001  (a scalar-only function: fall back to one call each)
+        pass
+    return np.array([complex(weighting(float(x))) for x in w])
