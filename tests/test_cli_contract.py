@@ -191,10 +191,10 @@ def test_physics_warnings_lift_off_and_light_damping(capsys):
 def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
     from helpers import vehicle_n3
 
-    vfile = tmp_path / "n3.toml"  # a small problem: the exit status is the point, not the vehicle
-    tr.io.save_vehicle(vfile, vehicle_n3().replace(c_s=9000.0))
+    vfile = tmp_path / "n3.toml"  # a small problem: the exit status is the point, not the vehicle or the
+    tr.io.save_vehicle(vfile, vehicle_n3().replace(c_s=9000.0))  # optimiser (Adam's step compiles 2-3x faster)
     assert main(["tune", "--vehicle", str(vfile), "--speeds", "4,12", "--min-hull-frequency", "0", "--steps", "2",
-                 "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
+                 "--optimizer", "adam", "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
     err = capsys.readouterr().err
     assert "violates" in err and "stopped (max_steps) before converging" in err  # 2 steps: not a verdict
 
