@@ -287,7 +287,32 @@ def _interrupt_from_a_gc_callback(seconds):
     return False
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped one, below
+def _interrupt_from_a_finalizer(seconds):
+    """SIGINT sent from inside a finalizer that a garbage collection runs (an object in a reference
+    cycle); True when a KeyboardInterrupt reaches this code within ``seconds``."""
+    import gc
+    import signal
+    import time
+
+    class Cyclic:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(1000))  # more Python code in the finalizer: the handler runs here
+
+    obj = Cyclic()
+    obj.me = obj
+    del obj
+    try:
+        gc.collect()
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+    except KeyboardInterrupt:
+        return True
+    return False
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped ones, below
 def test_ctrl_c_inside_a_gc_callback_is_delivered_again_not_lost():
     import signal
 
@@ -295,10 +320,12 @@ def test_ctrl_c_inside_a_gc_callback_is_delivered_again_not_lost():
 
     outer = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        # Python's own handler raises inside the callback, where the exception is dropped
+        # Python's own handler raises inside the callback (or the finalizer), where the exception is dropped
         assert not _interrupt_from_a_gc_callback(0.3)
+        assert not _interrupt_from_a_finalizer(0.3)
         with interrupt_outside_gc_callbacks():  # what every command runs under (cli._main.main)
             assert _interrupt_from_a_gc_callback(2.0)
+            assert _interrupt_from_a_finalizer(2.0)
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
     finally:
         signal.signal(signal.SIGINT, outer)

@@ -75,12 +75,15 @@ def interrupt_outside_gc_callbacks():
     then ran on to the end with status 0. JAX registers such a callback, which runs at every
     collection (measured: 4 of 5 Ctrl-C of ``trackride psd`` 0.7-2 s in were lost that way, while the
     package was still being imported). Here an interrupt that arrives inside a callback while a
-    command runs is sent again 50 ms later, outside it; the import before :func:`main` starts is not
-    covered. Outside the main thread, or where SIGINT is ignored (a background job), nothing changes.
+    command runs is sent again 50 ms later, outside it; so is one that Python drops anyway (raised in
+    a finalizer or a weakref callback that a collection runs: ``sys.unraisablehook`` sees it). The
+    import before :func:`main` starts is not covered. Outside the main thread, or where SIGINT is
+    ignored (a background job), nothing changes.
     """
     import gc
     import os
     import signal
+    import sys
     import threading
 
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
@@ -93,25 +96,38 @@ def interrupt_outside_gc_callbacks():
         pending.clear()
         os.kill(os.getpid(), signal.SIGINT)
 
+    def deliver_again():
+        if not pending:
+            pending.append(threading.Timer(0.05, again))
+            pending[0].daemon = True
+            pending[0].start()
+
     def on_sigint(signum, frame):
         codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
         while frame is not None:
             if frame.f_code in codes:  # raising here would be dropped: deliver it again shortly
-                if not pending:
-                    pending.append(threading.Timer(0.05, again))
-                    pending[0].daemon = True
-                    pending[0].start()
+                deliver_again()
                 return
             frame = frame.f_back
         if pending:
             pending.pop().cancel()
         raise KeyboardInterrupt
 
+    unraisable_hook = sys.unraisablehook
+
+    def on_unraisable(unraisable):  # an interrupt Python dropped (a finalizer, a weakref callback)
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            deliver_again()
+        else:
+            unraisable_hook(unraisable)
+
     previous = signal.signal(signal.SIGINT, on_sigint)
+    sys.unraisablehook = on_unraisable
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = unraisable_hook
         if pending:  # the command ended before the interrupt came again: it still ends as interrupted
             pending.pop().cancel()
             raise KeyboardInterrupt
