@@ -265,7 +265,6 @@ def _interrupt_from_a_gc_callback(seconds):
     collection); True when a KeyboardInterrupt reaches this code within ``seconds``."""
     import gc
     import signal
-    import time
 
     sent = []
 
@@ -276,23 +275,15 @@ def _interrupt_from_a_gc_callback(seconds):
             sum(range(1000))  # more Python code in the callback: the handler runs here
     gc.callbacks.append(callback)
     try:
-        gc.collect()
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            time.sleep(0.01)
-    except KeyboardInterrupt:
-        return True
+        return _collect_and_wait(seconds)
     finally:
         gc.callbacks.remove(callback)
-    return False
 
 
 def _interrupt_from_a_finalizer(seconds):
     """SIGINT sent from inside a finalizer that a garbage collection runs (an object in a reference
     cycle); True when a KeyboardInterrupt reaches this code within ``seconds``."""
-    import gc
     import signal
-    import time
 
     class Cyclic:
         def __del__(self):
@@ -302,6 +293,14 @@ def _interrupt_from_a_finalizer(seconds):
     obj = Cyclic()
     obj.me = obj
     del obj
+    return _collect_and_wait(seconds)
+
+
+def _collect_and_wait(seconds):
+    """A garbage collection, then ``seconds`` of waiting; True when a KeyboardInterrupt reaches here."""
+    import gc
+    import time
+
     try:
         gc.collect()
         deadline = time.monotonic() + seconds

@@ -92,7 +92,7 @@ def decompose(a):
     abs_l, abs_v = jnp.abs(vl), jnp.abs(vr)
     weight = jnp.sum(abs_l * abs_v, axis=0)
     kappa = weight / den
-    scale = jnp.sum(abs_l * (jnp.abs(a) @ abs_v), axis=0) / jnp.maximum(weight, jnp.finfo(a.dtype).tiny)
+    seen = jnp.sum(abs_l * (jnp.abs(a) @ abs_v), axis=0)  # |l_a|^T |A| |v_a| = scale_a |l_a|^T |v_a|
     # Both the quotient and the first-order bound below rest on first-order perturbation theory, which
     # holds while u kappa_a << u^(1/2), i.e. kappa_a < u^(-1/2) = 9.5e7. Beyond, the mode is numerically
     # one of a (near) Jordan block - a critically damped mode, repeated on identical wheels without track
@@ -108,7 +108,8 @@ def decompose(a):
     # cap, kappa_a of 5e15 (the design above) gave a bound of 53 for a mode at -47.9: a damped design
     # refused as "not stationary". The cap is far above the split a Jordan block shows in rounding (a free
     # mode, computed at +-1e-7, stays refused) and far below the real part of any damped mode of a vehicle.
-    bound = UNIT_ROUNDOFF * jnp.minimum(kappa, JORDAN_FACTOR * JORDAN_CONDITION) * scale
+    cap = JORDAN_FACTOR * JORDAN_CONDITION * seen / jnp.maximum(weight, jnp.finfo(a.dtype).tiny)
+    bound = UNIT_ROUNDOFF * jnp.minimum(seen / den, cap)  # below the cap: the first-order bound as before
     return lam, vr, lh / dots[:, None], kappa, bound
 
 

@@ -111,9 +111,6 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         beta = a_k * speed_f
         q = 2.0 * c_k * beta
 
-        def terrain_psd(w):
-            return float(np.sum(q / (2 * np.pi) / (w**2 + beta**2)))
-
         def terrain_psd_many(w):
             return np.sum(q / (2 * np.pi) / (w[:, None] ** 2 + beta**2), axis=1)
     else:
@@ -124,14 +121,13 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         beta = np.concatenate([np.abs(lam_t), np.abs(lam_t.imag) + np.abs(lam_t.real),
                                np.clip(np.abs(lam_t.imag) - np.abs(lam_t.real), 0.0, None)]) * speed_f
 
-        def terrain_psd(w):
-            g = (left / (1j * (w / speed_f) - lam_t)) @ right
-            return float(np.sum(np.abs(g) ** 2)) / (2 * np.pi * speed_f)
-
         def terrain_psd_many(w):
             inv = 1.0 / (1j * (w[:, None] / speed_f) - lam_t)  # (F, K)
-            g = np.einsum("...k,fk,kj->f...j", left, inv, right)  # as terrain_psd, per frequency
+            g = np.einsum("...k,fk,kj->f...j", left, inv, right)  # C (j omega / V - A)^-1 B per frequency
             return np.sum(np.abs(g.reshape(w.shape[0], -1)) ** 2, axis=1) / (2 * np.pi * speed_f)
+
+    def terrain_psd(w):  # one frequency (quad's nodes)
+        return float(terrain_psd_many(np.array([w]))[0])
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
