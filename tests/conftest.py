@@ -1,12 +1,14 @@
 """Test session settings: float64 for every test, XLA's backend optimisation, CPU fusion emitters and
-HLO verifier off, the garbage collector less often, and compiled programs released per module.
+HLO verifier off, the garbage collector less often, and compiled programs released before the
+process nears the kernel's limit of memory mappings.
 
 Each XLA CPU executable holds memory mappings for its code; a full run compiles thousands of
 programs, and two full CI runs segfaulted inside XLA (one in the persistent cache write, one in
 ``backend_compile_and_load``) at ~85 % of the suite - consistent with the process reaching the
 kernel's limit of memory mappings (``vm.max_map_count`` = 65530 here; two test modules alone
-reach ~9000 mappings). So jit caches are cleared after every test module (``jax.clear_caches``,
-then a garbage collection), and no persistent compilation cache is used. Numbers are unchanged:
+reach ~9000 mappings). So jit caches are cleared (``jax.clear_caches``, then a garbage collection)
+after a module once the process holds a third of that limit (``_release_compiled_programs``; until
+stop 28: after every module), and no persistent compilation cache is used. Numbers are unchanged:
 only recompilation of programs a later module needs again.
 
 Measured (2-core machine, 377 tests, ~30 min; almost all of it compiling distinct programs):
@@ -20,13 +22,16 @@ parallel workers. Compiling each program faster does: XLA's backend optimisation
 session (below). Measured 2026-12-20, full suite: clearing only once the process holds a third of
 the mapping limit (every 8-10 modules) cut the compilations 2412 -> 1956 but not the time (1261 s
 against 1126 s; the same 132 compilations of test_tuning took 125 s instead of 79 s), so every
-module still ends with a clear. Later the same day, with each compilation several times cheaper
+module then ended with a clear (a single run each, serial, with the collector's default thresholds;
+stop 29 measured it again with today's settings: fewer compilations and less time, see
+``_release_compiled_programs``). Later the same day, with each compilation several times cheaper
 (the settings below) the serial run kept only ~1.1 of the two cores busy, and pytest-xdist with two
 workers (whole modules, longest first: ``pytest_collection_modifyitems`` below) took 479-665 s (three runs)
 against 702 s serial, so the suite now runs that way (pyproject.toml). With the HLO verifier and the
 collector settings below, and fewer distinct programs (package: no modal branch where filters repeat
 a mode; tests: problems that share a compiled tuning step), 319-444 s (three runs, 2026-12-20; this
-machine's speed varies by tens of percent between runs).
+machine's speed varies by tens of percent between runs: the same tree took 224 s and 313 s in two
+runs an hour apart at stop 29, with 404 s and 571 s of user time).
 """
 
 import gc
@@ -114,13 +119,36 @@ if not PRODUCTION_SETTINGS:  # also when jax was imported before this file (a pl
 # allocations instead of 700): tracing and lowering allocate millions of short-lived objects, and
 # the default thresholds spent 1.6-1.8 s per 40 s of tests in ~1400 collections (gc.callbacks;
 # test_static_modal + test_pareto, 2026-12-20), 0.25 s in 6 with these (wall 38.6 / 41.6 s
-# -> 36.5 / 34.9 s, alternating runs). Every module still ends with a full collection (below).
+# -> 36.5 / 34.9 s, alternating runs). A release of the compiled programs (below) ends with a full collection.
 gc.set_threshold(100_000, 50, 1000)
+
+
+# Compiled programs are released (``jax.clear_caches``, then a full collection) after a module once
+# the process holds a third of the kernel's memory-mapping limit (65530 by default), not after every
+# module: the programs a module compiles - the eager operations' small ones above all, and kernels of
+# the same vehicle and speed grid - are then reused by the next modules on the same worker. Measured
+# 2026-12-20 (stop 29), five modules in one process (tuning, readme, static_modal, pareto, metrics),
+# back to back: 399 instead of 573 XLA compilations, 77 instead of 86 s compiling, 154 instead of 167 s.
+# Over a full run a worker reached ~26 000 mappings at most and released once or twice; one module adds
+# at most ~9000, so a process stays far below the limit. Where the count cannot be read (no /proc),
+# every module ends with the release, as before.
+_MAPPINGS_RELEASE_AT = 22_000
+
+
+def _memory_mappings() -> int | None:
+    try:
+        with open("/proc/self/maps", "rb") as maps:
+            return sum(1 for _ in maps)
+    except OSError:
+        return None
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
     yield
+    mappings = _memory_mappings()
+    if mappings is not None and mappings < _MAPPINGS_RELEASE_AT:
+        return
     jax.clear_caches()
     gc.collect()
 
