@@ -182,11 +182,12 @@ def test_tuning_is_deterministic(problem, tuned):
 
 
 def test_scipy_lbfgsb_reaches_the_same_optimum():
-    # shared parametrisation: one k, one c; the optimum has k on its lower bound and c interior
-    # (set by the travel penalty): the box map approaches the bound, L-BFGS-B sits on it.
-    p = tu.TuningProblem(damped_n3(), tr.Terrain(0.01, 0.3), tu.MissionProfile(SPEEDS), travel_limit=0.3,
-                         parametrisation="shared")
-    assert p.n_params == 2
+    # per-wheel k_s and c_s on a longer-wave terrain: the optimum has every k_s on its lower bound and
+    # every c_s interior (set by the travel penalty): the box map approaches the bound, L-BFGS-B sits
+    # on it. The problem has the structure of the module's ``problem`` (only terrain and limit differ:
+    # traced data), so both optimisers reuse its compiled steps (the Adam fixture's, the CLI tests').
+    p = tu.TuningProblem(damped_n3(), tr.Terrain(0.01, 0.3), tu.MissionProfile(SPEEDS), travel_limit=0.3)
+    assert p.n_params == 6
 
     def fun(log_values):
         value, grad = p.objective_log_and_grad(log_values)
@@ -195,7 +196,9 @@ def test_scipy_lbfgsb_reaches_the_same_optimum():
     ref = minimize(fun, np.log(p.initial_values), jac=True, method="L-BFGS-B",
                    bounds=list(zip(np.log(p.lower), np.log(p.upper))), options=dict(ftol=1e-13, gtol=1e-10))
     ref_values = np.exp(ref.x)
-    adam = tu.tune(p, "adam", max_steps=600)
+    np.testing.assert_allclose(ref_values[:3], p.lower[:3], rtol=1e-12)  # k_s on the bound
+    assert np.all((ref_values[3:] > 1.01 * p.lower[3:]) & (ref_values[3:] < 0.99 * p.upper[3:]))  # c_s interior
+    adam = tu.tune(p, "adam", max_steps=1500)  # Adam only approaches the bound: 3e-5 here
     np.testing.assert_allclose(adam.values, ref_values, rtol=1e-4)
     assert adam.cost == pytest.approx(ref.fun, rel=1e-6)
     lbfgs = tu.tune(p, "lbfgs", max_steps=80)
