@@ -123,31 +123,34 @@ if not PRODUCTION_SETTINGS:  # also when jax was imported before this file (a pl
 gc.set_threshold(100_000, 50, 1000)
 
 
-# Compiled programs are released (``jax.clear_caches``, then a full collection) after a module once
-# the process holds a third of the kernel's memory-mapping limit (65530 by default), not after every
-# module: the programs a module compiles - the eager operations' small ones above all, and kernels of
+# Compiled programs are released (``jax.clear_caches``, then a full collection) after a module once the
+# process holds a third of the kernel's memory-mapping limit (``vm.max_map_count``, 65530 here), not
+# after every module: the programs a module compiles - the eager operations' small ones above all, and kernels of
 # the same vehicle and speed grid - are then reused by the next modules on the same worker. Measured
 # 2026-12-20 (stop 29), five modules in one process (tuning, readme, static_modal, pareto, metrics),
 # back to back: 399 instead of 573 XLA compilations, 77 instead of 86 s compiling, 154 instead of 167 s.
 # Over a full run a worker reached ~26 000 mappings at most and released once or twice; one module adds
-# at most ~9000, so a process stays far below the limit. Where the count cannot be read (no /proc),
+# at most ~9000, so a process stays far below the limit. Where either count cannot be read (no /proc),
 # every module ends with the release, as before.
-_MAPPINGS_RELEASE_AT = 22_000
 
 
-def _memory_mappings() -> int | None:
+def _read_count(path: str, lines: bool = False) -> int | None:
+    """The integer in ``path`` (or its number of lines), None where it cannot be read."""
     try:
-        with open("/proc/self/maps", "rb") as maps:
-            return sum(1 for _ in maps)
-    except OSError:
+        with open(path, "rb") as f:
+            return sum(1 for _ in f) if lines else int(f.read())
+    except (OSError, ValueError):
         return None
+
+
+_MAPPING_LIMIT = _read_count("/proc/sys/vm/max_map_count")
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
     yield
-    mappings = _memory_mappings()
-    if mappings is not None and mappings < _MAPPINGS_RELEASE_AT:
+    mappings = _read_count("/proc/self/maps", lines=True)
+    if _MAPPING_LIMIT is not None and mappings is not None and mappings < _MAPPING_LIMIT // 3:
         return
     jax.clear_caches()
     gc.collect()
