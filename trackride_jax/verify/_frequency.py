@@ -117,13 +117,16 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         a_t, b_t, c_t = (np.asarray(m, dtype=float) for m in filt)
         lam_t, u_t = np.linalg.eig(a_t)  # distinct poles (one block per atom): C (s - A)^-1 B in modal form
         left, right = c_t @ u_t, np.linalg.solve(u_t, b_t)
+        left_2d = left.reshape(-1, left.shape[-1])  # (outputs, K)
         # break points at the filter's poles: modulus, and the half-power band of each resonance
         beta = np.concatenate([np.abs(lam_t), np.abs(lam_t.imag) + np.abs(lam_t.real),
                                np.clip(np.abs(lam_t.imag) - np.abs(lam_t.real), 0.0, None)]) * speed_f
 
         def terrain_psd_many(w):
             inv = 1.0 / (1j * (w[:, None] / speed_f) - lam_t)  # (F, K)
-            g = np.einsum("...k,fk,kj->f...j", left, inv, right)  # C (j omega / V - A)^-1 B per frequency
+            # C (j omega / V - A)^-1 B per frequency, (F, outputs, inputs): one matrix product (numpy's
+            # einsum of three operands loops in C without BLAS: half the time of a call on a two-slope terrain)
+            g = (inv[:, None, :] * left_2d[None]) @ right
             return np.sum(np.abs(g.reshape(w.shape[0], -1)) ** 2, axis=1) / (2 * np.pi * speed_f)
 
     def terrain_psd(w):  # one frequency (quad's nodes)
