@@ -297,12 +297,16 @@ def _interrupt_from_a_finalizer(seconds):
 
 
 def _collect_and_wait(seconds):
-    """A garbage collection, then ``seconds`` of waiting; True when a KeyboardInterrupt reaches here."""
+    """A garbage collection, then ``seconds`` of waiting; True when a KeyboardInterrupt reaches here.
+
+    The youngest generation only: it runs the callbacks and holds the new cyclic object, and takes
+    microseconds where a full collection of a test process holding thousands of compiled programs
+    took ~1 s."""
     import gc
     import time
 
     try:
-        gc.collect()
+        gc.collect(0)
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             time.sleep(0.01)
