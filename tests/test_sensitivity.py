@@ -7,6 +7,7 @@ output of the registry) at three speeds, one per default band; everything else r
 
 import argparse
 import csv
+import functools
 import importlib.util
 import re
 from pathlib import Path
@@ -122,15 +123,18 @@ def test_values_match_the_public_metrics(results):
     np.testing.assert_allclose(res.values[res.output_index("max_wheel_load_ratio")], ratio.max(axis=1), rtol=1e-9)
 
 
-def test_one_jacrev_call(results, monkeypatch):
+def test_one_reverse_pass(results, monkeypatch):
+    """All outputs x speeds from one linearisation of the output function (one ``jax.vjp``, its
+    pullback vmapped over the outputs: what ``jax.jacrev`` does)."""
     calls = []
-    real = jax.jacrev
+    real = jax.vjp
 
-    def counting(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
+    def counting(fun, *args, **kwargs):
+        if isinstance(fun, functools.partial) and fun.func is S.evaluate_outputs:
+            calls.append(1)
+        return real(fun, *args, **kwargs)
 
-    monkeypatch.setattr(jax, "jacrev", counting)
+    monkeypatch.setattr(jax, "vjp", counting)
     vehicle, res = results["paper"]
     again = S.sensitivities(vehicle, TERRAIN, SPEEDS, outputs=CASES["paper"][0])
     assert len(calls) == 1

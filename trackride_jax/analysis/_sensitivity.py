@@ -8,7 +8,7 @@ Pure computation: nothing here prints or touches a file (``trackride sensitivity
 values, absorbed power, suspension deflection, wheel-load ratio; registry ``OUTPUTS``) at
 every speed and differentiates all of them, at all speeds, with respect to every parameter p
 of the :class:`~trackride_jax.Vehicle` (per wheel for the per-wheel fields) and of the
-:class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (``jax.jacrev``) through the
+:class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (one pullback, vmapped over the outputs) through the
 exact stationary covariance — no finite differences, no loop over speeds or parameters.
 
 Besides the raw derivatives dy/dp [unit of y per unit of p] the result holds the normalised
@@ -34,8 +34,8 @@ Conventions:
 * Speed bands are closed intervals [lo, hi] m/s: a speed on a boundary belongs to both bands.
   Parameters are ranked within a band by the mean abs(elasticity) over the band's speeds.
 
-Jacobian cost: one reverse pass per output and speed (vectorised with ``vmap`` inside
-``jacrev``). The Jacobian is taken through the package's public, individually jit-compiled
+Jacobian cost: one reverse pass per output and speed (the pullback vectorised with ``vmap``,
+as ``jax.jacrev`` does). The Jacobian is taken through the package's public, individually jit-compiled
 kernels and is deliberately *not* wrapped in one outer ``jax.jit``: on a 2-core CPU host,
 jaxlib 0.10.2 was seen to deadlock when several batched LAPACK triangular solves of one compiled program
 run at the same time (every intra-op thread waits in ``lapack_dtrsm_ffi``/``ParallelBatchMap``),
@@ -337,7 +337,7 @@ def evaluate_outputs(vehicle, terrain, speeds, station, names, formulation="exac
     The function :func:`sensitivities` differentiates. Traceable in every Vehicle and Terrain
     field; no checks. It calls the package's public metric functions (one covariance solve
     for all unfiltered outputs, one per weighting filter) and jit-compiled glue, so that an
-    eager ``jax.jacrev`` of it runs a handful of compiled programs.
+    eager reverse-mode Jacobian of it runs a handful of compiled programs.
 
     Args:
         vehicle, terrain: the design and the course.
@@ -394,7 +394,7 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
                   bands=None, formulation: str = "exact", solver="auto") -> Sensitivities:
     """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
 
-    One ``jax.jacrev`` over a function that evaluates all ``outputs`` at all ``speeds`` gives
+    One reverse-mode Jacobian of a function that evaluates all ``outputs`` at all ``speeds`` gives
     dy/dp for every output y, speed V and parameter p (exact reverse mode through the
     Lyapunov solves). Eager: needs concrete inputs, returns NumPy arrays.
 
@@ -450,12 +450,16 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
         fn = functools.partial(evaluate_outputs, speeds=speeds, station=x_station, names=names,
                                formulation=formulation, solver=method)
 
-        def with_aux(v, t):
-            y = fn(v, t)
-            return y, y
-
-        # One reverse-mode Jacobian for all outputs x speeds (not under an outer jit: see module doc).
-        return jax.jacrev(with_aux, argnums=(0, 1), has_aux=True)(vehicle, terrain)
+        # One reverse-mode Jacobian for all outputs x speeds (not under an outer jit: see module doc):
+        # what ``jax.jacrev`` does - one pullback, vmapped over the outputs' standard basis - written
+        # out, because jacrev hands vmap the pullback object itself, and JAX 0.10 names the function
+        # it vmaps by ``str()`` of it: the residual arrays and the linearised jaxpr, printed on every
+        # call (0.13 of 0.15 s per call on the paper vehicle, measured; the Jacobian is bit for bit
+        # the same).
+        y, pullback = jax.vjp(fn, vehicle, terrain)
+        basis = jnp.eye(y.size, dtype=y.dtype).reshape((y.size,) + y.shape)
+        jac = jax.vmap(lambda cotangent: pullback(cotangent))(basis)
+        return jax.tree.map(lambda leaf: leaf.reshape(y.shape + leaf.shape[1:]), jac), y
 
     # The design is concrete, so "auto" decides before tracing, as every eager call does: the modal
     # form first (its kernels mark, with NaN, a system they cannot solve exactly), and only then
