@@ -346,6 +346,30 @@ def test_lyapunov_ctlex_defective_example_against_scipy(solver):
 
 # -- one default everywhere; no hang -----------------------------------------------------------
 
+def test_the_default_and_the_explicit_modal_solver_share_one_compiled_program():
+    """An eager default call's first pass (the modal form) and ``solver="modal"`` run the same code on
+    the CPU: one compiled kernel for both, whatever ``max_squarings`` (the closed form has no
+    matrix exponential); the same numbers bit for bit, and each keeps its own behaviour where the
+    modal form is refused (the default reruns, the explicit solver raises)."""
+    from trackride_jax.outputs import _response
+
+    v = tr.Vehicle(hull_mass=9000.0, hull_pitch_inertia=30000.0, wheel_mass=300.0, wheel_x=[-1.5, 0.2, 1.9, 2.5],
+                   k_s=9e4, c_s=1.2e4, k_w=6e5, k_tt=4e4)  # a vehicle size and speed count no other test uses
+    speeds = np.array([2.0, 5.0, 7.0, 9.0, 13.0])
+    before = _response._hull_kernel._cache_size()
+    default = tr.rms_hull_accelerations(v, TERRAIN, speeds)
+    modal = tr.rms_hull_accelerations(v, TERRAIN, speeds, solver="modal")
+    sized = tr.rms_hull_accelerations(v, TERRAIN, speeds, solver=tr.Modal(max_squarings=32))
+    assert _response._hull_kernel._cache_size() == before + 1
+    for other in (modal, sized):
+        np.testing.assert_array_equal(np.asarray(other.bounce), np.asarray(default.bounce))
+        np.testing.assert_array_equal(np.asarray(other.pitch), np.asarray(default.pitch))
+    repeated = v.replace(k_s=9e4, c_s=1.2e4, k_tt=0.0, wheel_x=[-1.5, -0.5, 0.5, 1.5])  # identical wheels
+    np.testing.assert_allclose(_hull_rms(repeated, speeds), _hull_rms(repeated, speeds, "bartels-stewart"), rtol=1e-9)
+    with pytest.raises(tr.ModalIllConditionedError):
+        tr.rms_hull_accelerations(repeated, TERRAIN, speeds, solver="modal")
+
+
 def test_one_default_solver_everywhere():
     functions = [tr.rms_hull_accelerations, tr.rms_outputs, tr.stationary_covariance, tr.rms_station_acceleration,
                  tr.iso_weighted_rms, tr.absorbed_power, tr.rms_suspension_deflection, tr.wheel_load,

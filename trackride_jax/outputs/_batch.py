@@ -305,7 +305,7 @@ def sweep_hull_accelerations(vehicles: Vehicle, terrain: TerrainModel, speeds, f
     vehicles, speeds, solver = _check_sweep_inputs(vehicles, terrain, speeds, formulation, solver)
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
     return run_checked(lambda v, s: _hull_sweep_kernel(v, terrain, speeds, formulation, s, loop), solver, vehicles,
-                       sizer(_stacked_system, terrain, speeds, formulation))
+                       sizer(_stacked_system, terrain, speeds, formulation), formulation)
 
 
 @functools.partial(jax.jit, static_argnames=("rows_fn", "formulation", "solver", "design_loop"))
@@ -345,7 +345,7 @@ def sweep_rms_outputs(vehicles: Vehicle, terrain: TerrainModel, speeds, rows_fn:
         raise InvalidParameterError(f"rows_fn must return rows of shape (n_outputs, {n}), got {shape}")
     loop = _resolve_design_loop(design_loop, jax.default_backend(), solver, batch_size(vehicles))
     return run_checked(lambda v, s: _outputs_kernel(v, terrain, speeds, rows_fn, formulation, s, loop), solver,
-                       vehicles, sizer(_stacked_system, terrain, speeds, formulation))
+                       vehicles, sizer(_stacked_system, terrain, speeds, formulation), formulation)
 
 
 # -- sharding -------------------------------------------------------------------------------

@@ -95,7 +95,7 @@ def _group_variance(vehicle, terrain, speeds, stations, specs, filter_name, form
             if not modal_only(formulation, solver):
                 solver = size(solver, vehicle)
     return run_checked(lambda v, s: _metric_kernel(v, terrain, speeds, stations, specs, filter_name, formulation, s),
-                       solver, vehicle, size)
+                       solver, vehicle, size, formulation)
 
 
 def _stations_for(vehicle, specs, station):

@@ -102,7 +102,7 @@ def rms_hull_accelerations(vehicle: Vehicle, terrain: TerrainModel, speeds, form
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
     return run_checked(lambda v, s: _hull_kernel(v, terrain, speeds, formulation, s), solver, vehicle,
-                       sizer(_system_matrices, terrain, speeds, formulation))
+                       sizer(_system_matrices, terrain, speeds, formulation), formulation)
 
 
 @functools.partial(jax.jit, static_argnames=("formulation", "solver"))
@@ -126,4 +126,4 @@ def rms_outputs(vehicle: Vehicle, terrain: TerrainModel, speeds, rows, formulati
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
     rows = check_rows(vehicle, rows)
     return run_checked(lambda v, s: _output_kernel(v, terrain, speeds, rows, formulation, s), solver, vehicle,
-                       sizer(_system_matrices, terrain, speeds, formulation))
+                       sizer(_system_matrices, terrain, speeds, formulation), formulation)

@@ -110,14 +110,36 @@ def explicit_lags(vehicle):
     return Vehicle.tree_unflatten(None, fields)
 
 
-def run_checked(kernel, solver, vehicle, size):
+def run_checked(kernel, solver, vehicle, size, formulation=None):
     """``kernel(vehicle, solver)`` -> (result, status): rerun what an eager modal pass refused
     (:func:`rerun_refused`), raise from the status when eager, return the result. The kernel
-    gets the vehicle with explicit lags (:func:`explicit_lags`)."""
+    gets the vehicle with explicit lags (:func:`explicit_lags`) and, given the ``formulation``,
+    the solver as :func:`compiled_solver` writes it (one compiled program per method)."""
     vehicle = explicit_lags(vehicle)
-    result, status = rerun_refused(kernel, solver, *kernel(vehicle, solver), vehicle, size)
+    first = solver if formulation is None else compiled_solver(solver, formulation)
+    result, status = rerun_refused(kernel, solver, *kernel(vehicle, first), vehicle, size)
     check_kernel_status(status, vehicle)
     return result
+
+
+def compiled_solver(solver, formulation):
+    """The static solver a kernel is compiled with: settings that run the same code, one program.
+
+    On the CPU with the exact formulation, an eager call's first pass ``Auto(method="modal")``
+    (:func:`resolve_auto`) runs exactly what :class:`Modal` runs in :func:`variance_with_status`
+    (the closed form, the same status: MODAL_ILL_CONDITIONED where it is not exact), and the
+    closed form has no matrix exponential, so ``max_squarings`` does not enter it either: all of
+    them are compiled as ``Modal()``. The caller still tells them apart by the solver it was
+    given (an ``Auto`` reruns the refused designs, an explicit ``Modal`` raises). Every other
+    solver is returned unchanged.
+    """
+    if formulation == "exact" and on_cpu() and (
+            isinstance(solver, Modal) or (isinstance(solver, Auto) and solver.method == "modal")):
+        return _MODAL
+    return solver
+
+
+_MODAL = Modal()
 
 
 def check_terrain(terrain, formulation="exact") -> None:
@@ -521,7 +543,7 @@ def stationary_covariance(vehicle: Vehicle, terrain: TerrainModel, speeds, formu
     """
     speeds, solver = check_inputs(vehicle, terrain, speeds, formulation, solver)
     return run_checked(lambda v, s: _covariance_kernel(v, terrain, speeds, formulation, s), solver, vehicle,
-                       sizer(_system_matrices, terrain, speeds, formulation))
+                       sizer(_system_matrices, terrain, speeds, formulation), formulation)
 
 
 def forcing_matrix(vehicle: Vehicle, terrain: TerrainModel, speed, formulation: str = "exact") -> jax.Array:
