@@ -8,8 +8,9 @@ Pure computation: nothing here prints or touches a file (``trackride sensitivity
 values, absorbed power, suspension deflection, wheel-load ratio; registry ``OUTPUTS``) at
 every speed and differentiates all of them, at all speeds, with respect to every parameter p
 of the :class:`~trackride_jax.Vehicle` (per wheel for the per-wheel fields) and of the
-:class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (one pullback, vmapped over the outputs) through the
-exact stationary covariance — no finite differences, no loop over speeds or parameters.
+:class:`~trackride_jax.Terrain`, in **one** reverse-mode Jacobian (one pullback, vmapped over
+the outputs) through the exact stationary covariance — no finite differences, no loop over
+speeds or parameters.
 
 Besides the raw derivatives dy/dp [unit of y per unit of p] the result holds the normalised
 *elasticities* d ln y / d ln p = dy/dp * p / y (dimensionless: the % change of the output per
@@ -35,8 +36,8 @@ Conventions:
   Parameters are ranked within a band by the mean abs(elasticity) over the band's speeds.
 
 Jacobian cost: one reverse pass per output and speed (the pullback vectorised with ``vmap``,
-as ``jax.jacrev`` does). The Jacobian is taken through the package's public, individually jit-compiled
-kernels and is deliberately *not* wrapped in one outer ``jax.jit``: on a 2-core CPU host,
+as ``jax.jacrev`` does). The Jacobian is taken through the package's public, individually
+jit-compiled kernels and is deliberately *not* wrapped in one outer ``jax.jit``: on a 2-core CPU host,
 jaxlib 0.10.2 was seen to deadlock when several batched LAPACK triangular solves of one compiled program
 run at the same time (every intra-op thread waits in ``lapack_dtrsm_ffi``/``ParallelBatchMap``),
 which a single program holding all the outputs' reverse passes triggers. Repeated calls with
