@@ -106,6 +106,13 @@ def critical_damping(make_vehicle, lo, hi):
     return hi
 
 
+def graded_omega(top):
+    """Circular frequencies [rad/s] for trapezoid integrals of PSDs: 0.02 rad/s steps to 200 rad/s
+    (through the modes and the wheels' phase ripple, period ~2 pi V / wheelbase), then 1000
+    geometric steps to ``top``; 11 001 points."""
+    return np.unique(np.concatenate([np.linspace(0.0, 200.0, 10001), np.geomspace(200.0, top, 1001)]))
+
+
 def csv_lines(path):
     """The lines of a CSV file the package wrote, without its ``# key: value`` provenance lines."""
     with open(path, newline="") as fh:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import trackride_jax as tr
-from helpers import VEHICLES
+from helpers import VEHICLES, graded_omega
 
 CASES = [  # (vehicle, speed [m/s], sigma2 [m^2], alpha [rad/m])
     ("n2", 0.5, 0.01, 1.5),
@@ -44,10 +44,9 @@ def test_paper_formulation_differs_from_frequency_integral():
 def test_psd_integrates_to_the_variance():
     v, terrain = VEHICLES["n3"](), tr.Terrain(0.02, 1.5)
     rows = tr.hull_acceleration_rows(v)
-    # 0.02 rad/s steps through the modes and the wheels' phase ripple, geometric steps above 200 rad/s:
-    # 11 000 points; what the integral misses is the tail beyond 3000 rad/s (measured 6e-7 relative,
-    # the same as with 300 001 uniform points)
-    omega = np.unique(np.concatenate([np.linspace(0.0, 200.0, 10001), np.geomspace(200.0, 3000.0, 1001)]))
+    # graded to 3000 rad/s: what the integral misses is the tail beyond (measured 6e-7 relative, the
+    # same as with 300 001 uniform points)
+    omega = graded_omega(3000.0)
     psd = np.asarray(tr.output_psd(v, terrain, 8.0, omega, rows))
     var = 2 * np.trapezoid(psd, omega, axis=0)
     np.testing.assert_allclose(var, np.asarray(tr.rms_outputs(v, terrain, 8.0, rows)) ** 2, rtol=2e-6)

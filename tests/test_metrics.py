@@ -10,7 +10,7 @@ from scipy import signal
 
 import trackride_jax as tr
 from trackride_jax.model import _filters
-from helpers import VEHICLES
+from helpers import VEHICLES, graded_omega
 
 TERRAIN = tr.Terrain(0.01, 1.5)
 
@@ -131,10 +131,9 @@ def _wk_tf():
 
 def test_psd_integrals_equal_the_covariance_results():
     v, speed = VEHICLES["n3"](), 9.0
-    # 0.02 rad/s steps through the modes and the wheels' phase ripple (period ~2 pi V / wheelbase), then
-    # geometric steps to 2500 rad/s (above 100 Hz every PSD here has fallen by decades): 11 000 points
-    # whose trapezoid integrals lie within 5e-9 of the exact variances (measured; 250 001 uniform points: 7e-11)
-    w = np.unique(np.concatenate([np.linspace(0.0, 200.0, 10001), np.geomspace(200.0, 2500.0, 1001)]))
+    # graded to 2500 rad/s (above 100 Hz every PSD here has fallen by decades): trapezoid integrals within
+    # 5e-9 of the exact variances (measured; 250 001 uniform points: 7e-11)
+    w = graded_omega(2500.0)
     for metric, ref in [("wk_vertical", np.asarray(tr.iso_weighted_rms(v, TERRAIN, speed).vertical) ** 2),
                         ("absorbed_power", np.asarray(tr.absorbed_power(v, TERRAIN, speed))),
                         ("suspension_deflection", np.asarray(tr.rms_suspension_deflection(v, TERRAIN, speed)) ** 2)]:

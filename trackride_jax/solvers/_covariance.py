@@ -110,14 +110,14 @@ def explicit_lags(vehicle):
     return Vehicle.tree_unflatten(None, fields)
 
 
-def run_checked(kernel, solver, vehicle, size, formulation=None):
+def run_checked(kernel, solver, vehicle, size, formulation):
     """``kernel(vehicle, solver)`` -> (result, status): rerun what an eager modal pass refused
     (:func:`rerun_refused`), raise from the status when eager, return the result. The kernel
-    gets the vehicle with explicit lags (:func:`explicit_lags`) and, given the ``formulation``,
-    the solver as :func:`compiled_solver` writes it (one compiled program per method)."""
+    gets the vehicle with explicit lags (:func:`explicit_lags`) and the solver as
+    :func:`compiled_solver` writes it for the ``formulation`` (one compiled program per method)."""
     vehicle = explicit_lags(vehicle)
-    first = solver if formulation is None else compiled_solver(solver, formulation)
-    result, status = rerun_refused(kernel, solver, *kernel(vehicle, first), vehicle, size)
+    result, status = rerun_refused(kernel, solver, *kernel(vehicle, compiled_solver(solver, formulation)), vehicle,
+                                   size)
     check_kernel_status(status, vehicle)
     return result
 
@@ -135,11 +135,8 @@ def compiled_solver(solver, formulation):
     """
     if formulation == "exact" and on_cpu() and (
             isinstance(solver, Modal) or (isinstance(solver, Auto) and solver.method == "modal")):
-        return _MODAL
+        return Modal()  # equal to every other Modal(): one static value, one compiled program
     return solver
-
-
-_MODAL = Modal()
 
 
 def check_terrain(terrain, formulation="exact") -> None:
