@@ -51,13 +51,21 @@ import sys
 # The second flag skips XLA's HLO verifier, the invariant check XLA runs after its HLO passes (it
 # checks the compiler's own output and changes nothing): 15-20 % of the compile time of a tuning
 # step (7.8-8.2 s -> 6.0-6.9 s, four alternating runs each, 2026-12-20). The production-settings
-# check in test_trust runs without either flag, so the verifier still sees what it compiles.
+# check in test_trust runs without any of these flags, so the verifier still sees what it compiles.
 # Both settings (this one and the backend optimisation below) are also put in the environment, so
 # that the Python processes the tests start (CLI commands, a sharded run) compile the same way.
-# XLA aborts the process on a flag it does not know, so the flag is first tried in a short child
-# process (0.2 s, ``_PROBE`` below; a jaxlib that lacks it just runs the suite without it). Test
-# workers started by pytest-xdist inherit the environment, so only the first process tries it.
-TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_disable_hlo_passes=hlo-verifier"
+# XLA aborts the process on a flag it does not know, so the flags are first tried in a short child
+# process (0.2 s, ``_PROBE`` below; a jaxlib that lacks one just runs the suite without them). Test
+# workers started by pytest-xdist inherit the environment, so only the first process tries them.
+# The third flag compiles each program's LLVM module in one piece: by default XLA:CPU splits it
+# into parts that its thread pool compiles in parallel, which costs CPU time (splitting, a thread
+# hand-off per part) and on two cores busy with two test workers gains no wall time. Measured
+# 2026-12-20 (stop 31), back to back on this 2-core machine: test_covariance + test_gradients +
+# test_static_modal serially 72 / 74 s -> 64 / 59 s wall (user 79 / 81 -> 67 / 62 s); the full
+# suite under pytest-xdist 288 s -> 262 s wall, 520 s -> 466 s user. Like the emitter setting it
+# moves results by rounding only (the production-settings check in test_trust runs without it).
+TEST_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false --xla_disable_hlo_passes=hlo-verifier "
+                  "--xla_cpu_parallel_codegen_split_count=1")
 
 
 def _with_test_flags(flags: str) -> str:

@@ -418,6 +418,7 @@ _PRODUCTION_SCRIPT = textwrap.dedent("""
     assert not jax.config.read("jax_disable_most_optimizations")
     assert "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")
     assert "hlo-verifier" not in os.environ.get("XLA_FLAGS", "")
+    assert "parallel_codegen_split_count" not in os.environ.get("XLA_FLAGS", "")
     t = tr.Terrain(0.01, 1.5); speeds = jnp.array([1.5, 8.0, 20.0])
     def cost(v, solver):
         r = tr.rms_hull_accelerations(v, t, speeds, solver=solver)

@@ -201,7 +201,10 @@ def test_scipy_lbfgsb_reaches_the_same_optimum():
     adam = tu.tune(p, "adam", max_steps=1500)  # Adam only approaches the bound: 3e-5 here
     np.testing.assert_allclose(adam.values, ref_values, rtol=1e-4)
     assert adam.cost == pytest.approx(ref.fun, rel=1e-6)
-    lbfgs = tu.tune(p, "lbfgs", max_steps=80)
+    # on stationarity (ftol off): the relative-change rule can stop first, and whether it does
+    # depends on rounding (measured: at step 73, the cost 1e-13 and the values 3e-7 from scipy's:
+    # the c_s valley is flat); the gradient test pins the values (1e-8 here, at step 73-78)
+    lbfgs = tu.tune(p, "lbfgs", max_steps=120, ftol=0)
     assert lbfgs.optimizer == "lbfgs" and lbfgs.stopped_by == "gtol" and lbfgs.converged
     np.testing.assert_allclose(lbfgs.values, ref_values, rtol=1e-7)
     assert lbfgs.cost == pytest.approx(ref.fun, rel=1e-10)
