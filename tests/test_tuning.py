@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import trackride_jax as tr
 from trackride_jax.cli import _tune as ct
 from trackride_jax.analysis import tuning as tu
+from trackride_jax.analysis.tuning._cost import optimistic_static
 from trackride_jax import io as tio
 from helpers import vehicle_n3
 
@@ -80,6 +81,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS, [1.0, 2.0, 1.0]), terrain_weights=[3.0, 1.0],
                          measure="iso", station=0.5, iso_pitch_factor=0.4)
     assert p.solver.name == "auto"  # Wk and We share poles (repeated eigenvalues): auto takes block elimination
+    assert optimistic_static(p.static, p.vehicle, p.data["stations"]) is None  # so tune has no modal-only step
     total = 0.0
     for t, ter in enumerate(terrains):
         iso = tr.iso_weighted_rms(v, ter, speeds, station=0.5)
@@ -90,6 +92,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     station = [0.5, "leading_wheel"]  # several stations: their mean
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS), measure="absorbed_power", station=station)
     assert p.solver.name == "auto"  # two identical filter copies: block elimination
+    assert optimistic_static(p.static, p.vehicle, p.data["stations"]) is None
     for t, ter in enumerate(terrains):
         ref = np.mean(np.asarray(tr.absorbed_power(v, ter, speeds, station=station)), axis=-1)
         np.testing.assert_allclose(p.baseline_metrics.comfort[t], ref, rtol=1e-10)
@@ -418,3 +421,25 @@ def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrai
     assert np.any(np.isclose(res.values, p.lower, rtol=1e-9))  # the optimum holds k_s[1] on its bound
     again = tu.tune(p, start=res.vehicle, max_steps=5)  # a result on a bound restarts (1e-12 inside it)
     assert again.cost == pytest.approx(res.cost, rel=1e-9)
+
+
+def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch):
+    """``tune`` compiles its step with the modal form alone (half the compile time of the cond with
+    the Bartels-Stewart fallback) and, once a modal evaluation in a step is refused, reruns that
+    step with the full one and keeps it: the run is then the full step's, bit for bit."""
+    from trackride_jax.analysis.tuning import _cost, _optimiser
+
+    # four identical wheels, no track tension: two wheel-hop modes repeat for every such design
+    v = tr.Vehicle(hull_mass=12000.0, hull_pitch_inertia=30000.0, wheel_mass=300.0, wheel_x=[-1.5, -0.5, 0.5, 1.5],
+                   k_s=1.0e5, c_s=1.2e4, k_w=6.0e5, k_tt=0.0)
+    with pytest.raises(tr.ModalIllConditionedError):
+        tr.rms_hull_accelerations(v, TERRAIN, 8.0, solver="modal")
+    p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile([4.0, 10.0]))
+    assert _cost.optimistic_static(p.static, p.vehicle, p.data["stations"]) is not None
+    before = _cost.modal_refusals()
+    res = tu.tune(p, "adam", max_steps=4)
+    assert _cost.modal_refusals() > before  # the first step was refused, and rerun
+    monkeypatch.setattr(_optimiser, "optimistic_static", lambda *args: None)  # the full step throughout
+    ref = tu.tune(p, "adam", max_steps=4)
+    np.testing.assert_array_equal(res.history.cost, ref.history.cost)
+    np.testing.assert_array_equal(res.history.values, ref.history.values)

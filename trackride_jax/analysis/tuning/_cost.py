@@ -3,6 +3,7 @@ system, the comfort measure, the constraint penalty (jittable, exactly different
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any, NamedTuple
 import jax
@@ -12,7 +13,9 @@ from ...model._static import mode_properties, static_equilibrium
 from ...model._system import (filtered_system, hull_acceleration_rows, per_static_load, static_wheel_loads,
                               vehicle_state_space)
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
-from ...solvers._covariance import elimination_for_repeated_modes, output_variance_of_blocks
+from ...solvers._auto import MODAL_ILL_CONDITIONED, on_cpu
+from ...solvers._covariance import elimination_for_repeated_modes, filters_repeat_modes, variance_with_status
+from ...solvers._lyapunov import Auto
 from ._parametrisation import _position_to_values, _values_to_vehicle
 
 
@@ -60,16 +63,72 @@ def _variances(static, data, vehicle):
     solver = elimination_for_repeated_modes(static.solver, [(f, r.shape[0]) for r, f in blocks if f is not None])
 
     def per_alpha(alpha):  # modal: the closed form; other solvers: the balanced, sized block elimination
-        return output_variance_of_blocks(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
-                                         "exact", solver, balance=data["balance"])
+        return variance_with_status(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
+                                    "exact", solver, balance=data["balance"])
 
-    unit = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
+    unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
+    if _is_optimistic(solver):  # tune's modal-only step reports a design the modal form refused
+        jax.debug.callback(_count_modal_refusals, status)
     if static.one_component:
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
         var = jnp.tensordot(data["component_weights"], unit, axes=1)
         var = jnp.real(var) if jnp.iscomplexobj(var) else var  # conjugate pairs of oscillatory components
     return jnp.maximum(var, 0.0)
+
+
+# -- tune's optimistic step ---------------------------------------------------------------------
+# An undecided Auto compiles, in every copy of the cost's value and gradient inside an optimiser
+# step (the step's own, and two in optax's zoom line search), the modal closed form *and* its
+# Bartels-Stewart fallback under a ``cond``. ``tune`` instead compiles the step with the modal form
+# alone (``Auto(method="modal")``: a design it refuses gives NaN, as in an eager call's first pass)
+# and takes the full step - the one an undecided Auto gives - from the same position and optimiser
+# state whenever a modal evaluation in that step was refused, and for the rest of the run. A
+# refusal inside the line search need not show in the step's outputs (optax treats a NaN trial
+# value as a failed trial and shortens the step), so each optimistic evaluation reports refusals
+# to the host (``jax.debug.callback``; the count is global, so a refusal in another thread's run
+# can only cause a needless rerun, never a missed one). Measured 2026-12-20 (stop 31): the step of
+# a 3-wheel hull problem compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step are the
+# modal branch's, equal to the cond's up to rounding.
+
+_MODAL_REFUSALS = [0]
+
+
+def _count_modal_refusals(status):
+    if np.any(np.asarray(status) == MODAL_ILL_CONDITIONED):
+        _MODAL_REFUSALS[0] += 1
+
+
+def modal_refusals() -> int:
+    """How many optimistic evaluations so far found a design the modal form refused."""
+    jax.effects_barrier()
+    return _MODAL_REFUSALS[0]
+
+
+def _is_optimistic(solver):
+    return isinstance(solver, Auto) and solver.method == "modal"
+
+
+def optimistic_static(static, vehicle, stations):
+    """The problem's structure with the modal-only solver, or None where it does not apply.
+
+    It applies on the CPU to an undecided Auto (the default) whose output filters do not repeat
+    a mode for every design (those take block elimination directly, ``_variances``).
+    """
+    solver = static.solver
+    if not (isinstance(solver, Auto) and solver.method is None and on_cpu()):
+        return None
+    filters = []
+
+    def rows_of(v, s):
+        blocks = _output_blocks(static, v, s)
+        filters.extend(f for _, f in blocks)
+        return [r for r, _ in blocks]
+
+    shapes = jax.eval_shape(rows_of, vehicle, stations)
+    if filters_repeat_modes([(f, r.shape[0]) for f, r in zip(filters, shapes) if f is not None]):
+        return None
+    return static._replace(solver=dataclasses.replace(solver, method="modal"))
 
 
 class _Parts(NamedTuple):

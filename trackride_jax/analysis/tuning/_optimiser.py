@@ -16,7 +16,7 @@ from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
 from ..._validate import check_positive_setting as _positive
 from ...model._vehicle import Vehicle
-from ._cost import _objective_jit
+from ._cost import _objective_jit, modal_refusals, optimistic_static
 from ._parametrisation import _position_to_values
 from ._problem import ConstraintReport, TuningMetrics, TuningProblem
 from ._spec import ADAM_B2, OPTIMIZERS
@@ -148,6 +148,13 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
          lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
     """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
 
+    With the default solver (``"auto"``, on the CPU) the step is compiled with the modal closed
+    form alone, about half the compile time of the per-design choice with its block-elimination
+    fallback; the first step in which a modal evaluation (line-search trials included) refuses a
+    design is rerun with the full choice, which then takes the rest of the run. Problems whose
+    output filters repeat a mode (Wk with We, one filter at several stations) take block
+    elimination throughout.
+
     The default stops on stationarity: the gradient in the unconstrained position u, which is
     d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
     projected gradient - it vanishes at an interior optimum and at a bound the cost pushes
@@ -227,6 +234,8 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=learning_rate, final_fraction=final_lr_fraction,
                                                         total=max_steps, offset=step_offset).items()}
     static, data = problem.static, problem.data
+    # the modal-only step while no design in it is refused, then the full one (``_cost``)
+    fast = optimistic_static(static, problem.vehicle, data["stations"])
     u = jnp.asarray(u, dtype=jnp.float64)
     opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
     records = []
@@ -237,7 +246,16 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     try:
         while True:
             u_now = u
-            u, opt_state, parts, gnorm, values = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
+            out = None
+            if fast is not None:
+                refusals = modal_refusals()
+                out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
+                jax.block_until_ready(out)
+                if modal_refusals() != refusals:
+                    out, fast = None, None
+            if out is None:
+                out = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
+            u, opt_state, parts, gnorm, values = out
             parts, gnorm, values = jax.device_get((parts, gnorm, values))
             cost, gnorm = float(parts.cost), float(gnorm)
             records.append((step, cost, float(parts.comfort), float(parts.penalty), float(parts.travel),
