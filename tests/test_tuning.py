@@ -436,6 +436,9 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
         tr.rms_hull_accelerations(v, TERRAIN, 8.0, solver="modal")
     p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile([4.0, 10.0]))
     assert _cost.optimistic_static(p.static, p.vehicle, p.data["stations"]) is not None
+    # the baseline's metrics (eager, modal first) are the full evaluation's: the modal form refused it
+    data = {k: x for k, x in p.data.items() if k not in _cost._PARAMETER_KEYS}
+    assert p.baseline_metrics.cost == float(_cost._evaluate_jit(p.static, data, p.vehicle)["cost"])
     before = _cost.modal_refusals()
     res = tu.tune(p, "adam", max_steps=4)
     assert _cost.modal_refusals() > before  # the first step was refused, and rerun

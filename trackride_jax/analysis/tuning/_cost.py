@@ -13,6 +13,7 @@ from ...model._static import mode_properties, static_equilibrium
 from ...model._system import (filtered_system, hull_acceleration_rows, per_static_load, static_wheel_loads,
                               vehicle_state_space)
 from ...outputs._registry import FILTERS, dynamic_wheel_load_rows, pitch_acceleration_row, station_acceleration_rows, suspension_deflection_rows
+from ..._errors import is_concrete
 from ...solvers._auto import MODAL_ILL_CONDITIONED, on_cpu
 from ...solvers._covariance import elimination_for_repeated_modes, filters_repeat_modes, variance_with_status
 from ...solvers._lyapunov import Auto
@@ -250,8 +251,19 @@ _PARAMETER_KEYS = ("k_map", "c_map", "log_lo", "log_span")  # not needed to eval
 
 
 def _evaluate(static, data, vehicle):
-    """Metrics of a design; the parametrisation's arrays are left out of the jit key."""
-    return _evaluate_jit(static, {k: v for k, v in data.items() if k not in _PARAMETER_KEYS}, vehicle)
+    """Metrics of a design (eager); the parametrisation's arrays are left out of the jit key.
+
+    Like ``tune``'s step, a concrete design is evaluated with the modal form alone first and
+    again with the full solver choice only when the modal form refused it.
+    """
+    data = {k: v for k, v in data.items() if k not in _PARAMETER_KEYS}
+    fast = optimistic_static(static, vehicle, data["stations"]) if is_concrete(vehicle) else None
+    if fast is not None:
+        refusals = modal_refusals()
+        out = jax.block_until_ready(_evaluate_jit(fast, data, vehicle))
+        if modal_refusals() == refusals:
+            return out
+    return _evaluate_jit(static, data, vehicle)
 
 
 @functools.partial(jax.jit, static_argnums=0)
