@@ -146,18 +146,23 @@ def _fd(fn, x, rel=1e-4):
     return (-fn(x + 2 * h) + 8 * fn(x + h) - 8 * fn(x - h) + fn(x - 2 * h)) / (12 * h)
 
 
-def test_metric_gradients_against_finite_differences():
+# each metric on its own: an error in one cannot hide behind another's in a sum (until stop 31 one
+# test checked the gradient of their sum; the four programs take the same time, 14.5 s against 14.7 s)
+_GRADIENT_METRICS = {
+    "iso": lambda veh, s: (lambda iso: iso.vertical.sum() + iso.pitch.sum())(
+        tr.iso_weighted_rms(veh, TERRAIN, s, station=-1.0)),
+    "absorbed_power": lambda veh, s: tr.absorbed_power(veh, TERRAIN, s).sum(),
+    "deflection": lambda veh, s: 100 * tr.rms_suspension_deflection(veh, TERRAIN, s).sum(),
+    "wheel_load": lambda veh, s: tr.wheel_load(veh, TERRAIN, s).ratio.sum(),
+}
+
+
+@pytest.mark.parametrize("metric", list(_GRADIENT_METRICS))
+def test_metric_gradients_against_finite_differences(metric):
     v = VEHICLES["n3"]()
     speeds = np.array([4.0, 11.0])
-
-    @jax.jit
-    def cost(veh):
-        iso = tr.iso_weighted_rms(veh, TERRAIN, speeds, station=-1.0)
-        return (iso.vertical.sum() + iso.pitch.sum() + tr.absorbed_power(veh, TERRAIN, speeds).sum()
-                + 100 * tr.rms_suspension_deflection(veh, TERRAIN, speeds).sum()
-                + tr.wheel_load(veh, TERRAIN, speeds).ratio.sum())
-
-    grad = jax.grad(cost)(v)
+    cost = jax.jit(lambda veh: _GRADIENT_METRICS[metric](veh, speeds))
+    grad = jax.jit(jax.grad(cost))(v)
     for field, i in [("k_s", 0), ("c_s", 2), ("k_w", 1), ("hull_mass", None), ("wheel_x", 1)]:
         value = np.asarray(getattr(v, field), dtype=float)
 
@@ -172,7 +177,7 @@ def test_metric_gradients_against_finite_differences():
         x0 = float(value if i is None else value[i])
         g = float(np.asarray(getattr(grad, field)) if i is None else np.asarray(getattr(grad, field))[i])
         fd = _fd(f, x0)
-        assert abs(g - fd) <= 1e-6 * abs(fd), (field, g, fd)
+        assert abs(g - fd) <= 1e-6 * abs(fd), (metric, field, g, fd)
 
 
 def test_ride_limiting_speed():
