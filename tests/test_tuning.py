@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import trackride_jax as tr
 from trackride_jax.cli import _tune as ct
 from trackride_jax.analysis import tuning as tu
-from trackride_jax.analysis.tuning._cost import optimistic_static
+from trackride_jax.analysis.tuning._cost import _cost_at_position, optimistic_static
 from trackride_jax import io as tio
 from helpers import vehicle_n3
 
@@ -81,7 +81,14 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS, [1.0, 2.0, 1.0]), terrain_weights=[3.0, 1.0],
                          measure="iso", station=0.5, iso_pitch_factor=0.4)
     assert p.solver.name == "auto"  # Wk and We share poles (repeated eigenvalues): auto takes block elimination
-    assert optimistic_static(p.static, p.vehicle, p.data["stations"]) is None  # so tune has no modal-only step
+    # tune's modal-only step solves one system per filter copy there (Wk's, We's): its value and gradient
+    # equal the full cost's (Bartels-Stewart on the combined system): measured 2e-13 / 1.3e-12 apart
+    fast = optimistic_static(p.static, p.vehicle, p.data["stations"])
+    u = jnp.asarray(p.initial_position())
+    got = jax.value_and_grad(lambda x: _cost_at_position(fast, p.data, x))(u)
+    ref = jax.value_and_grad(lambda x: _cost_at_position(p.static, p.data, x))(u)
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-12)
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-9, atol=1e-12 * np.max(np.abs(ref[1])))
     total = 0.0
     for t, ter in enumerate(terrains):
         iso = tr.iso_weighted_rms(v, ter, speeds, station=0.5)
@@ -92,7 +99,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     station = [0.5, "leading_wheel"]  # several stations: their mean
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS), measure="absorbed_power", station=station)
     assert p.solver.name == "auto"  # two identical filter copies: block elimination
-    assert optimistic_static(p.static, p.vehicle, p.data["stations"]) is None
+    assert optimistic_static(p.static, p.vehicle, p.data["stations"]) is not None  # one system per station
     for t, ter in enumerate(terrains):
         ref = np.mean(np.asarray(tr.absorbed_power(v, ter, speeds, station=station)), axis=-1)
         np.testing.assert_allclose(p.baseline_metrics.comfort[t], ref, rtol=1e-10)

@@ -55,17 +55,44 @@ def _output_blocks(static, vehicle, stations):
     return blocks
 
 
+def _one_filter_copy_each(blocks):
+    """The blocks as systems of one filter copy each, with the copy's state slice in the combined
+    system: [(blocks, (start, stop))], the unfiltered rows riding on the first system."""
+    plain = [(r, f) for r, f in blocks if f is None]
+    single = [(r[i:i + 1], f) for r, f in blocks if f is not None for i in range(r.shape[0])]
+    systems, offset = [], 0
+    for j, (row, f) in enumerate(single):
+        n_f = f.A.shape[0]
+        systems.append(((plain if j == 0 else []) + [(row, f)], (offset, offset + n_f)))
+        offset += n_f
+    return systems
+
+
 def _variances(static, data, vehicle):
     """Variances of every output, shape (T, S, n_out) (terrain, speed, output) in SI units^2."""
     fx, dx = vehicle_state_space(vehicle)
+    nx = fx.shape[0]
     blocks = _output_blocks(static, vehicle, data["stations"])
-    fx_ext, dx_ext, rows = filtered_system(fx, dx, blocks)
-    # Wk with We, or one filter at several stations, repeat modes for every design: no modal branch
-    solver = elimination_for_repeated_modes(static.solver, [(f, r.shape[0]) for r, f in blocks if f is not None])
+    filters = [(f, r.shape[0]) for r, f in blocks if f is not None]
+    balance = data["balance"]  # of the combined system: [vehicle states, filter states, terrain input]
+    if _is_optimistic(static.solver) and filters_repeat_modes(filters):
+        # tune's modal-only step: Wk with We, or one filter at several stations, repeat modes in one
+        # system, but the measure needs each filtered output's variance only (never a covariance
+        # between two filters' outputs), so one system per filter copy (a principal block of the
+        # combined, block lower triangular system, with its slice of the balancing) takes the modal form
+        systems = [(filtered_system(fx, dx, part), jnp.concatenate([balance[:nx], balance[nx + lo:nx + hi],
+                                                                    balance[-1:]]))
+                   for part, (lo, hi) in _one_filter_copy_each(blocks)]
+        solver = static.solver
+    else:
+        systems = [(filtered_system(fx, dx, blocks), balance)]
+        # Wk with We, or one filter at several stations, repeat modes for every design: no modal branch
+        solver = elimination_for_repeated_modes(static.solver, filters)
 
     def per_alpha(alpha):  # modal: the closed form; other solvers: the balanced, sized block elimination
-        return variance_with_status(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
-                                    "exact", solver, balance=data["balance"])
+        parts = [variance_with_status(fx_ext, dx_ext, vehicle.lag_distances, alpha, data["speeds"], rows,
+                                      "exact", solver, balance=bal) for (fx_ext, dx_ext, rows), bal in systems]
+        return jnp.concatenate([v for v, _ in parts], axis=-1), jnp.stack([st for _, st in parts])
 
     unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
     if _is_optimistic(solver):  # tune's modal-only step reports a design the modal form refused
@@ -113,8 +140,9 @@ def _is_optimistic(solver):
 def optimistic_static(static, vehicle, stations):
     """The problem's structure with the modal-only solver, or None where it does not apply.
 
-    It applies on the CPU to an undecided Auto (the default) whose output filters do not repeat
-    a mode for every design (those take block elimination directly, ``_variances``).
+    It applies on the CPU to an undecided Auto (the default). Output filters that repeat a mode
+    (Wk with We, one filter at several stations) then take one system per filter copy
+    (``_variances``); the full step keeps block elimination on the combined system there.
     """
     solver = static.solver
     if not (isinstance(solver, Auto) and solver.method is None and on_cpu()):
@@ -126,9 +154,9 @@ def optimistic_static(static, vehicle, stations):
         filters.extend(f for _, f in blocks)
         return [r for r, _ in blocks]
 
-    shapes = jax.eval_shape(rows_of, vehicle, stations)
-    if filters_repeat_modes([(f, r.shape[0]) for f, r in zip(filters, shapes) if f is not None]):
-        return None
+    jax.eval_shape(rows_of, vehicle, stations)  # the filters, without computing a row
+    if any(f is not None and filters_repeat_modes([(f, 1)]) for f in filters):
+        return None  # a filter whose own poles repeat (none of the package's)
     return static._replace(solver=dataclasses.replace(solver, method="modal"))
 
 

@@ -151,9 +151,11 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     With the default solver (``"auto"``, on the CPU) the step is compiled with the modal closed
     form alone, about half the compile time of the per-design choice with its block-elimination
     fallback; the first step in which a modal evaluation (line-search trials included) refuses a
-    design is rerun with the full choice, which then takes the rest of the run. Problems whose
-    output filters repeat a mode (Wk with We, one filter at several stations) take block
-    elimination throughout.
+    design is rerun with the full choice, which then takes the rest of the run. Where output
+    filters repeat a mode (Wk with We, one filter at several stations), which the modal form
+    cannot take in one system, the modal step solves one system per filter copy (the measure
+    needs no covariance between two filters' outputs): the README's ISO problem 3x faster per
+    step than block elimination on the combined system, which the full step keeps.
 
     The default stops on stationarity: the gradient in the unconstrained position u, which is
     d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
