@@ -154,8 +154,9 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     design is rerun with the full choice, which then takes the rest of the run. Where output
     filters repeat a mode (Wk with We, one filter at several stations), which the modal form
     cannot take in one system, the modal step solves one system per filter copy (the measure
-    needs no covariance between two filters' outputs): the README's ISO problem 3x faster per
-    step than block elimination on the combined system, which the full step keeps.
+    needs no covariance between two filters' outputs; the full step keeps block elimination on
+    the combined system). Measured on the README's ISO problem (2-core CPU): 207 L-BFGS steps in
+    2.4 s instead of 215 in 10.8 s, the step compiling in 8.6 s instead of 5.9 s.
 
     The default stops on stationarity: the gradient in the unconstrained position u, which is
     d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
