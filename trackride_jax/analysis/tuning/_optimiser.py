@@ -239,6 +239,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     static, data = problem.static, problem.data
     # the modal-only step while no design in it is refused, then the full one (``_cost``)
     fast = optimistic_static(static, problem.vehicle, data["stations"])
+    refusals = modal_refusals() if fast is not None else 0
     u = jnp.asarray(u, dtype=jnp.float64)
     opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
     records = []
@@ -251,7 +252,6 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             u_now = u
             out = None
             if fast is not None:
-                refusals = modal_refusals()
                 out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
                 jax.block_until_ready(out)
                 if modal_refusals() != refusals:
