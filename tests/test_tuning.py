@@ -446,9 +446,15 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     # the baseline's metrics (eager, modal first) are the full evaluation's: the modal form refused it
     data = {k: x for k, x in p.data.items() if k not in _cost._PARAMETER_KEYS}
     assert p.baseline_metrics.cost == float(_cost._evaluate_jit(p.static, data, p.vehicle)["cost"])
-    before = _cost.modal_refusals()
     res = tu.tune(p, "adam", max_steps=4)
-    assert _cost.modal_refusals() > before  # the first step was refused, and rerun
+    assert res.stopped_by == "max_steps" and np.all(np.isfinite(res.history.cost))  # the first step rerun
+    # the step's own evaluation reports a refusal in its outputs; an L-BFGS line-search trial by a callback
+    fast = _cost.optimistic_static(p.static, p.vehicle, p.data["stations"])
+    u = jnp.asarray(p.initial_position())
+    assert bool(_cost._objective_jit(fast, p.data, u)[1].refused)
+    before = _cost.modal_refusals()
+    assert not np.isfinite(float(_cost._objective_jit(fast._replace(report_refusals=True), p.data, u)[0]))
+    assert _cost.modal_refusals() == before + 1
     monkeypatch.setattr(_optimiser, "optimistic_static", lambda *args: None)  # the full step throughout
     ref = tu.tune(p, "adam", max_steps=4)
     np.testing.assert_array_equal(res.history.cost, ref.history.cost)

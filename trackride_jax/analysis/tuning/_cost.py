@@ -37,6 +37,7 @@ class _Static(NamedTuple):
     one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
     modal: bool = False  # a modal constraint is set: the modes are computed (an eigen-decomposition per design)
     static_limits: bool = False  # a travel-from-static-position, sag or trim limit is set
+    report_refusals: bool = True  # tune's modal-only solver: report refusals to the host (line-search trials)
 
 
 def _output_blocks(static, vehicle, stations):
@@ -95,14 +96,15 @@ def _variances(static, data, vehicle):
         return jnp.concatenate([v for v, _ in parts], axis=-1), jnp.stack([st for _, st in parts])
 
     unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
-    if _is_optimistic(solver):  # tune's modal-only step reports a design the modal form refused
+    refused = jnp.any(status == MODAL_ILL_CONDITIONED) if _is_optimistic(solver) else jnp.asarray(False)
+    if _is_optimistic(solver) and static.report_refusals:  # an evaluation whose outputs the caller never sees
         jax.debug.callback(_count_modal_refusals, status)
     if static.one_component:
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
         var = jnp.tensordot(data["component_weights"], unit, axes=1)
         var = jnp.real(var) if jnp.iscomplexobj(var) else var  # conjugate pairs of oscillatory components
-    return jnp.maximum(var, 0.0)
+    return jnp.maximum(var, 0.0), refused
 
 
 # -- tune's optimistic step ---------------------------------------------------------------------
@@ -113,9 +115,10 @@ def _variances(static, data, vehicle):
 # and takes the full step - the one an undecided Auto gives - from the same position and optimiser
 # state whenever a modal evaluation in that step was refused, and for the rest of the run. A
 # refusal inside the line search need not show in the step's outputs (optax treats a NaN trial
-# value as a failed trial and shortens the step), so each optimistic evaluation reports refusals
-# to the host (``jax.debug.callback``; the count is global, so a refusal in another thread's run
-# can only cause a needless rerun, never a missed one). Measured 2026-12-20 (stop 31): the step of
+# value as a failed trial and shortens the step): the step's own evaluation reports a refusal in its
+# outputs (``_Parts.refused``), the line search's trials to the host (``jax.debug.callback``; the
+# count is global, so a refusal in another thread's run can only cause a needless rerun, never a
+# missed one). Measured 2026-12-20 (stop 31): the step of
 # a 3-wheel hull problem compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step are the
 # modal branch's, equal to the cond's up to rounding.
 
@@ -157,7 +160,7 @@ def optimistic_static(static, vehicle, stations):
     jax.eval_shape(rows_of, vehicle, stations)  # the filters, without computing a row
     if any(f is not None and filters_repeat_modes([(f, 1)]) for f in filters):
         return None  # a filter whose own poles repeat (none of the package's)
-    return static._replace(solver=dataclasses.replace(solver, method="modal"))
+    return static._replace(solver=dataclasses.replace(solver, method="modal"), report_refusals=False)
 
 
 class _Parts(NamedTuple):
@@ -166,12 +169,13 @@ class _Parts(NamedTuple):
     penalty: jax.Array
     travel: jax.Array  # worst 3 sigma_d / L over wheels, speeds, terrains (0 if unconstrained)
     load: jax.Array  # worst sigma_F / (f F_static) (0 if unconstrained)
+    refused: jax.Array  # the modal-only solver refused the design (always False otherwise)
 
 
 def _evaluate_vehicle(static, data, vehicle):
     """All metrics of a design (jittable): a dict of arrays."""
     n = static.n_wheels
-    var = _variances(static, data, vehicle)
+    var, refused = _variances(static, data, vehicle)
     bounce_v, pitch_v = var[..., 0], var[..., 1]
     defl = jnp.sqrt(var[..., 2:2 + n])
     load = jnp.sqrt(var[..., 2 + n:2 + 2 * n])
@@ -231,12 +235,12 @@ def _evaluate_vehicle(static, data, vehicle):
     return dict(ms=ms, mission=mission, comfort=comfort, penalty=penalty, cost=comfort + penalty,
                 bounce=jnp.sqrt(bounce_v), pitch=jnp.sqrt(pitch_v), deflection=defl, load_ratio=ratio,
                 static_load=static_load, travel_g=jnp.max(travel_g), load_g=jnp.max(load_g),
-                hull_frequency=hull_f, wheel_damping=wheel_z, **static_out)
+                hull_frequency=hull_f, wheel_damping=wheel_z, refused=refused, **static_out)
 
 
 def _objective_values(static, data, values):
     out = _evaluate_vehicle(static, data, _values_to_vehicle(static, data, values))
-    return out["cost"], _Parts(out["cost"], out["comfort"], out["penalty"], out["travel_g"], out["load_g"])
+    return out["cost"], _Parts(out["cost"], out["comfort"], out["penalty"], out["travel_g"], out["load_g"], out["refused"])
 
 
 def _objective(static, data, u):
@@ -287,9 +291,8 @@ def _evaluate(static, data, vehicle):
     data = {k: v for k, v in data.items() if k not in _PARAMETER_KEYS}
     fast = optimistic_static(static, vehicle, data["stations"]) if is_concrete(vehicle) else None
     if fast is not None:
-        refusals = modal_refusals()
-        out = jax.block_until_ready(_evaluate_jit(fast, data, vehicle))
-        if modal_refusals() == refusals:
+        out = _evaluate_jit(fast, data, vehicle)
+        if not bool(out["refused"]):
             return out
     return _evaluate_jit(static, data, vehicle)
 

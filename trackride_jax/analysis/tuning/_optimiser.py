@@ -130,8 +130,11 @@ def _step(static, kind, memory_size, data, hyper, u, opt_state):
     (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
     opt = _make_optimizer(kind, hyper, memory_size)
     if kind == "lbfgs":
+        # the step's own evaluation reports a modal refusal in ``parts``; the line search's trials,
+        # whose outputs it keeps to itself, by a callback (``_cost``: tune's optimistic step)
+        trials = functools.partial(_objective_jit, static._replace(report_refusals=True), data)
         updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad,
-                                        value_fn=lambda x: fun(x)[0])
+                                        value_fn=lambda x: trials(x)[0])
     else:
         updates, opt_state = opt.update(grad, opt_state, u)
     values = _position_to_values(data, u)
@@ -253,8 +256,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             out = None
             if fast is not None:
                 out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
-                jax.block_until_ready(out)
-                if modal_refusals() != refusals:
+                if bool(out[2].refused) or (kind == "lbfgs" and modal_refusals() != refusals):
                     out, fast = None, None
             if out is None:
                 out = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
