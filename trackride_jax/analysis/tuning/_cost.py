@@ -98,7 +98,7 @@ def _variances(static, data, vehicle):
     unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
     refused = jnp.any(status == MODAL_ILL_CONDITIONED) if _is_optimistic(solver) else jnp.asarray(False)
     if _is_optimistic(solver) and static.report_refusals:  # an evaluation whose outputs the caller never sees
-        jax.debug.callback(_count_modal_refusals, status)
+        jax.debug.callback(_count_modal_refusals, refused)
     if static.one_component:
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
@@ -125,8 +125,8 @@ def _variances(static, data, vehicle):
 _MODAL_REFUSALS = [0]
 
 
-def _count_modal_refusals(status):
-    if np.any(np.asarray(status) == MODAL_ILL_CONDITIONED):
+def _count_modal_refusals(refused):
+    if bool(refused):
         _MODAL_REFUSALS[0] += 1
 
 
