@@ -129,39 +129,46 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
             g = (inv[:, None, :] * left_2d[None]) @ right
             return np.sum(np.abs(g.reshape(w.shape[0], -1)) ** 2, axis=1) / (2 * np.pi * speed_f)
 
-    def terrain_psd(w):  # one frequency (quad's nodes)
-        return float(terrain_psd_many(np.array([w]))[0])
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
-    eye = np.eye(nx)
-    # The state response at a frequency is the same for every output row, and quad asks each row's
-    # integral at the same nodes first (same break points): solve once per frequency, reuse per row.
-    responses = {}
+    c_x, c_h = rows[:, :nx].astype(complex), rows[:, nx:].astype(complex)
 
-    def response(w):
-        hit = responses.get(w)
-        if hit is None:
-            e = np.exp(-1j * w * tau)
-            x = np.linalg.solve(1j * w * eye - fx, dx @ e)
-            hit = responses[w] = (x, e, None if weighting is None else weighting(w), terrain_psd(w))
-        return hit
+    def integrand_many(w):
+        """S_y(omega) of every output row at the frequencies ``w``, shape (F, n_outputs)."""
+        out = np.empty((w.size, rows.shape[0]))
+        for lo in range(0, w.size, _SOLVE_CHUNK):  # (chunk, n_x, n_x) complex at a time: ~40 MB for 7 wheels
+            wc = w[lo:lo + _SOLVE_CHUNK]
+            e = np.exp(-1j * wc[:, None] * tau[None, :])  # (F, N)
+            x = np.linalg.solve(1j * wc[:, None, None] * np.eye(nx) - fx, (e @ dx.T)[..., None])[..., 0]
+            y = x @ c_x.T + e @ c_h.T
+            if weighting is not None:
+                y = y * _gains(weighting, wc)[:, None]
+            out[lo:lo + wc.size] = np.abs(y) ** 2 * terrain_psd_many(wc)[:, None]
+        return out
 
-    def integrand(w, c):
-        x, e, gain, s_h = response(w)
-        y = c[:nx] @ x + c[nx:] @ e
-        if gain is not None:
-            y = y * gain
-        return (abs(y) ** 2) * s_h
-
+    # quad asks for one frequency at a time, and each row's integral at the same nodes (same break
+    # points): the integrand of every row is evaluated once per frequency and kept. The nodes of
+    # quad's first two passes on each interval (21-point Gauss-Kronrod on it and on its halves, most
+    # of what it asks for) are evaluated beforehand in one vectorised call; a node that differs from
+    # the prediction in the last bit, or any other, is evaluated when asked (the same formula).
     breaks = np.unique(np.concatenate([[0.0], w_modes, beta, np.linspace(0, w_top, 400), [w_top]]))  # every row
+    nodes = np.unique(_expected_nodes(breaks))
+    known = dict(zip(nodes.tolist(), integrand_many(nodes)))
+
+    def integrand(w, i):
+        hit = known.get(w)
+        if hit is None:
+            hit = known[w] = integrand_many(np.array([w]))[0]
+        return float(hit[i])
+
     w_far = _FAR * w_top
     near_tail = _oscillating_tail(fx, dx, tau, rows, w_top, w_far, terrain_psd_many, weighting)
     out = []
-    for c, tail_near in zip(rows, near_tail):
+    for i, tail_near in enumerate(near_tail):
         total = 0.0
         for lo, hi in zip(breaks[:-1], breaks[1:]):
-            val, _ = integrate.quad(integrand, lo, hi, args=(c,), epsabs=0.0, epsrel=rtol, limit=200)
+            val, _ = integrate.quad(integrand, lo, hi, args=(i,), epsabs=0.0, epsrel=rtol, limit=200)
             total += val
         # beyond 50x the fastest mode the integrand decays at least like omega^-4 (omega^-2 for outputs
         # with c_h != 0) and oscillates (the wheels' phases): on [w_top, w_far] by fixed panels
@@ -170,12 +177,34 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         # what is left of the tail is ~1e-4 of it: an absolute tolerance relative to the body suffices.
         with warnings.catch_warnings():  # the oscillating remainder is tiny; quad's warning is noise
             warnings.simplefilter("ignore", integrate.IntegrationWarning)
-            tail, _ = integrate.quad(integrand, w_far, np.inf, args=(c,), epsabs=1e-3 * rtol * abs(total),
+            tail, _ = integrate.quad(integrand, w_far, np.inf, args=(i,), epsabs=1e-3 * rtol * abs(total),
                                      epsrel=rtol, limit=400)
         out.append(2.0 * (total + tail_near + tail))
     return np.array(out)
 
 
+# Abscissae of the 21-point Kronrod rule on [-1, 1] (QUADPACK's dqk21, Piessens et al. 1983), the
+# positive ones; the rule also uses 0. quad (QUADPACK's dqagse) evaluates them at centre -/+ half-width
+# * x on an interval, and on its halves when it bisects it.
+_KRONROD21 = np.array([0.995657163025808080735527280689003, 0.973906528517171720077964012084452,
+                       0.930157491355708226001207180059508, 0.865063366688984510732096688423493,
+                       0.780817726586416897063717578345042, 0.679409568299024406234327365114874,
+                       0.562757134668604683339000099272694, 0.433395394129247190799265943165784,
+                       0.294392862701460198131126603103866, 0.148874338981631210884826001129720])
+
+
+def _expected_nodes(breaks):
+    """The frequencies quad evaluates first on each interval [breaks[k], breaks[k+1]] and on its two
+    halves, computed as QUADPACK does (a prediction: a node that differs is evaluated when asked)."""
+    lo, hi = breaks[:-1], breaks[1:]
+    mid = 0.5 * (lo + hi)
+    ends = np.concatenate([np.stack([lo, hi]), np.stack([lo, mid]), np.stack([mid, hi])], axis=1)
+    centre, half = 0.5 * (ends[0] + ends[1]), 0.5 * (ends[1] - ends[0])
+    absc = half[:, None] * _KRONROD21[None, :]
+    return np.concatenate([centre, (centre[:, None] - absc).ravel(), (centre[:, None] + absc).ravel()])
+
+
+_SOLVE_CHUNK = 4096  # frequencies per batched solve in frequency_domain_variance
 _FAR = 20.0  # the panels cover [w_top, 20 w_top]
 _GAUSS = np.polynomial.legendre.leggauss(10)  # nodes and weights on [-1, 1], exact to degree 19
 _CHUNK = 65536  # frequencies per vectorised step (bounds the memory to ~20 MB per step)
