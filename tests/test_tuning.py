@@ -81,7 +81,7 @@ def test_iso_and_absorbed_power_measures_equal_core_api():
     p = tu.TuningProblem(v, terrains, tu.MissionProfile(SPEEDS, [1.0, 2.0, 1.0]), terrain_weights=[3.0, 1.0],
                          measure="iso", station=0.5, iso_pitch_factor=0.4)
     assert p.solver.name == "auto"  # Wk and We share poles (repeated eigenvalues): auto takes block elimination
-    # the modal-only cost (tune's evaluations) solves one system per filter copy there (Wk's, We's): its value and gradient
+    # tune's modal-only step solves one system per filter copy there (Wk's, We's): its value and gradient
     # equal the full cost's (Bartels-Stewart on the combined system): measured 2e-13 / 1.3e-12 apart
     fast = optimistic_static(p.static, p.vehicle, p.data["stations"])
     u = jnp.asarray(p.initial_position())
@@ -430,11 +430,10 @@ def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrai
     assert again.cost == pytest.approx(res.cost, rel=1e-9)
 
 
-def test_tune_evaluates_with_the_full_choice_where_the_modal_form_refuses(monkeypatch):
-    """On the CPU ``tune`` evaluates the cost from the host - the step's own evaluation directly,
-    each L-BFGS line-search trial through a callback - with the modal form alone first; a design
-    it refuses is evaluated again with the full choice, which then serves the run. The run equals
-    the step compiled as one program with the full choice (the path off the CPU) to rounding."""
+def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch):
+    """``tune`` compiles its step with the modal form alone (half the compile time of the cond with
+    the Bartels-Stewart fallback) and, once a modal evaluation in a step is refused, reruns that
+    step with the full one and keeps it: the run is then the full step's, bit for bit."""
     from trackride_jax.analysis.tuning import _cost, _optimiser
 
     # four identical wheels, no track tension: two wheel-hop modes repeat for every such design
@@ -443,70 +442,20 @@ def test_tune_evaluates_with_the_full_choice_where_the_modal_form_refuses(monkey
     with pytest.raises(tr.ModalIllConditionedError):
         tr.rms_hull_accelerations(v, TERRAIN, 8.0, solver="modal")
     p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile([4.0, 10.0]))
-    fast = _cost.optimistic_static(p.static, p.vehicle, p.data["stations"])
-    assert fast is not None
+    assert _cost.optimistic_static(p.static, p.vehicle, p.data["stations"]) is not None
     # the baseline's metrics (eager, modal first) are the full evaluation's: the modal form refused it
     data = {k: x for k, x in p.data.items() if k not in _cost._PARAMETER_KEYS}
     assert p.baseline_metrics.cost == float(_cost._evaluate_jit(p.static, data, p.vehicle)["cost"])
-    # the host's evaluation and a line-search trial (the callback, differentiated inside jit) of a
-    # refused position: the full choice's value and gradient, and the full choice from then on
-    u = np.asarray(p.initial_position())
-    modal = jax.device_get(_optimiser._value_and_grad(fast, p.data, u))
-    full = jax.device_get(_optimiser._value_and_grad(p.static, p.data, u))
-    assert bool(modal[2].refused) and not np.isfinite(modal[0]) and np.isfinite(full[0])
-    host = _optimiser._HostCost(p.static, fast, p.data)
-    value, grad, _, _ = host(u)
-    assert value == full[0] and np.array_equal(grad, full[1]) and host.static is p.static
-    token = 10**9
-    _optimiser._EVALUATORS[token] = _optimiser._HostCost(p.static, fast, p.data)
-    try:
-        trial = jax.jit(jax.value_and_grad(_optimiser._line_search_value))(jnp.asarray(u), jnp.int32(token))
-    finally:
-        del _optimiser._EVALUATORS[token]
-    assert float(trial[0]) == full[0] and np.array_equal(np.asarray(trial[1]), full[1])
-    # an L-BFGS run (line-search trials) is the full choice's throughout, bit for bit
-    res = tu.tune(p, max_steps=5)
-    assert res.stopped_by == "max_steps" and np.all(np.isfinite(res.history.cost))
-    monkeypatch.setattr(_optimiser, "optimistic_static", lambda *args: None)  # the full choice throughout
-    ref = tu.tune(p, max_steps=5)
+    res = tu.tune(p, "adam", max_steps=4)
+    assert res.stopped_by == "max_steps" and np.all(np.isfinite(res.history.cost))  # the first step rerun
+    # the step's own evaluation reports a refusal in its outputs; an L-BFGS line-search trial by a callback
+    fast = _cost.optimistic_static(p.static, p.vehicle, p.data["stations"])
+    u = jnp.asarray(p.initial_position())
+    assert bool(_cost._objective_jit(fast, p.data, u)[1].refused)
+    before = _cost.modal_refusals()
+    assert not np.isfinite(float(_cost._objective_jit(fast._replace(report_refusals=True), p.data, u)[0]))
+    assert _cost.modal_refusals() == before + 1
+    monkeypatch.setattr(_optimiser, "optimistic_static", lambda *args: None)  # the full step throughout
+    ref = tu.tune(p, "adam", max_steps=4)
     np.testing.assert_array_equal(res.history.cost, ref.history.cost)
     np.testing.assert_array_equal(res.history.values, ref.history.values)
-
-
-@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
-def test_the_step_in_one_program_equals_the_host_evaluated_step(problem, optimizer, monkeypatch):
-    """Off the CPU each step is one program (the cost, and optax's line search evaluating it, inside
-    it); on the CPU the cost is evaluated from the host. Both give the same run up to rounding
-    (Kronecker here: the smallest program of the three copies the one-program L-BFGS step holds)."""
-    from trackride_jax.analysis.tuning import _optimiser
-
-    p = tu.TuningProblem(damped_n3(), TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=TRAVEL, solver="kronecker")
-    host = tu.tune(p, optimizer, max_steps=6)
-    monkeypatch.setattr(_optimiser, "on_cpu", lambda: False)
-    device = tu.tune(p, optimizer, max_steps=6)
-    assert host.steps == device.steps == 6
-    np.testing.assert_allclose(host.history.cost, device.history.cost, rtol=1e-12)
-    np.testing.assert_allclose(host.history.values, device.history.values, rtol=1e-10)
-    np.testing.assert_allclose(host.history.grad_norm, device.history.grad_norm, rtol=1e-8)
-
-
-def test_ctrl_c_during_a_line_search_trial_stops_with_the_best_so_far(problem, monkeypatch):
-    """A KeyboardInterrupt raised while the line search evaluates a trial (inside XLA's callback)
-    stops the run as one between steps does: ``stopped_by="interrupted"``, the best iterate kept."""
-    from trackride_jax.analysis.tuning import _optimiser
-
-    calls = []
-    evaluate = _optimiser._HostCost.__call__
-
-    def interrupted_in_the_first_trial(self, u):
-        calls.append(1)
-        if len(calls) == 2:  # 1: step 0's own evaluation, 2: the first trial of its line search
-            raise KeyboardInterrupt
-        return evaluate(self, u)
-
-    monkeypatch.setattr(_optimiser._HostCost, "__call__", interrupted_in_the_first_trial)
-    res = tu.tune(problem, max_steps=50)
-    assert res.stopped_by == "interrupted" and res.history.step.tolist() == [0] and res.steps == 0
-    assert len(calls) == 2  # no trial evaluated after the interrupt
-    assert res.cost == pytest.approx(problem.baseline_metrics.cost, rel=1e-12)
-    assert not _optimiser._EVALUATORS  # the run's evaluator is released

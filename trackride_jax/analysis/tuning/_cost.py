@@ -37,6 +37,7 @@ class _Static(NamedTuple):
     one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
     modal: bool = False  # a modal constraint is set: the modes are computed (an eigen-decomposition per design)
     static_limits: bool = False  # a travel-from-static-position, sag or trim limit is set
+    report_refusals: bool = True  # tune's modal-only solver: report refusals to the host (line-search trials)
 
 
 def _output_blocks(static, vehicle, stations):
@@ -76,7 +77,7 @@ def _variances(static, data, vehicle):
     filters = [(f, r.shape[0]) for r, f in blocks if f is not None]
     balance = data["balance"]  # of the combined system: [vehicle states, filter states, terrain input]
     if _is_optimistic(static.solver) and filters_repeat_modes(filters):
-        # the modal-only cost: Wk with We, or one filter at several stations, repeat modes in one
+        # tune's modal-only step: Wk with We, or one filter at several stations, repeat modes in one
         # system, but the measure needs each filtered output's variance only (never a covariance
         # between two filters' outputs), so one system per filter copy (a principal block of the
         # combined, block lower triangular system, with its slice of the balancing) takes the modal form
@@ -96,6 +97,8 @@ def _variances(static, data, vehicle):
 
     unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
     refused = jnp.any(status == MODAL_ILL_CONDITIONED) if _is_optimistic(solver) else jnp.asarray(False)
+    if _is_optimistic(solver) and static.report_refusals:  # an evaluation whose outputs the caller never sees
+        jax.debug.callback(_count_modal_refusals, refused)
     if static.one_component:
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
@@ -104,15 +107,34 @@ def _variances(static, data, vehicle):
     return jnp.maximum(var, 0.0), refused
 
 
-# -- the modal-only cost ------------------------------------------------------------------------
-# An undecided Auto compiles the modal closed form *and* its Bartels-Stewart fallback under a
-# ``cond`` into every copy of the cost. Where the design is concrete when the cost is called -
-# ``tune``'s evaluations (each one a call from the host, ``_optimiser``) and the problem's eager
-# evaluations (``_evaluate``) - the cost is compiled with the modal form alone
-# (``Auto(method="modal")``: a design it refuses gives NaN and ``refused``, as in an eager call's
-# first pass) and a refused design is evaluated again with the full choice. Measured 2026-12-20
-# (stop 31): the step of a 3-wheel hull problem compiled in 3.0-3.2 s instead of 6.6-9.3 s; the
-# values are the modal branch's, equal to the cond's up to rounding.
+# -- tune's optimistic step ---------------------------------------------------------------------
+# An undecided Auto compiles, in every copy of the cost's value and gradient inside an optimiser
+# step (the step's own, and two in optax's zoom line search), the modal closed form *and* its
+# Bartels-Stewart fallback under a ``cond``. ``tune`` instead compiles the step with the modal form
+# alone (``Auto(method="modal")``: a design it refuses gives NaN, as in an eager call's first pass)
+# and takes the full step - the one an undecided Auto gives - from the same position and optimiser
+# state whenever a modal evaluation in that step was refused, and for the rest of the run. A
+# refusal inside the line search need not show in the step's outputs (optax treats a NaN trial
+# value as a failed trial and shortens the step): the step's own evaluation reports a refusal in its
+# outputs (``_Parts.refused``), the line search's trials to the host (``jax.debug.callback``; the
+# count is global, so a refusal in another thread's run can only cause a needless rerun, never a
+# missed one). Measured 2026-12-20 (stop 31): the step of
+# a 3-wheel hull problem compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step are the
+# modal branch's, equal to the cond's up to rounding.
+
+_MODAL_REFUSALS = [0]
+
+
+def _count_modal_refusals(refused):
+    if bool(refused):
+        _MODAL_REFUSALS[0] += 1
+
+
+def modal_refusals() -> int:
+    """How many optimistic evaluations so far found a design the modal form refused."""
+    jax.effects_barrier()
+    return _MODAL_REFUSALS[0]
+
 
 def _is_optimistic(solver):
     return isinstance(solver, Auto) and solver.method == "modal"
@@ -123,7 +145,7 @@ def optimistic_static(static, vehicle, stations):
 
     It applies on the CPU to an undecided Auto (the default). Output filters that repeat a mode
     (Wk with We, one filter at several stations) then take one system per filter copy
-    (``_variances``); the full choice keeps block elimination on the combined system there.
+    (``_variances``); the full step keeps block elimination on the combined system there.
     """
     solver = static.solver
     if not (isinstance(solver, Auto) and solver.method is None and on_cpu()):
@@ -138,7 +160,7 @@ def optimistic_static(static, vehicle, stations):
     jax.eval_shape(rows_of, vehicle, stations)  # the filters, without computing a row
     if any(f is not None and filters_repeat_modes([(f, 1)]) for f in filters):
         return None  # a filter whose own poles repeat (none of the package's)
-    return static._replace(solver=dataclasses.replace(solver, method="modal"))
+    return static._replace(solver=dataclasses.replace(solver, method="modal"), report_refusals=False)
 
 
 class _Parts(NamedTuple):
@@ -228,7 +250,7 @@ def _objective(static, data, u):
 @functools.partial(jax.jit, static_argnums=0)
 def _objective_jit(static, data, u):
     """(cost, parts) at position u: one compiled function whose trace every caller shares (the
-    device step's value and gradient and its line search, :meth:`TuningProblem.objective`)."""
+    tuning step's value and gradient, optax's line search, :meth:`TuningProblem.objective`)."""
     return _objective(static, data, u)
 
 

@@ -4,7 +4,6 @@ stopping rules, Ctrl-C, history."""
 from __future__ import annotations
 
 import functools
-import itertools
 import math
 import time
 from collections.abc import Callable
@@ -17,8 +16,7 @@ from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
 from ..._validate import check_positive_setting as _positive
 from ...model._vehicle import Vehicle
-from ...solvers._auto import on_cpu
-from ._cost import _objective, _objective_jit, optimistic_static
+from ._cost import _objective_jit, modal_refusals, optimistic_static
 from ._parametrisation import _position_to_values
 from ._problem import ConstraintReport, TuningMetrics, TuningProblem
 from ._spec import ADAM_B2, OPTIMIZERS
@@ -127,140 +125,20 @@ def _make_optimizer(kind, hyper, memory_size):
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _step(static, kind, memory_size, data, hyper, u, opt_state):
-    """One optimiser step in one program (off the CPU): value, gradient and diagnostics at u, then
-    the update, optax's line search evaluating the cost inside the same program."""
+    """One optimiser step: value, gradient and diagnostics at u, then the update."""
     fun = functools.partial(_objective_jit, static, data)
     (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
     opt = _make_optimizer(kind, hyper, memory_size)
     if kind == "lbfgs":
+        # the step's own evaluation reports a modal refusal in ``parts``; the line search's trials,
+        # whose outputs it keeps to itself, by a callback (``_cost``: tune's optimistic step)
+        trials = functools.partial(_objective_jit, static._replace(report_refusals=True), data)
         updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad,
-                                        value_fn=lambda x: fun(x)[0])
+                                        value_fn=lambda x: trials(x)[0])
     else:
         updates, opt_state = opt.update(grad, opt_state, u)
     values = _position_to_values(data, u)
     return optax.apply_updates(u, updates), _strong(opt_state), parts, jnp.linalg.norm(grad), values
-
-
-# -- the step on the CPU: the cost evaluated from the host ------------------------------------
-# optax's zoom line search (L-BFGS) calls the value and gradient of the cost at two sites inside
-# its while loop, so a step compiled as one program holds three copies of the cost (the step's own
-# evaluation and the two), and each copy of an undecided Auto holds the modal closed form and the
-# Bartels-Stewart fallback. On the CPU the cost is instead one compiled program of its own
-# (``_value_and_grad``), called from the host for the step's own evaluation and, through
-# ``jax.pure_callback``, for each line-search trial; the update (``_update``) is a small program
-# without the cost. The host evaluates a design with the modal form alone first and again with the
-# full solver choice where the modal form refused it (``_cost.optimistic_static``), then keeps the
-# full choice for the rest of the run: every evaluation, line-search trials included, is the one
-# an undecided Auto gives. The accepted trial of a line search is the next step's own evaluation
-# (the same position, bit for bit, measured: it is looked up, not evaluated twice).
-#
-# Differentiation: the line search needs the value c(u) and its gradient. ``_line_search_value``
-# is a ``custom_vjp`` whose forward pass asks the host for both, c(u) and g = dc/du (one
-# evaluation); the residual is g, and the pullback of a cotangent w is w g - the VJP of a scalar
-# function, exact (no derivative of the callback itself is taken). The token (an integer array, a
-# traced argument, so that one compiled update serves every run) names the run's evaluator.
-#
-# Measured 2026-12-21 (2-core CPU, the test session's compiler settings): the README's ISO problem
-# (207 L-BFGS steps) 7.3 s for the first run with compilation instead of 11.3 s, 1.8 s instead of
-# 2.4 s for a second run; the paper vehicle's hull problem (18 speeds, 67 steps) 4.9 s instead of
-# 6.5 s, 0.33 s instead of 0.74 s.
-
-_EVALUATORS: dict[int, "_HostCost"] = {}
-_TOKENS = itertools.count(1)
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def _value_and_grad(static, data, u):
-    """(cost, gradient in u, parts, parameter values) at position u: the cost's one compiled program."""
-    (value, parts), grad = jax.value_and_grad(functools.partial(_objective, static, data), has_aux=True)(u)
-    return value, grad, parts, _position_to_values(data, u)
-
-
-class _HostCost:
-    """A run's evaluations of the cost at concrete positions (numpy results), modal form first.
-
-    ``static`` is the problem's structure, ``fast`` its modal-only variant (None: ``static``
-    throughout). The last few evaluations are kept, keyed by the position's bytes, so that the
-    step after a line search reuses its accepted trial. An exception raised during a line-search
-    trial (Ctrl-C above all) is kept in ``pending`` and raised by ``raise_pending`` after the
-    update, instead of inside XLA.
-    """
-
-    _KEEP = 8
-
-    def __init__(self, static, fast, data):
-        self.static, self.full, self.data = (fast if fast is not None else static), static, data
-        self.cache: dict[bytes, tuple] = {}
-        self.pending: BaseException | None = None
-        # jax runs a callback under default_device(cpu:0), part of the jit cache key: the trials
-        # are evaluated under the caller's setting, so that they share the step's compiled cost
-        self.device = jax.config.jax_default_device
-
-    def __call__(self, u):
-        u = np.asarray(u, dtype=np.float64)
-        key = u.tobytes()
-        if key in self.cache:
-            return self.cache[key]
-        out = _value_and_grad(self.static, self.data, u)
-        if self.static is not self.full and bool(out[2].refused):
-            self.static = self.full  # the full choice from here on
-            out = _value_and_grad(self.full, self.data, u)
-        out = jax.device_get(out)
-        if len(self.cache) >= self._KEEP:
-            self.cache.pop(next(iter(self.cache)))
-        self.cache[key] = out
-        return out
-
-    def raise_pending(self):
-        if self.pending is not None:
-            error, self.pending = self.pending, None
-            raise error
-
-
-def _host_value_and_grad(token, u):
-    cost = _EVALUATORS[int(token)]
-    if cost.pending is None:
-        try:
-            with jax.default_device(cost.device):
-                value, grad = cost(u)[:2]
-            return np.float64(value), np.asarray(grad, dtype=np.float64)
-        except BaseException as error:  # noqa: BLE001 - raised again by the host after the update
-            cost.pending = error
-    return np.float64(np.nan), np.full(np.shape(u), np.nan)  # a failed trial: the line search shortens
-
-
-def _host_callback(u, token):
-    shapes = (jax.ShapeDtypeStruct((), jnp.float64), jax.ShapeDtypeStruct(u.shape, jnp.float64))
-    return jax.pure_callback(_host_value_and_grad, shapes, token, u)
-
-
-@jax.custom_vjp
-def _line_search_value(u, token):
-    return _host_callback(u, token)[0]
-
-
-def _line_search_value_fwd(u, token):
-    value, grad = _host_callback(u, token)
-    return value, grad
-
-
-def _line_search_value_bwd(grad, w):
-    return w * grad, None
-
-
-_line_search_value.defvjp(_line_search_value_fwd, _line_search_value_bwd)
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _update(kind, memory_size, hyper, u, value, grad, opt_state, token):
-    """The optimiser's update at u from the value and gradient there (the CPU step's program)."""
-    opt = _make_optimizer(kind, hyper, memory_size)
-    if kind == "lbfgs":
-        updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad,
-                                        value_fn=lambda x: _line_search_value(x, token))
-    else:
-        updates, opt_state = opt.update(grad, opt_state, u)
-    return optax.apply_updates(u, updates), _strong(opt_state)
 
 
 def _strong(tree):
@@ -273,17 +151,15 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
          lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
     """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
 
-    On the CPU the cost (value, gradient, diagnostics) is one compiled program called from the
-    host, once per step and once per line-search trial, and the update another: the step holds
-    no copy of the cost, where a step compiled as one program holds three (its own evaluation and
-    two in optax's zoom line search). With the default solver (``"auto"``) the cost is compiled
-    with the modal closed form alone; a design it refuses is evaluated again with the full choice
-    (modal form or block elimination per design), which then serves the rest of the run. Where
-    output filters repeat a mode (Wk with We, one filter at several stations), which the modal
-    form cannot take in one system, the modal cost solves one system per filter copy (the measure
-    needs no covariance between two filters' outputs). Measured on the README's ISO problem (2-core
-    CPU): 207 L-BFGS steps in 7.3 s with compilation, 1.8 s once compiled (11.3 s and 2.4 s with
-    the step in one program). Off the CPU the step is one program.
+    With the default solver (``"auto"``, on the CPU) the step is compiled with the modal closed
+    form alone, about half the compile time of the per-design choice with its block-elimination
+    fallback; the first step in which a modal evaluation (line-search trials included) refuses a
+    design is rerun with the full choice, which then takes the rest of the run. Where output
+    filters repeat a mode (Wk with We, one filter at several stations), which the modal form
+    cannot take in one system, the modal step solves one system per filter copy (the measure
+    needs no covariance between two filters' outputs; the full step keeps block elimination on
+    the combined system). Measured on the README's ISO problem (2-core CPU): 207 L-BFGS steps in
+    2.4 s instead of 215 in 10.8 s, the step compiling in 8.6 s instead of 5.9 s.
 
     The default stops on stationarity: the gradient in the unconstrained position u, which is
     d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
@@ -364,12 +240,9 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=learning_rate, final_fraction=final_lr_fraction,
                                                         total=max_steps, offset=step_offset).items()}
     static, data = problem.static, problem.data
-    on_host = on_cpu()  # the cost evaluated from the host (CPU), or the whole step in one program
-    if on_host:
-        host_cost = _HostCost(static, optimistic_static(static, problem.vehicle, data["stations"]), data)
-        token_value = next(_TOKENS)
-        _EVALUATORS[token_value] = host_cost
-        token = jnp.asarray(token_value, dtype=jnp.int32)
+    # the modal-only step while no design in it is refused, then the full one (``_cost``)
+    fast = optimistic_static(static, problem.vehicle, data["stations"])
+    refusals = modal_refusals() if fast is not None else 0
     u = jnp.asarray(u, dtype=jnp.float64)
     opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
     records = []
@@ -380,13 +253,15 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     try:
         while True:
             u_now = u
-            if on_host:
-                value, grad, parts, values = host_cost(u)
-                gnorm = np.linalg.norm(grad)
-            else:
-                u_next, opt_state_next, parts, gnorm, values = _step(static, kind, lbfgs_memory, data, hyper, u,
-                                                                    opt_state)
-                parts, gnorm, values = jax.device_get((parts, gnorm, values))
+            out = None
+            if fast is not None:
+                out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
+                if bool(out[2].refused) or (kind == "lbfgs" and modal_refusals() != refusals):
+                    out, fast = None, None
+            if out is None:
+                out = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
+            u, opt_state, parts, gnorm, values = out
+            parts, gnorm, values = jax.device_get((parts, gnorm, values))
             cost, gnorm = float(parts.cost), float(gnorm)
             records.append((step, cost, float(parts.comfort), float(parts.penalty), float(parts.travel),
                             float(parts.load), gnorm, np.asarray(values)))  # one append: safe against Ctrl-C
@@ -413,17 +288,9 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             if stop is not None:
                 stopped_by = stop
                 break
-            if on_host:
-                u, opt_state = _update(kind, lbfgs_memory, hyper, u, value, grad, opt_state, token)
-                host_cost.raise_pending()  # a Ctrl-C during a line-search trial
-            else:
-                u, opt_state = u_next, opt_state_next
             step += 1
     except KeyboardInterrupt:
         stopped_by = "interrupted"
-    finally:
-        if on_host:
-            _EVALUATORS.pop(token_value, None)
     columns = list(zip(*records)) if records else [()] * len(TuningHistory._fields)
     history = TuningHistory(np.asarray(columns[0], dtype=int),
                             *(np.asarray(c, dtype=float) for c in columns[1:7]),
