@@ -446,6 +446,12 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     # the baseline's metrics (eager, modal first) are the full evaluation's: the modal form refused it
     data = {k: x for k, x in p.data.items() if k not in _cost._PARAMETER_KEYS}
     assert p.baseline_metrics.cost == float(_cost._evaluate_jit(p.static, data, p.vehicle)["cost"])
+    # an outside optimiser's value and gradient (modal form first, eagerly) are the full choice's too
+    log_values = np.log(p.initial_values)
+    value, grad = p.objective_log_and_grad(log_values)
+    full = _cost._objective_log_and_grad(p.static, p.data, jnp.asarray(log_values))
+    assert np.isfinite(float(value)) and float(value) == float(full[0])
+    np.testing.assert_array_equal(np.asarray(grad), np.asarray(full[1]))
     res = tu.tune(p, "adam", max_steps=4)
     assert res.stopped_by == "max_steps" and np.all(np.isfinite(res.history.cost))  # the first step rerun
     # the step's own evaluation reports a refusal in its outputs; an L-BFGS line-search trial by a callback

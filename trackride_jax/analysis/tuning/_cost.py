@@ -272,8 +272,22 @@ def _cost_at_values(static, data, values):
 
 @functools.partial(jax.jit, static_argnums=0)
 def _objective_log_and_grad(static, data, log_values):
-    f = lambda x: _objective_values(static, data, jnp.exp(x))[0]
-    return jax.value_and_grad(f)(log_values)
+    """(cost, d cost / d log values, refused) at log parameter values."""
+    (value, parts), grad = jax.value_and_grad(lambda x: _objective_values(static, data, jnp.exp(x)),
+                                              has_aux=True)(log_values)
+    return value, grad, parts.refused
+
+
+def objective_log_and_grad(static, fast, data, log_values):
+    """(cost, d cost / d log values) for an outside optimiser: concrete values are evaluated with
+    the modal-only structure ``fast`` first (half the compile time, as ``tune``'s step), again
+    with the full solver choice where the modal form refused the design; traced values, or
+    ``fast`` None, take the full choice."""
+    if fast is not None and is_concrete(log_values):
+        value, grad, refused = _objective_log_and_grad(fast, data, log_values)
+        if not bool(refused):
+            return value, grad
+    return _objective_log_and_grad(static, data, log_values)[:2]
 
 
 @functools.partial(jax.jit, static_argnums=0)

@@ -21,7 +21,7 @@ from ...solvers._covariance import check_stationary
 from ...solvers._forcing import squarings_for
 from ...solvers._lyapunov import get_solver
 from ._cost import (_EXTRA_SQUARINGS, _Static, _cost_at_position, _cost_at_values, _evaluate, _forcing_matrix_jit,
-                    _objective_log_and_grad, _rows_norm)
+                    _rows_norm, objective_log_and_grad, optimistic_static)
 from ._parametrisation import _position_to_values, _values_to_vehicle
 from ._spec import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, PARAMETRISATIONS, MissionProfile, _measure_spec
 
@@ -558,9 +558,13 @@ class TuningProblem:
         """(cost, d cost / d log values) for log parameter values (numpy in, jax out; jitted).
 
         The same cost in the same parametrisation, for an outside optimiser with box bounds
-        ``log(lower) <= log values <= log(upper)`` (e.g. scipy L-BFGS-B).
+        ``log(lower) <= log values <= log(upper)`` (e.g. scipy L-BFGS-B). Concrete values take the
+        modal closed form alone first, and the full solver choice where it refuses the design.
         """
-        return _objective_log_and_grad(self._static, self._data, jnp.asarray(log_values, dtype=jnp.float64))
+        if not hasattr(self, "_fast_static"):
+            self._fast_static = optimistic_static(self._static, self.vehicle, self._data["stations"])
+        return objective_log_and_grad(self._static, self._fast_static, self._data,
+                                      jnp.asarray(log_values, dtype=jnp.float64))
 
     def evaluate(self, vehicle: Vehicle) -> TuningMetrics:
         """Exact metrics of any design with the baseline's structure (eager, numpy out)."""
