@@ -131,15 +131,8 @@ def _count_modal_refusals(refused):
 
 
 def modal_refusals() -> int:
-    """How many optimistic evaluations so far found a design the modal form refused.
-
-    Read it after fetching an output of the program whose evaluations it is to count: the
-    optimistic solver runs on the CPU only, where a program's host callbacks run inside its
-    execution, so they have all returned once any of its outputs is on the host. (No
-    ``jax.effects_barrier`` here: it cost ~2 ms per L-BFGS step, a third of the step, measured
-    2026-12-21 on the paper vehicle's hull problem, 18 speeds: 6.2 -> 4.2 ms, 2.9 ms with the
-    optimistic step off.)
-    """
+    """How many optimistic evaluations so far found a design the modal form refused."""
+    jax.effects_barrier()
     return _MODAL_REFUSALS[0]
 
 

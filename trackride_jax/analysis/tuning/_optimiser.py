@@ -256,7 +256,6 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             out = None
             if fast is not None:
                 out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
-                # the step's outputs first (bool waits for them), then the trials' count (``modal_refusals``)
                 if bool(out[2].refused) or (kind == "lbfgs" and modal_refusals() != refusals):
                     out, fast = None, None
             if out is None:
