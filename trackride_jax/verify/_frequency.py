@@ -98,7 +98,6 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     speed, _ = check_inputs(vehicle, terrain, speed, stationary=True)
     rows = np.asarray(_check_rows(vehicle, rows))
     fx, dx = (np.asarray(m) for m in vehicle_state_space(vehicle))
-    nx = fx.shape[0]
     tau = np.asarray(vehicle.lag_distances) / float(speed)
     # the terrain's PSD from its exponential components, in numpy (model docstring: S_h of each
     # component is c_k / pi beta_k / (omega^2 + beta_k^2), beta_k = a_k V)
@@ -132,20 +131,7 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
     lam = np.linalg.eigvals(fx)
     w_modes = np.sort(np.abs(lam.imag[lam.imag > 0]))
     w_top = 50.0 * max(float(np.max(np.abs(lam))), float(np.max(beta)))
-    c_x, c_h = rows[:, :nx].astype(complex), rows[:, nx:].astype(complex)
-
-    def integrand_many(w):
-        """S_y(omega) of every output row at the frequencies ``w``, shape (F, n_outputs)."""
-        out = np.empty((w.size, rows.shape[0]))
-        for lo in range(0, w.size, _SOLVE_CHUNK):  # (chunk, n_x, n_x) complex at a time: ~40 MB for 7 wheels
-            wc = w[lo:lo + _SOLVE_CHUNK]
-            e = np.exp(-1j * wc[:, None] * tau[None, :])  # (F, N)
-            x = np.linalg.solve(1j * wc[:, None, None] * np.eye(nx) - fx, (e @ dx.T)[..., None])[..., 0]
-            y = x @ c_x.T + e @ c_h.T
-            if weighting is not None:
-                y = y * _gains(weighting, wc)[:, None]
-            out[lo:lo + wc.size] = np.abs(y) ** 2 * terrain_psd_many(wc)[:, None]
-        return out
+    integrand_many = _output_psd_many(fx, dx, tau, rows, terrain_psd_many, weighting)
 
     # quad asks for one frequency at a time, and each row's integral at the same nodes (same break
     # points): the integrand of every row is evaluated once per frequency and kept. The nodes of
@@ -163,7 +149,7 @@ def frequency_domain_variance(vehicle, terrain, speed, rows, rtol=1e-10, weighti
         return float(hit[i])
 
     w_far = _FAR * w_top
-    near_tail = _oscillating_tail(fx, dx, tau, rows, w_top, w_far, terrain_psd_many, weighting)
+    near_tail = _oscillating_tail(integrand_many, tau, w_top, w_far)
     out = []
     for i, tail_near in enumerate(near_tail):
         total = 0.0
@@ -204,24 +190,53 @@ def _expected_nodes(breaks):
     return np.concatenate([centre, (centre[:, None] - absc).ravel(), (centre[:, None] + absc).ravel()])
 
 
-_SOLVE_CHUNK = 4096  # frequencies per batched solve in frequency_domain_variance
 _FAR = 20.0  # the panels cover [w_top, 20 w_top]
 _GAUSS = np.polynomial.legendre.leggauss(10)  # nodes and weights on [-1, 1], exact to degree 19
 _CHUNK = 65536  # frequencies per vectorised step (bounds the memory to ~20 MB per step)
 
 
-def _oscillating_tail(fx, dx, tau, rows, w_lo, w_hi, terrain_psd_many, weighting):
-    """int_{w_lo}^{w_hi} S_y(omega) d omega per output row, by 10-point Gauss-Legendre panels.
+def _output_psd_many(fx, dx, tau, rows, terrain_psd_many, weighting):
+    """The function omega -> S_y(omega) of every output row, shape (F, n_outputs), vectorised.
 
-    |y|^2 carries the wheels' phases e^{j omega (tau_i - tau_j)}, so the integrand oscillates with
-    periods down to 2 pi / (tau_N - tau_1) however fast it decays; each panel spans at most half of
-    the shortest period (10 nodes integrate a half period of a sinusoid to ~1e-15). The state
-    response comes from one complex Schur form F_X = Z T Z^H (unitary: backward stable also for a
-    defective F_X) and a triangular solve per frequency, vectorised over frequencies.
+    The state response comes from one complex Schur form F_X = Z T Z^H (unitary: backward stable
+    also for a defective F_X) and a triangular solve per frequency, vectorised over frequencies.
     """
     from scipy import linalg  # here, not at import (as scipy.integrate above)
 
     nx = fx.shape[0]
+    t, z = linalg.schur(fx.astype(complex), output="complex")
+    zd = z.conj().T @ dx.astype(complex)  # (nx, N)
+    c_x = rows[:, :nx].astype(complex) @ z  # outputs on the Schur coordinates
+    c_h = rows[:, nx:].astype(complex)
+
+    def psd(omega):
+        out = np.empty((omega.size, rows.shape[0]))
+        for lo in range(0, omega.size, _CHUNK):
+            w = omega[lo:lo + _CHUNK]
+            e = np.exp(-1j * w[:, None] * tau[None, :])  # (F, N)
+            b = e @ zd.T  # (F, nx): Z^H D_X e per frequency
+            if w.size < nx:  # a few frequencies (quad's single nodes): one LAPACK solve each is cheaper
+                x = np.linalg.solve(1j * w[:, None, None] * np.eye(nx) - t, b[..., None])[..., 0]
+            else:  # (j omega - T) x = b, T upper triangular: back substitution vectorised over frequencies
+                x = np.empty_like(b)
+                for i in range(nx - 1, -1, -1):
+                    x[:, i] = (b[:, i] + x[:, i + 1:] @ t[i, i + 1:]) / (1j * w - t[i, i])
+            y = x @ c_x.T + e @ c_h.T  # (F, n_outputs)
+            if weighting is not None:
+                y = y * _gains(weighting, w)[:, None]
+            out[lo:lo + w.size] = np.abs(y) ** 2 * terrain_psd_many(w)[:, None]
+        return out
+
+    return psd
+
+
+def _oscillating_tail(output_psd_many, tau, w_lo, w_hi):
+    """int_{w_lo}^{w_hi} S_y(omega) d omega per output row, by 10-point Gauss-Legendre panels.
+
+    |y|^2 carries the wheels' phases e^{j omega (tau_i - tau_j)}, so the integrand oscillates with
+    periods down to 2 pi / (tau_N - tau_1) however fast it decays; each panel spans at most half of
+    the shortest period (10 nodes integrate a half period of a sinusoid to ~1e-15).
+    """
     span = float(np.max(tau) - np.min(tau))
     width = min(w_hi - w_lo, np.pi / span) if span > 0 else w_hi - w_lo
     n_panels = int(np.ceil((w_hi - w_lo) / width))
@@ -230,23 +245,7 @@ def _oscillating_tail(fx, dx, tau, rows, w_lo, w_hi, terrain_psd_many, weighting
     half = 0.5 * np.diff(edges)
     nodes = ((edges[:-1] + edges[1:])[:, None] * 0.5 + half[:, None] * x_gl[None, :]).reshape(-1)
     weights = (half[:, None] * w_gl[None, :]).reshape(-1)
-    t, z = linalg.schur(fx.astype(complex), output="complex")
-    zd = z.conj().T @ dx.astype(complex)  # (nx, N)
-    c_x = rows[:, :nx].astype(complex) @ z  # outputs on the Schur coordinates
-    c_h = rows[:, nx:].astype(complex)
-    total = np.zeros(rows.shape[0])
-    for lo in range(0, nodes.size, _CHUNK):
-        w, wt = nodes[lo:lo + _CHUNK], weights[lo:lo + _CHUNK]
-        e = np.exp(-1j * w[:, None] * tau[None, :])  # (F, N)
-        b = e @ zd.T  # (F, nx): Z^H D_X e per frequency
-        x = np.empty_like(b)
-        for i in range(nx - 1, -1, -1):  # (j omega - T) x = b, T upper triangular
-            x[:, i] = (b[:, i] + x[:, i + 1:] @ t[i, i + 1:]) / (1j * w - t[i, i])
-        y = x @ c_x.T + e @ c_h.T  # (F, n_outputs)
-        if weighting is not None:
-            y = y * _gains(weighting, w)[:, None]
-        total += (wt * terrain_psd_many(w)) @ (np.abs(y) ** 2)
-    return total
+    return weights @ output_psd_many(nodes)
 
 
 def _gains(weighting, w):
