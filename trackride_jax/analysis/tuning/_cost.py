@@ -271,16 +271,22 @@ def _objective_log_and_grad(static, data, log_values):
     return value, grad, parts.refused
 
 
+def _modal_first(static, fast, concrete, function, refused_of, *args):
+    """``function(structure, *args)`` with the modal-only structure ``fast`` first where the inputs
+    are ``concrete`` (half the compile time, as ``tune``'s step), again with the full ``static``
+    where ``refused_of(output)`` says the modal form refused the design; traced inputs, or ``fast``
+    None, take the full choice."""
+    if fast is not None and concrete:
+        out = function(fast, *args)
+        if not bool(refused_of(out)):
+            return out
+    return function(static, *args)
+
+
 def objective_log_and_grad(static, fast, data, log_values):
-    """(cost, d cost / d log values) for an outside optimiser: concrete values are evaluated with
-    the modal-only structure ``fast`` first (half the compile time, as ``tune``'s step), again
-    with the full solver choice where the modal form refused the design; traced values, or
-    ``fast`` None, take the full choice."""
-    if fast is not None and is_concrete(log_values):
-        value, grad, refused = _objective_log_and_grad(fast, data, log_values)
-        if not bool(refused):
-            return value, grad
-    return _objective_log_and_grad(static, data, log_values)[:2]
+    """(cost, d cost / d log values) for an outside optimiser, modal form first (``_modal_first``)."""
+    return _modal_first(static, fast, is_concrete(log_values), _objective_log_and_grad, lambda out: out[2],
+                        data, log_values)[:2]
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -296,19 +302,15 @@ def _forcing_matrix_jit(static, vehicle, stations, beta):
 _PARAMETER_KEYS = ("k_map", "c_map", "log_lo", "log_span")  # not needed to evaluate a design
 
 
-def _evaluate(static, data, vehicle):
+def _evaluate(static, fast, data, vehicle):
     """Metrics of a design (eager); the parametrisation's arrays are left out of the jit key.
 
-    Like ``tune``'s step, a concrete design is evaluated with the modal form alone first and
-    again with the full solver choice only when the modal form refused it.
+    Like ``tune``'s step, a concrete design is evaluated with the modal-only structure ``fast``
+    (``optimistic_static``) first and again with the full solver choice only when the modal form
+    refused it (``_modal_first``).
     """
     data = {k: v for k, v in data.items() if k not in _PARAMETER_KEYS}
-    fast = optimistic_static(static, vehicle, data["stations"]) if is_concrete(vehicle) else None
-    if fast is not None:
-        out = _evaluate_jit(fast, data, vehicle)
-        if not bool(out["refused"]):
-            return out
-    return _evaluate_jit(static, data, vehicle)
+    return _modal_first(static, fast, is_concrete(vehicle), _evaluate_jit, lambda out: out["refused"], data, vehicle)
 
 
 @functools.partial(jax.jit, static_argnums=0)

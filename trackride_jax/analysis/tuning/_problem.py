@@ -391,7 +391,9 @@ class TuningProblem:
         data["balance"] = jnp.asarray(np.asarray(balance, dtype=np.float64))
         self.solver = dataclasses.replace(self.solver, max_squarings=squarings)
         self._static = self._static._replace(solver=self.solver)
-        base = _evaluate(self._static, data, vehicle)
+        # the same structure with the modal form alone, for the eager evaluations (None where it does not apply)
+        self._fast_static = optimistic_static(self._static, vehicle, data["stations"])
+        base = _evaluate(self._static, self._fast_static, data, vehicle)
         if not float(base["mission"]) > 0:
             raise InvalidParameterError("the baseline comfort measure is zero: nothing to tune")
         static_load = np.asarray(base["static_load"])
@@ -561,8 +563,6 @@ class TuningProblem:
         ``log(lower) <= log values <= log(upper)`` (e.g. scipy L-BFGS-B). Concrete values take the
         modal closed form alone first, and the full solver choice where it refuses the design.
         """
-        if not hasattr(self, "_fast_static"):
-            self._fast_static = optimistic_static(self._static, self.vehicle, self._data["stations"])
         return objective_log_and_grad(self._static, self._fast_static, self._data,
                                       jnp.asarray(log_values, dtype=jnp.float64))
 
@@ -570,7 +570,7 @@ class TuningProblem:
         """Exact metrics of any design with the baseline's structure (eager, numpy out)."""
         if not isinstance(vehicle, Vehicle) or vehicle.n_wheels != self.vehicle.n_wheels:
             raise InvalidParameterError("vehicle must be a Vehicle with the baseline's number of wheels")
-        out = jax.device_get(_evaluate(self._static, self._data, vehicle))
+        out = jax.device_get(_evaluate(self._static, self._fast_static, self._data, vehicle))
         ms = np.asarray(out["ms"])
         rms = self.measure != "absorbed_power" and not (self.measure_spec is not None and self.measure_spec.mean_square)
         mission = float(out["mission"])
