@@ -68,3 +68,47 @@ def test_closed_pipe_ends_quietly():
     proc.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     assert proc.returncode == 141
+
+
+@pytest.mark.parametrize("layout", ["unbuffered", "buffered"])
+@pytest.mark.parametrize("reader_leaves", [True, False])
+def test_csv_to_standard_output_is_whole_or_ends_with_status_141(monkeypatch, reader_leaves, layout):
+    """``trackride rms --out - | head -1``: the CSV (~190 kB) is one write to a pipe that holds 64 kB.
+    Under ``PYTHONUNBUFFERED=1`` (``python -u``, common in containers) ``sys.stdout.buffer`` is the raw
+    file, whose write returns the part the kernel took when the reader leaves in the middle (or a
+    signal interrupts it), without an error: a single write ended the command with status 0 and half
+    a CSV. Now the rest is written and the next write fails: 141, as for the table. A reader that
+    stays gets every row, in either layout of standard output."""
+    import io
+    import os
+    import threading
+
+    read_fd, write_fd = os.pipe()
+    got = bytearray()
+
+    def reader():
+        with os.fdopen(read_fd, "rb", buffering=0) as fh:
+            while chunk := fh.read(4096):
+                got.extend(chunk)
+                if reader_leaves and b"\n" in got:
+                    return  # like `head -1`: one line, then the pipe's read end is closed
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    raw = io.FileIO(write_fd, "w", closefd=False)
+    out = (io.TextIOWrapper(raw, write_through=True) if layout == "unbuffered"  # as Python builds it for -u
+           else io.TextIOWrapper(io.BufferedWriter(raw)))
+    monkeypatch.setattr(sys, "stdout", out)
+    try:
+        status = main(["rms", "--speeds", "0.05:200:0.05", "--out", "-"])
+    finally:
+        os.close(write_fd)
+        thread.join(timeout=60)
+    if reader_leaves:
+        assert status == 141
+    else:
+        assert status == 0
+        lines = [line for line in got.decode().splitlines() if not line.startswith("#")]
+        assert lines[0].startswith("speed_m_per_s") and len(lines) == 1 + 4000
+        assert float(lines[-1].split(",")[0]) == pytest.approx(200.0, rel=1e-12)
+

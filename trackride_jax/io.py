@@ -321,6 +321,23 @@ def check_output_dir(path, option: str = "--out") -> Path:
     return target
 
 
+def _write_all(stream, data: bytes) -> None:
+    """Write all of ``data`` to a binary stream (a pipe, a FIFO, standard output) and flush it.
+
+    An unbuffered stream's ``write`` (``sys.stdout.buffer`` under ``PYTHONUNBUFFERED=1`` or
+    ``python -u``: the raw file) returns the bytes the kernel took when the reader of a pipe
+    leaves in the middle or a signal interrupts it (73 728 of 600 000 bytes here, no error), so one
+    call could end a command with status 0 and half its CSV; the loop writes the rest, and the next
+    write raises ``BrokenPipeError`` (status 141 in the CLI)."""
+    view = memoryview(data)
+    while view:
+        written = stream.write(view)
+        if not written:  # 0 (or None: a non-blocking stream that took nothing): never loop on it
+            raise BrokenPipeError(32, "the output stream took no more data")
+        view = view[written:]
+    stream.flush()
+
+
 def atomic_write_bytes(path, data: bytes) -> None:
     """Bytes version of :func:`atomic_write_text`.
 
@@ -333,13 +350,12 @@ def atomic_write_bytes(path, data: bytes) -> None:
         import sys
 
         sys.stdout.flush()
-        sys.stdout.buffer.write(data)
-        sys.stdout.buffer.flush()
+        _write_all(sys.stdout.buffer, data)
         return
     path = _through_links(Path(path))
     if _is_special(path):
         with open(path, "wb") as fh:
-            fh.write(data)
+            _write_all(fh, data)
         return
     if path.is_dir():
         raise OutputPathError(f"cannot write {path}: it is a directory")
