@@ -112,3 +112,13 @@ def test_csv_to_standard_output_is_whole_or_ends_with_status_141(monkeypatch, re
         assert lines[0].startswith("speed_m_per_s") and len(lines) == 1 + 4000
         assert float(lines[-1].split(",")[0]) == pytest.approx(200.0, rel=1e-12)
 
+
+@pytest.mark.parametrize("argv,option", [(["rms", "--k-s", "abc"], "--k-s"), (["rms", "--solver", "lu"], "--solver"),
+                                         (["terrain", "foo", "x.csv"], "action"), (["rms", "--bogus"], "--bogus")])
+def test_argparse_errors_are_one_line_with_status_2(capsys, argv, option):
+    """Bad input is one line naming the option and status 2 (README), argparse's own errors too."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and option in err and "usage" not in err, err

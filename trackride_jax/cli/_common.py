@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 
 import numpy as np
@@ -9,6 +10,16 @@ import numpy as np
 from .. import io as tio
 from .._errors import InvalidParameterError
 from ..model._vehicle import paper_vehicle
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse's parser with the command line's contract for bad input: one line,
+    ``trackride rms: error: argument --k-s: invalid float value: 'abc' (see trackride rms --help)``,
+    and exit status 2 - not the usage block argparse prints before it. Subcommand parsers are of
+    the same class (argparse builds them with the parent's)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def parse_speeds(text: str) -> np.ndarray:

@@ -19,7 +19,7 @@ import sys
 
 from .._errors import InvalidParameterError
 from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
-from ._common import interrupt_outside_gc_callbacks
+from ._common import CommandParser, interrupt_outside_gc_callbacks
 from ._common import parse_speeds  # noqa: F401  (public: trackride_jax.cli.parse_speeds)
 from ._reproduce import run_reproduce  # noqa: F401  (public: trackride_jax.cli.run_reproduce)
 
@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``trackride`` argument parser with every command of :data:`COMMANDS`."""
     from .. import __version__
 
-    parser = argparse.ArgumentParser(prog="trackride", description="Stationary ride response of tracked vehicles.")
+    parser = CommandParser(prog="trackride", description="Stationary ride response of tracked vehicles.")
     parser.add_argument("--version", action="version", version=f"trackride_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:

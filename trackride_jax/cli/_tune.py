@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
+from ._common import CommandParser
 
 CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -117,7 +118,7 @@ def add_parser(subparsers):
 
 def build_parser() -> argparse.ArgumentParser:
     """A standalone parser for ``tune`` (used by ``studies/tune_paper_vehicle.py``)."""
-    p = argparse.ArgumentParser(prog="trackride tune", description="Tune per-wheel suspension stiffness k_s and "
+    p = CommandParser(prog="trackride tune", description="Tune per-wheel suspension stiffness k_s and "
                                 "damping c_s (optax) over a mission profile, subject to travel and wheel-load limits.")
     add_arguments(p)
     p.set_defaults(func=cmd_tune, out_kind="dir")
