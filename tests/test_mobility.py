@@ -119,6 +119,24 @@ def test_cli_mobility_writes_csv_and_plot(tmp_path):
     assert abs(v - brute_force_lowest_crossing(tr.paper_vehicle(), tr.Terrain(r_m**2, 1.5), 6.0)) < 1e-6
 
 
+
+def test_mobility_plot_shows_a_design_reached_at_one_roughness_only():
+    """A limit reached at one roughness between two where it is not: NaN on both sides, so without
+    markers its line has zero length and the design is missing from the plot."""
+    from trackride_jax.analysis._mobility import MobilityCurve
+    from trackride_jax.plotting import plot_mobility_curves
+
+    r = np.array([0.01, 0.02, 0.03])
+    curve = MobilityCurve(roughness=r, speed=np.array([np.nan, 8.0, np.nan]), reached=np.array([False, True, False]),
+                          at_lowest_speed=np.zeros(3, bool), threshold=6.0, unit="W", output="absorbed_power",
+                          station="cg", speed_range=(0.5, 30.0), band=None, shape_roughness=0.01,
+                          speeds=np.array([0.5, 30.0]), unit_quantity=np.array([1.0, 2.0]))
+    ax = plot_mobility_curves([curve], ["one point"]).axes[0]
+    design, cap = ax.get_lines()[:2]
+    assert design.get_label() == "one point" and design.get_marker() == "o"
+    np.testing.assert_allclose(np.asarray(design.get_ydata(), float)[1], 8.0 * 3.6)
+    assert cap.get_marker() == "o" and cap.get_linestyle() == ":"  # the unreached ones, at 30 m/s
+
 def test_detrended_roughness_against_detrending_simulated_profiles():
     """rms of a profile detrended by a least-squares line per segment: the closed form against
     simulated profiles cut into segments and detrended with scipy.signal.detrend."""

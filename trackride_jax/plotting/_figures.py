@@ -245,11 +245,13 @@ def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     for j, c in enumerate(curves):
-        line, = ax.plot(c.roughness_in, c.speed * 3.6, linewidth=1.5,
+        # a marker at every roughness: a point between two where the limit is not reached (NaN) is
+        # otherwise a line of zero length, and the design would not show at all
+        line, = ax.plot(c.roughness_in, c.speed * 3.6, linewidth=1.5, marker="o", markersize=3,
                         label=None if labels is None else labels[j])
         if not np.all(c.reached):
             cap = np.where(c.reached, np.nan, c.speed_range[1] * 3.6)
-            ax.plot(c.roughness_in, cap, linestyle=":", color=line.get_color(),
+            ax.plot(c.roughness_in, cap, linestyle=":", marker="o", markersize=3, fillstyle="none", color=line.get_color(),
                     label=f"limit not reached below {c.speed_range[1] * 3.6:g} km/h" if j == 0 else None)
     ax.set_xscale("log")
     ax.set_xlabel("rms roughness [in]")
