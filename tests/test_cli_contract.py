@@ -150,6 +150,17 @@ def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
     assert re.search(match, err), err
 
 
+
+def test_terrain_fit_band_error_names_the_option(tmp_path, capsys):
+    """The fit's own check of ``band`` (outside the measured range, or reversed) in the CLI's words."""
+    profile = tmp_path / "p.csv"
+    x = np.arange(4000) * 0.05
+    np.savetxt(profile, np.column_stack([x, 0.01 * np.sin(x)]), delimiter=",", header="distance_m,elevation_m",
+               comments="")
+    assert main(["terrain", "fit", str(profile), "--band", "5,1", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("trackride: error: --band must be") and len(err.strip().splitlines()) == 1, err
+
 def test_version_and_choices_in_help(capsys):
     from trackride_jax import __version__
     from trackride_jax.cli import build_parser

@@ -60,6 +60,7 @@ _OPTION_OF_PARAMETER = {
     "c_s": (("c_s", "--c-s"),), "sigma2": (("sigma2", "--sigma2"),), "alpha": (("alpha", "--alpha"),),
     "station": (("station", "--station"),), "travel_limit": (("travel_limit", "--travel-limit"),),
     "load_fraction": (("load_fraction", "--load-fraction"),), "pitch_length": (("pitch_length", "--pitch-length"),),
+    "band": (("band", "--band"),),
 }
 
 
