@@ -69,6 +69,19 @@ def test_fit_recovers_the_known_spectrum(profile):
     assert tr.terrain_roughness(fit.terrain, band) == pytest.approx(tr.terrain_roughness(TRUE, band), rel=0.05)
 
 
+
+def test_fit_plot_keeps_the_iso_class_names_inside_the_axes(profile):
+    """Each ISO 8608 class name sits on its line where the line is inside the axes (the lower classes
+    leave them before the highest frequency): never below the axis, over the tick labels."""
+    from trackride_jax.plotting import plot_profile_fit
+
+    ax = plot_profile_fit(tr.fit_profile(*profile)).axes[0]
+    lo, hi = ax.get_ylim()
+    names = [t for t in ax.texts if len(t.get_text()) == 3 and "/" in t.get_text()]  # "A/B", ..., "G/H"
+    assert len(names) >= 3
+    for t in names:
+        assert lo <= t.get_position()[1] <= hi and t.get_clip_on(), (t.get_text(), t.get_position(), (lo, hi))
+
 def test_fit_follows_a_spectrum_steeper_than_n2():
     # ISO 8608 waviness w = 3 (smoother at short wavelengths): first-order components alone
     # cannot follow it; the default fit switches to signed, correlated ones

@@ -284,15 +284,22 @@ def plot_profile_fit(fit, title: str = "") -> Figure:
     grid = np.geomspace(n[pos][0], n[pos][-1], 400)
     ax.loglog(grid, fit.terrain.spatial_psd(grid), color="C0", linewidth=1.8,
               label=f"fit ({np.asarray(fit.terrain.a).size} components)")
+    bottom = max(g[pos].min(), 1e-12) / 10
     for name, line in iso_class_lines(grid).items():
         ax.loglog(grid, line, color="C3", linestyle=":", linewidth=0.7)
-        ax.text(grid[-1], line[-1], name, fontsize=7, color="C3", ha="left", va="center")
+        # the name at the line's last point above the axis' bottom: the lower classes' lines leave the
+        # axes before the highest frequency, and a name there would sit over the tick labels
+        shown = np.nonzero(line >= 2.0 * bottom)[0]
+        if shown.size:
+            k = shown[-1]
+            ax.text(grid[k], line[k], name, fontsize=7, color="C3", ha="right" if k < grid.size - 1 else "left",
+                    va="bottom" if k < grid.size - 1 else "center", clip_on=True)
     ax.axvspan(*fit.band, color="C0", alpha=0.06, label="fitted band")
     ax.set_xlabel("spatial frequency n [cycles/m]")
     ax.set_ylabel("one-sided PSD G(n) [m$^3$]")
     ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
                           f"fit error {fit.fit_error:.2g} rms, data scatter {fit.scatter:.2g}")
-    ax.set_ylim(bottom=max(g[pos].min(), 1e-12) / 10)
+    ax.set_ylim(bottom=bottom)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return fig
