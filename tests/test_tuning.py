@@ -434,7 +434,7 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     """``tune`` compiles its step with the modal form alone (half the compile time of the cond with
     the Bartels-Stewart fallback) and, once a modal evaluation in a step is refused, reruns that
     step with the full one and keeps it: the run is then the full step's, bit for bit."""
-    from trackride_jax.analysis.tuning import _cost, _optimiser
+    from trackride_jax.analysis.tuning import _cost
 
     # four identical wheels, no track tension: two wheel-hop modes repeat for every such design
     v = tr.Vehicle(hull_mass=12000.0, hull_pitch_inertia=30000.0, wheel_mass=300.0, wheel_x=[-1.5, -0.5, 0.5, 1.5],
@@ -461,7 +461,7 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     before = _cost.modal_refusals()
     assert not np.isfinite(float(_cost._objective_jit(fast._replace(report_refusals=True), p.data, u)[0]))
     assert _cost.modal_refusals() == before + 1
-    monkeypatch.setattr(_optimiser, "optimistic_static", lambda *args: None)  # the full step throughout
+    monkeypatch.setattr(p, "_fast_static", None)  # the full step throughout
     ref = tu.tune(p, "adam", max_steps=4)
     np.testing.assert_array_equal(res.history.cost, ref.history.cost)
     np.testing.assert_array_equal(res.history.values, ref.history.values)

@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import CommandParser
+from ._common import CommandParser, parse_speeds, provenance, uninterrupted, vehicle_from_args
 
 CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -194,7 +194,6 @@ def _first_order_terrains(args):
 def problem_from_args(args):
     """A :class:`~trackride_jax.TuningProblem` from parsed arguments (validated)."""
     from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
-    from ._common import parse_speeds, vehicle_from_args
 
     vehicle = vehicle_from_args(args)
     if getattr(args, "terrain", None):
@@ -456,8 +455,6 @@ def _merge_history(previous_rows, history):
 # -- command --------------------------------------------------------------------------------------------
 
 def _provenance(args, problem):
-    from ._common import provenance
-
     terrains = "; ".join(repr(t) for t in problem.terrains)
     return provenance(args, measure=problem.measure, terrains=terrains)
 
@@ -479,8 +476,6 @@ def cmd_pareto(args) -> int:
     curve = pareto_curve(problem, args.pareto, np.linspace(lo, hi, count), max_steps=max(int(args.steps), 1))
     rows = curve.rows()
     header = list(rows[0])
-    from ._common import uninterrupted
-
     with uninterrupted():  # both files or neither
         tio.write_csv(out / f"pareto_{args.pareto}.csv", header, [[r[h] for h in header] for r in rows],
                       comments=_provenance(args, problem))
@@ -535,8 +530,6 @@ def cmd_tune(args) -> int:
                       step_offset=offset, callback=progress)
     finally:
         progress.close()
-    from ._common import uninterrupted
-
     with uninterrupted():  # the whole set of files (Ctrl-C there waits for it)
         paths = write_outputs(out, problem, result, previous, _provenance(args, problem))
     print(summary_text(problem, result), end="")

@@ -16,7 +16,7 @@ from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
 from ..._validate import check_positive_setting as _positive
 from ...model._vehicle import Vehicle
-from ._cost import _objective_jit, modal_refusals, optimistic_static
+from ._cost import _objective_jit, modal_refusals
 from ._parametrisation import _position_to_values
 from ._problem import ConstraintReport, TuningMetrics, TuningProblem
 from ._spec import ADAM_B2, OPTIMIZERS
@@ -240,8 +240,9 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=learning_rate, final_fraction=final_lr_fraction,
                                                         total=max_steps, offset=step_offset).items()}
     static, data = problem.static, problem.data
-    # the modal-only step while no design in it is refused, then the full one (``_cost``)
-    fast = optimistic_static(static, problem.vehicle, data["stations"])
+    # the modal-only step while no design in it is refused, then the full one (``_cost``); the problem
+    # computed its modal-only structure once (``optimistic_static``)
+    fast = problem._fast_static
     refusals = modal_refusals() if fast is not None else 0
     u = jnp.asarray(u, dtype=jnp.float64)
     opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
