@@ -66,6 +66,30 @@ def test_out_is_checked_before_any_work(tmp_path, monkeypatch, capsys):
     assert "--out" in capsys.readouterr().err
 
 
+def test_a_rejected_command_leaves_no_empty_output_folder(tmp_path, monkeypatch, capsys):
+    """``--out`` is created before any work (above); a command rejected after that (a bad option value,
+    a library error) takes back the folders it created, where empty, and keeps what was there."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["psd", "--metric", "jerk"]) == 2  # the default --out, psd/, in the working folder
+    assert main(["psd", "--fmax", "-1", "--out", "new/deeper/psd"]) == 2
+    assert main(["rms", "--speeds", "-1", "--out", "table/sub/rms.csv"]) == 2  # a file's missing folders
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    capsys.readouterr()
+    # folders that existed stay, and so does one the command wrote into before it failed
+    (tmp_path / "there").mkdir()
+    assert main(["psd", "--metric", "jerk", "--out", "there"]) == 2
+    assert (tmp_path / "there").is_dir()
+    from trackride_jax.outputs import _metrics
+
+    def writes_then_fails(*args, **kwargs):
+        (tmp_path / "written" / "inner" / "part.csv").write_text("x")
+        raise tr.InvalidParameterError("speed must be positive, got 0")
+
+    monkeypatch.setattr(_metrics, "metric_psd", writes_then_fails)
+    assert main(["psd", "--out", "written/inner"]) == 2
+    assert [p.name for p in (tmp_path / "written" / "inner").iterdir()] == ["part.csv"]
+
+
 def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

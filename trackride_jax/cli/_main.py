@@ -53,6 +53,35 @@ def _check_out(args) -> None:
         tio.check_output_dir(args.out)
 
 
+def _folders_out_creates(args) -> list:
+    """The folders that checking ``--out`` (:func:`_check_out`) creates: the output folder (a file's:
+    its parent) and its missing parents, deepest first; none for standard output."""
+    from pathlib import Path
+
+    kind, out = getattr(args, "out_kind", None), getattr(args, "out", None)
+    if kind is None or out is None or str(out) == "-":
+        return []
+    folder = Path(out).absolute() if kind == "dir" else Path(out).absolute().parent
+    missing = []
+    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_empty(folders) -> None:
+    """Take back the folders ``--out`` created for a command that then failed, where they are still
+    empty (deepest first): a rejected command leaves no empty ``psd/`` behind. A folder the command
+    wrote into stays, and so do the folders above it."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except FileNotFoundError:  # not created (the check stopped before it)
+            continue
+        except OSError:  # not empty (or not ours to remove): keep it and its parents
+            return
+
+
 # library parameter -> (argparse dest, option) of the commands that pass a user's option to it
 _OPTION_OF_PARAMETER = {
     "speeds": (("speeds", "--speeds"), ("speed", "--speed")), "weights": (("speed_weights", "--speed-weights"),),
@@ -100,11 +129,16 @@ def main(argv=None) -> int:
     argv = _negative_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = tuple(argv)  # the command line, for the provenance header of every file written
+    created = _folders_out_creates(args)
     try:
         _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
         with interrupt_outside_gc_callbacks():
-            return args.func(args)
+            code = args.func(args)
+        if code:
+            _remove_empty(created)
+        return code
     except (InvalidParameterError, ValueError) as exc:
+        _remove_empty(created)
         print(f"trackride: error: {_in_option_words(str(exc), args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # one line, the conventional 128 + SIGINT status, no traceback
