@@ -88,6 +88,42 @@ def test_a_rejected_command_leaves_no_empty_output_folder(tmp_path, monkeypatch,
     monkeypatch.setattr(_metrics, "metric_psd", writes_then_fails)
     assert main(["psd", "--out", "written/inner"]) == 2
     assert [p.name for p in (tmp_path / "written" / "inner").iterdir()] == ["part.csv"]
+    capsys.readouterr()
+    # Ctrl-C before anything was written (status 130) takes the new folders back too
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_rms, "rms_hull_accelerations", interrupted)
+    assert main(["rms", "--speeds", "5", "--out", "stopped/rms.csv"]) == 130
+    assert not (tmp_path / "stopped").exists()
+
+
+def test_a_write_that_fails_after_the_check_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """A full disk (or a folder removed meanwhile) after --out was checked: one line, status 2, no traceback."""
+    import errno
+
+    from trackride_jax import io as tio
+
+    def disk_full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "full" / "rms.csv"))
+
+    monkeypatch.setattr(tio, "write_csv", disk_full)
+    assert main(["rms", "--speeds", "5", "--out", str(tmp_path / "full" / "rms.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("trackride: error: No space left on device"), err
+    assert not (tmp_path / "full").exists()
+    if os.path.exists("/dev/full"):  # the real thing where the system has it
+        assert main(["rms", "--speeds", "5", "--out", "/dev/full"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "No space left on device" in err and "Traceback" not in err, err
+
+
+def test_psd_rejects_an_infinite_or_nan_fmax_by_its_option(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for value in ("inf", "nan"):
+        assert main(["psd", "--fmax", value]) == 2
+        err = capsys.readouterr().err
+        assert err.strip().startswith("trackride: error: --fmax must be positive and finite") and err.count("\n") == 1
 
 
 def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):

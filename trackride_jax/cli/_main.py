@@ -142,6 +142,7 @@ def main(argv=None) -> int:
         print(f"trackride: error: {_in_option_words(str(exc), args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # one line, the conventional 128 + SIGINT status, no traceback
+        _remove_empty(created)  # e.g. tune stopped before its first step: no checkpoint, no empty folder
         print(f"trackride {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `trackride rms | head -3`: the reader left; stop quietly
@@ -152,6 +153,11 @@ def main(argv=None) -> int:
         except OSError:
             pass
         return 141
+    except OSError as exc:  # a file operation failed after the checks: a full disk, a folder removed meanwhile
+        _remove_empty(created)
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"trackride: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
 
 
 def console_main() -> None:

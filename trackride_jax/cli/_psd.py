@@ -17,8 +17,8 @@ def cmd_psd(args) -> int:
 
     vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
-    if not args.fmax > 0:
-        raise InvalidParameterError(f"--fmax must be positive [Hz], got {args.fmax!r}")
+    if not (np.isfinite(args.fmax) and args.fmax > 0):
+        raise InvalidParameterError(f"--fmax must be positive and finite [Hz], got {args.fmax!r}")
     if int(args.points) < 2:
         raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
     omega = np.linspace(0.0, 2 * np.pi * args.fmax, int(args.points))
