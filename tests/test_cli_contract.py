@@ -200,6 +200,13 @@ def test_metrics_at_one_speed(capsys):
     (["metrics", "--station", "nowhere"], "--station: unknown station name"),
     (["tune", "--parametrisation", "grouped", "--groups", "1,2;3", "--steps", "0"],
      r"--groups must list every wheel 1\.\.7 exactly once \(wheel 1 = leading wheel"),
+    # wheel numbers in the command line's 1-based words, not the library's 0-based indices
+    (["tune", "--parametrisation", "grouped", "--groups", "1,2;;3,4,5,6,7", "--steps", "0"],
+     r"--groups must list every wheel 1\.\.7 exactly once .*none empty\), got '1,2;;3,4,5,6,7'"),
+    (["tune", "--parametrisation", "shared", "--groups", "1,2;3,4,5,6,7", "--steps", "0"],
+     r"--groups is only used with --parametrisation grouped, got --parametrisation shared"),
+    (["tune", "--undamped", "9", "--steps", "0"], r"--undamped lists wheel numbers 1\.\.7 .*, got '9'"),
+    (["tune", "--undamped", "1,2,3,4,5,6,7", "--steps", "0"], r"--undamped lists every wheel \('1,2,3,4,5,6,7'\)"),
 ])
 def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
     import re

@@ -205,13 +205,27 @@ def problem_from_args(args):
         raise InvalidParameterError(f"--speed-weights must have one share per speed of --speeds ({speeds.size}), "
                                     f"got {len(weights)}")
     mission = MissionProfile(speeds, weights)
+    # wheel numbers are checked here, in the command line's 1-based words (the library's messages
+    # name 0-based indices, as its Python arguments are)
+    n = vehicle.n_wheels
     groups = None
     if args.groups is not None:
+        if args.parametrisation != "grouped":
+            raise InvalidParameterError(f"--groups is only used with --parametrisation grouped, got --parametrisation "
+                                        f"{args.parametrisation} with --groups {args.groups!r}")
         groups = [_wheels("--groups", g) for g in args.groups.split(";")]
-        if args.parametrisation == "grouped" and sorted(i for g in groups for i in g) != list(range(vehicle.n_wheels)):
-            raise InvalidParameterError(f"--groups must list every wheel 1..{vehicle.n_wheels} exactly once "
-                                        f"(wheel 1 = leading wheel; groups separated by ';'), got {args.groups!r}")
+        if any(not g for g in groups) or sorted(i for g in groups for i in g) != list(range(n)):
+            raise InvalidParameterError(f"--groups must list every wheel 1..{n} exactly once "
+                                        f"(wheel 1 = leading wheel; groups separated by ';', none empty), "
+                                        f"got {args.groups!r}")
     undamped = None if args.undamped is None else _wheels("--undamped", args.undamped)
+    if undamped is not None:
+        if any(i >= n for i in undamped):
+            raise InvalidParameterError(f"--undamped lists wheel numbers 1..{n} (wheel 1 = leading wheel), "
+                                        f"got {args.undamped!r}")
+        if len(set(undamped)) == n:
+            raise InvalidParameterError(f"--undamped lists every wheel ({args.undamped!r}): the vehicle would have "
+                                        "no damping and no stationary response")
     return TuningProblem(
         vehicle, terrains, mission, terrain_weights=_floats("--terrain-weights", args.terrain_weights),
         measure=args.measure, pitch_length=args.pitch_length, station=_station(args.station),
