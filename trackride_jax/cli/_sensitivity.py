@@ -127,8 +127,15 @@ def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
     from ._common import parse_speeds, provenance, terrain_from_args, terrain_words, vehicle_from_args
 
+    import numpy as np
+
     vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
+    if not float(np.sum(np.real(np.asarray(terrain.exponential_components()[0])))) > 0:
+        # every output is 0, so every elasticity d ln y / d ln p is 0/0 (NaN): nothing to rank
+        option = f"--terrain {args.terrain}" if getattr(args, "terrain", None) else f"--sigma2 {args.sigma2!r}"
+        raise InvalidParameterError(f"{option}: a sensitivity report needs a rough terrain (variance > 0): with no "
+                                    "terrain variance every output is 0 and its elasticities are undefined")
     speeds = parse_speeds(args.speeds)
     outputs = parse_outputs(args.outputs)
     station = parse_station(args.station)
