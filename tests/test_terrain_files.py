@@ -37,6 +37,11 @@ def test_terrain_file_round_trip(tmp_path, terrain):
     ('model = "exponential"\nc = [0.1]\na = [1.0]\nnoise_intensity = [0.1]\n', "list of rows"),
     ('model = "exponential"\nc = [0.1]\na = [-1.0]\n', "a must be positive"),
     ('model = "first_order"\nsigma2 = \n', "not valid TOML"),
+    # a value of the wrong type, and an empty list, named by the field
+    ('model = "first_order"\nsigma2 = "x"\nalpha = 1.5\n', r"field 'sigma2' must be a number .*got 'x'"),
+    ('model = "exponential"\nc = []\na = []\n', r"field 'c' must be a number or a non-empty list"),
+    ('model = "iso8608"\nclass = "E"\nband = [0.05, "3"]\n', r"field 'band' must be"),
+    ('model = "first_order"\nsigma2 = true\nalpha = 1.5\n', r"field 'sigma2' must be a number"),
 ])
 def test_bad_terrain_files_name_file_and_field(tmp_path, text, match):
     path = tmp_path / "bad.toml"

@@ -105,6 +105,13 @@ def load_terrain(path):
         missing.append("class or gd_n0 (exactly one)")
     if missing:
         raise TerrainFileError(f"terrain file {path}: missing field(s) {missing} for model {model!r}")
+    for name, value in data.items():  # the numeric fields, named by the file's own words before any conversion
+        if name in ("name", "class", "noise_intensity"):
+            continue
+        values = value if isinstance(value, list) else [value]
+        if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values):
+            raise TerrainFileError(f"terrain file {path}: field {name!r} must be a number or a non-empty list of "
+                                   f"numbers, got {value!r}")
     q = data.get("noise_intensity")
     if q is not None and not (isinstance(q, list) and all(isinstance(r, list) for r in q)):
         raise TerrainFileError(f"terrain file {path}: field 'noise_intensity' must be a list of rows (a K x K "
