@@ -7,6 +7,7 @@ import numpy as np
 import stat
 import threading
 
+import jax
 import pytest
 
 import trackride_jax as tr
@@ -116,6 +117,22 @@ def test_a_write_that_fails_after_the_check_is_one_line_and_exit_2(tmp_path, mon
         assert main(["rms", "--speeds", "5", "--out", "/dev/full"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "No space left on device" in err and "Traceback" not in err, err
+
+
+def test_out_of_memory_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """A grid too large for memory (``--speeds 1:1e7:1`` asks 30 GB of XLA): one line, status 2, no empty folder."""
+    def too_large(*args, **kwargs):
+        raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating 29520014824 bytes.")
+
+    monkeypatch.setattr(cli_rms, "rms_hull_accelerations", too_large)
+    assert main(["rms", "--speeds", "1:10:1", "--out", str(tmp_path / "q" / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("trackride: error: the computation does not fit in memory "
+                                                   "(Out of memory allocating 29520014824 bytes.)"), err
+    assert not (tmp_path / "q").exists()
+    monkeypatch.setattr(cli_rms, "rms_hull_accelerations", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("other")))
+    with pytest.raises(RuntimeError, match="other"):  # any other runtime error is not hidden
+        main(["rms", "--speeds", "5", "--out", str(tmp_path / "r.csv")])
 
 
 def test_psd_rejects_an_infinite_or_nan_fmax_by_its_option(tmp_path, monkeypatch, capsys):

@@ -158,6 +158,14 @@ def main(argv=None) -> int:
         where = f" ({exc.filename})" if exc.filename else ""
         print(f"trackride: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # the computation did not fit in memory (e.g. --speeds 1:1e7:1): one line
+        if "RESOURCE_EXHAUSTED" not in str(exc):
+            raise
+        _remove_empty(created)
+        detail = str(exc).split("\n", 1)[0].removeprefix("RESOURCE_EXHAUSTED: ")
+        print(f"trackride: error: the computation does not fit in memory ({detail}); use fewer speeds, points or "
+              "designs", file=sys.stderr)
+        return 2
 
 
 def console_main() -> None:
