@@ -226,6 +226,7 @@ def test_metrics_at_one_speed(capsys):
     (["tune", "--undamped", "1,2,3,4,5,6,7", "--steps", "0"], r"--undamped lists every wheel \('1,2,3,4,5,6,7'\)"),
     # no terrain variance: every output 0, elasticities 0/0 - refused, not ranked as NaN
     (["sensitivity", "--sigma2", "0", "--speeds", "5"], r"--sigma2 0\.0: a sensitivity report needs a rough terrain"),
+    (["sensitivity", "--speeds", "5,10", "--bands", "20-30"], r"--bands: no speed of --speeds lies in any band"),
 ])
 def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
     import re

@@ -140,6 +140,9 @@ def cmd_sensitivity(args) -> int:
     outputs = parse_outputs(args.outputs)
     station = parse_station(args.station)
     bands = parse_band_list(args.bands) if args.bands else None
+    if bands is not None and not any(np.any((speeds >= lo) & (speeds <= hi)) for _, lo, hi in bands):
+        raise InvalidParameterError(f"--bands: no speed of --speeds lies in any band ({args.bands!r}; speeds "
+                                    f"{speeds.min():g}-{speeds.max():g} m/s): the report would rank nothing")
     if args.top < 1:
         raise InvalidParameterError(f"--top must be an integer >= 1, got {args.top}")
     print(f"# computing {len(outputs)} output(s) at {speeds.size} speed(s) and their exact derivatives w.r.t. "
