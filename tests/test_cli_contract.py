@@ -227,6 +227,12 @@ def test_metrics_at_one_speed(capsys):
     # no terrain variance: every output 0, elasticities 0/0 - refused, not ranked as NaN
     (["sensitivity", "--sigma2", "0", "--speeds", "5"], r"--sigma2 0\.0: a sensitivity report needs a rough terrain"),
     (["sensitivity", "--speeds", "5,10", "--bands", "20-30"], r"--bands: no speed of --speeds lies in any band"),
+    # the library's parameter names in the command line's words
+    (["tune", "--k-bounds", "5e5,5e4", "--steps", "0"], r"^trackride: error: --k-bounds must satisfy 0 < lower < upper"),
+    (["tune", "--travel-exceedance", "0.7", "--travel-limit", "0.3", "--steps", "0"],
+     r"^trackride: error: --travel-exceedance must lie in \(0, 0\.5\)"),
+    (["mobility", "--detrend-length", "-1"], r"^trackride: error: --detrend-length must be positive"),
+    (["psd", "--metric", "jerk"], r"^trackride: error: --metric: unknown metric 'jerk'"),
 ])
 def test_errors_name_the_option(tmp_path, monkeypatch, capsys, argv, match):
     import re

@@ -89,7 +89,9 @@ _OPTION_OF_PARAMETER = {
     "c_s": (("c_s", "--c-s"),), "sigma2": (("sigma2", "--sigma2"),), "alpha": (("alpha", "--alpha"),),
     "station": (("station", "--station"),), "travel_limit": (("travel_limit", "--travel-limit"),),
     "load_fraction": (("load_fraction", "--load-fraction"),), "pitch_length": (("pitch_length", "--pitch-length"),),
-    "band": (("band", "--band"),),
+    "band": (("band", "--band"),), "k_bounds": (("k_bounds", "--k-bounds"),), "c_bounds": (("c_bounds", "--c-bounds"),),
+    "travel_exceedance": (("travel_exceedance", "--travel-exceedance"),),
+    "detrend_length": (("detrend_length", "--detrend-length"),), "segment_length": (("segment", "--segment"),),
 }
 
 
@@ -104,6 +106,8 @@ def _in_option_words(message: str, args) -> str:
             return option + message[len(head):]
     if message.startswith("unknown station name") and getattr(args, "station", None) is not None:
         return f"--station: {message}"
+    if message.startswith("unknown metric") and getattr(args, "metric", None) is not None:
+        return f"--metric: {message}"
     return message
 
 
