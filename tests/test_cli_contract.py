@@ -130,7 +130,10 @@ def test_out_of_memory_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
     assert err.count("\n") == 1 and err.startswith("trackride: error: the computation does not fit in memory "
                                                    "(Out of memory allocating 29520014824 bytes.)"), err
     assert not (tmp_path / "q").exists()
-    monkeypatch.setattr(cli_rms, "rms_hull_accelerations", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("other")))
+    def other_error(*args, **kwargs):
+        raise RuntimeError("other")
+
+    monkeypatch.setattr(cli_rms, "rms_hull_accelerations", other_error)
     with pytest.raises(RuntimeError, match="other"):  # any other runtime error is not hidden
         main(["rms", "--speeds", "5", "--out", str(tmp_path / "r.csv")])
 

@@ -50,6 +50,12 @@ from .model._vehicle import VEHICLE_FIELDS, Vehicle
 _REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
 
 
+def _all_numbers(value) -> bool:
+    """True for a TOML number or a list of numbers (a TOML boolean is not a number)."""
+    values = value if isinstance(value, list) else [value]
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
 def _read_toml(path: Path, what: str, error) -> dict:
     """The TOML table of a vehicle or terrain file, its optional ``name`` dropped; errors name the file."""
     try:
@@ -108,8 +114,7 @@ def load_terrain(path):
     for name, value in data.items():  # the numeric fields, named by the file's own words before any conversion
         if name in ("name", "class", "noise_intensity"):
             continue
-        values = value if isinstance(value, list) else [value]
-        if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values):
+        if value == [] or not _all_numbers(value):
             raise TerrainFileError(f"terrain file {path}: field {name!r} must be a number or a non-empty list of "
                                    f"numbers, got {value!r}")
     q = data.get("noise_intensity")
@@ -208,8 +213,7 @@ def load_vehicle(path) -> Vehicle:
     if missing:
         raise VehicleFileError(f"vehicle file {path}: missing field(s) {missing}")
     for name, value in data.items():
-        values = value if isinstance(value, list) else [value]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        if not _all_numbers(value):
             raise VehicleFileError(
                 f"vehicle file {path}: field '{name}' must be a number or a list of numbers "
                 f"[{VEHICLE_FIELDS[name][1]}], got {value!r}")

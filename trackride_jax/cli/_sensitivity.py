@@ -131,7 +131,7 @@ def cmd_sensitivity(args) -> int:
 
     vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
-    if not float(np.sum(np.real(np.asarray(terrain.exponential_components()[0])))) > 0:
+    if not float(terrain.variance) > 0:
         # every output is 0, so every elasticity d ln y / d ln p is 0/0 (NaN): nothing to rank
         option = f"--terrain {args.terrain}" if getattr(args, "terrain", None) else f"--sigma2 {args.sigma2!r}"
         raise InvalidParameterError(f"{option}: a sensitivity report needs a rough terrain (variance > 0): with no "
