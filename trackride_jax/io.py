@@ -68,6 +68,18 @@ def _read_toml(path: Path, what: str, error) -> dict:
     return data
 
 
+def file_label(path) -> str:
+    """A short label for a vehicle or terrain file in legends and tables: its ``name`` string when
+    it has a non-empty one, else the file name without its suffix. The file is not checked here
+    (an unreadable file, or one that is not TOML, gives the file name)."""
+    path = Path(path)
+    try:
+        name = tomllib.loads(path.read_text()).get("name")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        name = None
+    return name.strip() if isinstance(name, str) and name.strip() else path.stem
+
+
 class VehicleFileError(InvalidParameterError):
     """A vehicle file that cannot be read or describes an invalid vehicle."""
 

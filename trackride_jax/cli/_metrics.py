@@ -22,7 +22,7 @@ def cmd_metrics(args) -> int:
 
     from ..outputs import _metrics as m
     from ..outputs._registry import get_output
-    from ..plotting._figures import plot_metric_vs_speed
+    from ..plotting._figures import plot_metric_vs_speed, station_label
 
     vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
@@ -83,7 +83,7 @@ def cmd_metrics(args) -> int:
             wheels = [f"wheel {i + 1}" for i in range(n)]
 
             vehicle_words = Path(args.vehicle).name if args.vehicle else "paper vehicle"
-            context = f"\n{vehicle_words}; station {args.station}; {terrain_words(args, terrain)}"
+            context = f"\n{vehicle_words}; at {station_label(station)}; {terrain_words(args, terrain)}"
 
             def plot(name, title, labels=None, **limit):
                 return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title + context,

@@ -9,6 +9,22 @@ from .._errors import InvalidParameterError
 from ._common import add_common, parse_station, provenance, terrain_from_args, uninterrupted, vehicle_from_args
 
 
+def psd_title(metric: str, speed: float, station) -> str:
+    """The PSD figure's title: what the PSD is of (the output's words without "rms", which a PSD is
+    not), the speed [m/s] and, for a station output, the station (``"x = -1.5 m"``)."""
+    from ..outputs._registry import get_output
+    from ..plotting._figures import station_label
+
+    spec = get_output(metric)
+    words = " ".join(w for w in spec.description.split() if w != "rms")
+    at = station_label(station)
+    if "at the station" in words:
+        words = words.replace("at the station", f"at {at}")
+    elif spec.per == "station":
+        words += f" at {at}"
+    return f"PSD of {words}, V = {float(speed):g} m/s"
+
+
 def cmd_psd(args) -> int:
     from pathlib import Path
 
@@ -44,13 +60,13 @@ def cmd_psd(args) -> int:
             f"{x:.4g} {square} (rms {np.sqrt(x):.4g} {unit})" for x in var)
     print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
     out = Path(args.out)
-    where = f", station {args.station}" if spec.per == "station" or "station" in args.metric else ""
     with uninterrupted():  # both files or neither
         tio.write_csv(out / f"psd_{args.metric}.csv", header, rows,
                       comments=provenance(args, terrain=terrain, station=args.station, speed=f"{args.speed:g} m/s",
                                           unit=f"{square}/Hz (one-sided PSD per Hz; frequency_Hz in Hz)"))
         tio.save_figure(plot_psd(omega, psd, f"one-sided PSD [{square}/Hz]", labels if k > 1 else None,
-                                 f"{spec.description} at V = {args.speed:g} m/s{where}"), out / f"psd_{args.metric}.png")
+                                 psd_title(args.metric, args.speed, parse_station(args.station))),
+                        out / f"psd_{args.metric}.png")
     print(f"# written to {out}/psd_{args.metric}.csv and .png")
     return 0
 

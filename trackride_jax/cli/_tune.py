@@ -425,10 +425,20 @@ def summary_text(problem, result) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_outputs(out: Path, problem, result, previous=None, provenance=()) -> dict:
+def terrain_labels(args, problem) -> list[str]:
+    """Short legend labels of the terrains: a terrain file's ``name`` (else its file name without
+    the suffix), or sigma2 [m^2] and alpha [rad/m] of a first-order terrain of --sigma2/--alpha.
+    The full description of each terrain is in the provenance lines of the CSV files."""
+    if getattr(args, "terrain", None):
+        return [tio.file_label(path) for path in args.terrain]
+    return [f"$\\sigma^2$ = {float(t.sigma2):g} m$^2$, $\\alpha$ = {float(t.alpha):g} rad/m" for t in problem.terrains]
+
+
+def write_outputs(out: Path, problem, result, previous=None, provenance=(), terrain_labels=None) -> dict:
     """Write every output file of a run (each atomically); returns name -> path.
 
-    ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt.
+    ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt;
+    ``terrain_labels``: the legend label of each terrain in rms_vs_speed.png (default "terrain 1", ...).
     """
     from ..plotting._tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
 
@@ -444,10 +454,8 @@ def write_outputs(out: Path, problem, result, previous=None, provenance=()) -> d
     tio.write_csv(paths["metrics.csv"], *_metrics_rows(problem, result), comments=provenance)
     tio.atomic_write_text(paths["summary.txt"], "".join(f"# {line}\n" for line in provenance)
                           + summary_text(problem, result))
-    labels = [f"sigma2={float(t.sigma2):g} m^2, alpha={float(t.alpha):g} rad/m" if hasattr(t, "sigma2") else repr(t)
-              for t in problem.terrains]
     tio.save_figure(plot_cost_history(history), paths["cost_history.png"])
-    tio.save_figure(plot_rms_before_after(result.baseline_metrics, result.metrics, problem.measure, labels),
+    tio.save_figure(plot_rms_before_after(result.baseline_metrics, result.metrics, problem.measure, terrain_labels),
                     paths["rms_vs_speed.png"])
     tio.save_figure(plot_wheel_parameters(result.baseline_vehicle, result.vehicle), paths["wheel_parameters.png"])
     write_checkpoint(out, problem, result.position, result.steps, result.best_step, result.cost)
@@ -545,7 +553,7 @@ def cmd_tune(args) -> int:
     finally:
         progress.close()
     with uninterrupted():  # the whole set of files (Ctrl-C there waits for it)
-        paths = write_outputs(out, problem, result, previous, _provenance(args, problem))
+        paths = write_outputs(out, problem, result, previous, _provenance(args, problem), terrain_labels(args, problem))
     print(summary_text(problem, result), end="")
     if result.stopped_by == "interrupted":
         print(f"# interrupted at step {result.steps}: the best result so far (step {result.best_step}) is written; "

@@ -73,8 +73,26 @@ class RideResponse(NamedTuple):
             tio.atomic_write_text(path, text)
         return text
 
+    def line_labels(self, name: str) -> list[str]:
+        """Legend entries of output ``name``'s values: ``"wheel 1"`` ... (1 = leading wheel) for a
+        per-wheel output, the station (``"x = -1.5 m"``, ``"the C.G."``) for one per station, else
+        the output's name."""
+        from ..plotting._figures import station_label
+
+        spec = get_output(name)
+        k = self.values[name].shape[1]
+        if spec.per_wheel:
+            return [f"wheel {i + 1}" for i in range(k)]
+        if spec.per == "station":
+            items = [self.station] if isinstance(self.station, str) or np.ndim(self.station) == 0 else list(self.station)
+            if len(items) == k:
+                return [station_label(s) for s in items]
+            return [f"station {j + 1}" for j in range(k)]
+        return [name] * k
+
     def plot(self, outputs=None, title: str = ""):
-        """One panel per output against speed (units on the axes, a line per wheel or station); a Figure."""
+        """One panel per output against speed [m/s] (the output's label and unit on its y axis; a
+        line per wheel, "wheel 1" = leading, or per station, "x = 1.5 m"); a Figure."""
         from matplotlib.figure import Figure
 
         names = list(self.values) if outputs is None else ([outputs] if isinstance(outputs, str) else list(outputs))
@@ -85,8 +103,9 @@ class RideResponse(NamedTuple):
         axes = fig.subplots(len(names), 1, squeeze=False)[:, 0]
         for ax, name in zip(axes, names):
             values = self.values[name]
+            labels = self.line_labels(name)
             for j in range(values.shape[1]):
-                label = self.columns[name][j] if values.shape[1] > 1 else None
+                label = labels[j] if values.shape[1] > 1 else None
                 ax.plot(self.speeds, values[:, j], marker="o", markersize=3, linewidth=1.2, label=label)
             if values.shape[1] > 1:
                 ax.legend(fontsize=7, ncol=2)

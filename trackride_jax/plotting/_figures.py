@@ -18,6 +18,61 @@ _QUANTITY = {
     "bounce": ("hull bounce acceleration", "rms hull bounce acceleration [m/s$^2$]"),
     "pitch": ("hull pitch acceleration", "rms hull pitch acceleration [rad/s$^2$]"),
 }
+
+
+def fit_width(text: str, width_in: float, fontsize="large", fraction: float = 0.95) -> str:
+    """``text`` with line breaks added between words so that no line is wider than ``fraction`` x
+    ``width_in`` inches when drawn at ``fontsize`` (points or a matplotlib size name; "large" is
+    an axes title's size). Existing line breaks are kept; a single word wider than that, or a
+    ``$...$`` math span, stays whole. A title wider than its figure would otherwise widen the
+    saved PNG (saved with a tight bounding box) and shrink the plot in it."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    prop = FontProperties(size=fontsize)
+    measure = TextToPath()
+    limit = fraction * float(width_in) * 72.0  # points
+
+    def width(line):
+        math = line.count("$") >= 2 and line.count("$") % 2 == 0  # as a Text draws it: $...$ as mathtext
+        return measure.get_text_width_height_descent(line, prop, ismath=math)[0]
+
+    lines = []
+    for paragraph in text.split("\n"):
+        line = ""
+        for word in paragraph.split(" "):
+            candidate = f"{line} {word}" if line else word
+            if line and line.count("$") % 2 == 0 and width(candidate) > limit:  # never inside $math$
+                lines.append(line)
+                line = word
+            else:
+                line = candidate
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _set_title(ax, title: str, fontsize="large") -> None:
+    """The axes title, wrapped to the figure's width (:func:`fit_width`)."""
+    ax.set_title(fit_width(title, ax.figure.get_figwidth(), fontsize), fontsize=fontsize)
+
+
+_STATION_WORDS = {"cg": "the C.G.", "leading_wheel": "the leading wheel", "trailing_wheel": "the trailing wheel"}
+
+
+def station_label(station) -> str:
+    """A station for a plot label: ``"x = -1.5 m"`` for a position [m from the C.G., rearwards +],
+    ``"the C.G."`` / ``"the leading wheel"`` / ``"the trailing wheel"`` for a name, comma-joined for a
+    sequence (numbers given as text, as on the command line, count as positions)."""
+    if isinstance(station, str):
+        try:
+            station = float(station)
+        except ValueError:
+            return _STATION_WORDS.get(station, station.replace("_", " "))
+    if np.ndim(station) == 0:
+        return f"x = {float(station):g} m"
+    return ", ".join(station_label(s) for s in (station.tolist() if isinstance(station, np.ndarray) else station))
+
+
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 
@@ -152,7 +207,7 @@ def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = 
         ax.legend(fontsize=8, ncol=2)
     ax.set_xlabel("vehicle speed V [m/s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _set_title(ax, title)
     ax.set_ylim(bottom=0.0)
     ax.grid(True, alpha=0.3)
     return fig
@@ -183,7 +238,7 @@ def plot_psd(omega, psd, ylabel: str, labels=None, title: str = "") -> Figure:
         ax.legend(fontsize=8, ncol=2)
     ax.set_xlabel("frequency f [Hz]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _set_title(ax, title)
     ax.grid(True, which="both", alpha=0.3)
     return fig
 
@@ -257,8 +312,8 @@ def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
     ax.set_xlabel("rms roughness [in]")
     ax.set_ylabel("ride-limiting speed [km/h]")
     first = curves[0]
-    station = first.station if isinstance(first.station, str) else f"x = {float(first.station):g} m"
-    ax.set_title(title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
+    station = station_label(first.station)
+    _set_title(ax, title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
     ax.set_ylim(bottom=0.0)
     ax.grid(True, which="both", alpha=0.3)
     if labels is not None or not all(np.all(c.reached) for c in curves):
@@ -297,7 +352,7 @@ def plot_profile_fit(fit, title: str = "") -> Figure:
     ax.axvspan(*fit.band, color="C0", alpha=0.06, label="fitted band")
     ax.set_xlabel("spatial frequency n [cycles/m]")
     ax.set_ylabel("one-sided PSD G(n) [m$^3$]")
-    ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
+    _set_title(ax, title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
                           f"fit error {fit.fit_error:.2g} rms, data scatter {fit.scatter:.2g}")
     ax.set_ylim(bottom=bottom)
     ax.grid(True, which="both", alpha=0.3)

@@ -65,19 +65,25 @@ def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terr
     """Ride before and after tuning against speed, one colour per terrain.
 
     Panels: the tuning measure (rms [m/s^2] or absorbed power [W]), rms hull bounce
-    acceleration [m/s^2] and rms hull pitch acceleration [rad/s^2] at the C.G.; dashed =
-    baseline, solid = tuned.
+    acceleration [m/s^2] and rms hull pitch acceleration [rad/s^2] at the C.G., against speed V
+    [m/s]; dashed = baseline, solid = tuned. One legend below the panels: a colour per terrain,
+    then the two line styles. A long label is wrapped to its legend column, so the panels keep
+    their size whatever the labels.
 
     Args:
         baseline_metrics, metrics: :class:`~trackride_jax.TuningMetrics` of the two
             designs (arrays shaped (terrain, speed)).
         measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (axis label).
-        terrain_labels: one label per terrain (default "terrain 0", ...).
+        terrain_labels: one short label per terrain (default "terrain 1", "terrain 2", ...).
     """
+    from matplotlib.lines import Line2D
+
+    from ._figures import fit_width
+
     speeds = np.asarray(metrics.speeds)
     n_t = np.asarray(metrics.comfort).shape[0]
-    labels = terrain_labels or [f"terrain {t}" for t in range(n_t)]
-    fig = Figure(figsize=(12.0, 4.5))
+    labels = list(terrain_labels) if terrain_labels else [f"terrain {t + 1}" for t in range(n_t)]
+    fig = Figure(figsize=(12.0, 4.5), layout="constrained")
     axes = fig.subplots(1, 3)
     panels = (("comfort", _MEASURE_LABELS.get(measure, measure)),
               ("bounce", "rms hull bounce acceleration [m/s$^2$]"),
@@ -86,16 +92,21 @@ def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terr
         for t in range(n_t):
             colour = _COLOURS[t % len(_COLOURS)]
             ax.plot(speeds, np.asarray(getattr(baseline_metrics, field))[t], "--", color=colour, marker="o",
-                    markersize=3, markerfacecolor="none", label=f"{labels[t]}, baseline")
-            ax.plot(speeds, np.asarray(getattr(metrics, field))[t], "-", color=colour, marker="o", markersize=3,
-                    label=f"{labels[t]}, tuned")
+                    markersize=3, markerfacecolor="none")
+            ax.plot(speeds, np.asarray(getattr(metrics, field))[t], "-", color=colour, marker="o", markersize=3)
         ax.set_xlabel("vehicle speed V [m/s]")
         ax.set_ylabel(ylabel, fontsize=8)
         ax.set_ylim(bottom=0.0)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7)
+    ncol = min(n_t + 2, 4)
+    column_width = fig.get_figwidth() / ncol - 0.5  # inches, less the handle and the padding
+    handles = [Line2D([], [], color=_COLOURS[t % len(_COLOURS)], marker="o", markersize=3,
+                      label=fit_width(str(labels[t]), column_width, fontsize=8)) for t in range(n_t)]
+    handles += [Line2D([], [], color="0.3", linestyle="--", marker="o", markersize=3, markerfacecolor="none",
+                       label="baseline"),
+                Line2D([], [], color="0.3", linestyle="-", marker="o", markersize=3, label="tuned")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8)
     fig.suptitle("ride before (dashed) and after (solid) tuning")
-    fig.tight_layout()
     return fig
 
 
@@ -127,16 +138,22 @@ def plot_wheel_parameters(baseline_vehicle, vehicle) -> Figure:
 def plot_pareto_curve(curve, title: str = "") -> Figure:
     """Optimal comfort (C / C_baseline) against the limit of a :class:`~trackride_jax.ParetoCurve`.
 
-    Infeasible points (the optimum exceeds its limit) are drawn hollow.
+    x axis: the limit (3-sigma suspension travel [m], or the allowed rms dynamic / static wheel
+    load, dimensionless); y axis: C / C_baseline (dimensionless). The line joins the feasible
+    optima only (their limit met, in increasing limit order); infeasible points (the optimum
+    exceeds its limit) are separate red crosses, on no line: a curve through them would claim a
+    trade-off that no design within the bounds reaches.
     """
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
-    limits, cost, ok = np.asarray(curve.limits), np.asarray(curve.comfort_cost), np.asarray(curve.feasible)
-    ax.plot(limits, cost, color="tab:blue", linewidth=1.5)
-    ax.plot(limits[ok], cost[ok], "o", color="tab:blue", markersize=5, label="optimum (limit met)")
+    limits, cost, ok = np.asarray(curve.limits), np.asarray(curve.comfort_cost), np.asarray(curve.feasible, bool)
+    order = np.argsort(limits[ok], kind="stable")
+    if ok.any():
+        ax.plot(limits[ok][order], cost[ok][order], "o-", color="tab:blue", linewidth=1.5, markersize=5,
+                label="optimum (limit met)")
     if not ok.all():
-        ax.plot(limits[~ok], cost[~ok], "o", markerfacecolor="none", color="tab:red", markersize=6,
-                label="limit not met")
+        ax.plot(limits[~ok], cost[~ok], "x", linestyle="none", color="tab:red", markersize=7, markeredgewidth=1.5,
+                label="limit not met (not reachable within the bounds)")
     what = "3-sigma suspension travel limit [m]" if curve.kind == "travel" else \
         "allowed rms dynamic / static wheel load"
     ax.set_xlabel(what)
