@@ -444,12 +444,13 @@ class MobilityCurve(NamedTuple):
             out.append(row)
         return out
 
-    def plot(self, label=None, title=""):
-        """The classic mobility plot of this curve (a matplotlib Figure; see
-        ``trackride_jax.plotting.plot_mobility_curves`` for several designs on one figure)."""
+    def plot(self, label=None, title="", units="si"):
+        """The mobility plot of this curve (a matplotlib Figure; ``units="si"``: roughness [mm],
+        speed [m/s], or ``"classic"``: [in], [km/h]; see ``trackride_jax.plotting.plot_mobility_curves``
+        for several designs on one figure)."""
         from ..plotting._figures import plot_mobility_curves
 
-        return plot_mobility_curves([self], labels=None if label is None else [label], title=title)
+        return plot_mobility_curves([self], labels=None if label is None else [label], title=title, units=units)
 
 
 def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER_LIMIT, station=0.0,

@@ -20,25 +20,43 @@ def _pair(text, option, unit):
     return lo, hi
 
 
+_ROUGHNESS_UNITS = (("mm", 1e-3), ("in", 0.0254), ("m", 1.0))  # suffix -> m ("mm" before "m")
+
+
+def _roughness_range(text):
+    """--roughness 'low,high' -> (low, high, metres per unit): inches, or the unit of an 'mm', 'in' or
+    'm' suffix."""
+    body, scale, unit = text.strip(), 0.0254, "in"
+    for suffix, factor in _ROUGHNESS_UNITS:
+        if body.endswith(suffix):
+            body, scale, unit = body[: -len(suffix)].strip(), factor, suffix
+            break
+    lo, hi = _pair(body, "--roughness", unit)
+    return lo, hi, scale
+
+
 def cmd_mobility(args) -> int:
     """Run ``trackride mobility``: one exact level set per design, one CSV, one plot."""
     from pathlib import Path
 
     from ..analysis._mobility import INCH, mobility_curve
-    from ..plotting._figures import plot_mobility_curves
+    from ..plotting._figures import plot_mobility_curves, station_label
 
-    designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]
+    # (CSV key, legend label, vehicle): the CSV keys are as they always were; the labels are the
+    # files' own names (else the file names without suffix)
+    designs = [("design" if args.vehicle else "paper vehicle",
+                tio.file_label(args.vehicle) if args.vehicle else "paper vehicle", vehicle_from_args(args))]
     for path in args.compare or ():
-        designs.append((Path(path).stem, tio.load_vehicle(path)))
+        designs.append((Path(path).stem, tio.file_label(path), tio.load_vehicle(path)))
     # the shape: --terrain FILE, else first-order with cut-off --alpha; its scale is set per roughness
     shape = tio.load_terrain(args.terrain) if args.terrain else Terrain(1.0, args.alpha)
     band = _pair(args.band, "--band", "cycles/m") if args.band else None
     if band is not None and args.detrend_length is not None:
         raise InvalidParameterError("give --band or --detrend-length, not both")
-    lo_in, hi_in = _pair(args.roughness, "--roughness", "in")
+    lo, hi, scale = _roughness_range(args.roughness)
     if int(args.points) < 2:
         raise InvalidParameterError(f"--points must be an integer >= 2, got {args.points!r}")
-    roughness = np.geomspace(lo_in, hi_in, int(args.points)) * INCH
+    roughness = np.geomspace(lo, hi, int(args.points)) * scale
     speed_range = _pair(args.speed_range, "--speed-range", "m/s")
     station = parse_station(args.station)
     for option, value in (("--power-limit", args.power_limit), ("--wk-limit", args.wk_limit)):
@@ -52,21 +70,24 @@ def cmd_mobility(args) -> int:
               detrend_length=args.detrend_length,
               formulation=args.formulation, solver=args.solver)
     curves = []
-    for j, (name, vehicle) in enumerate(designs):
+    for j, (_, _, vehicle) in enumerate(designs):
         curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
     shape_words = f"terrain shape {shape!r}" if args.terrain else f"first-order terrain shape, alpha={args.alpha} rad/m"
     band_words = ("all wavelengths" if band is None else f"{band[0]:g}-{band[1]:g} cycles/m") if \
         args.detrend_length is None else f"segments of {args.detrend_length:g} m, each detrended by a least-squares line"
-    print(f"# ride-limiting speed for {what} at station {args.station}; {shape_words} "
-          f"(roughness = rms elevation over {band_words})")
-    print(f"{'rms [in]':>9} {'rms [mm]':>9} " + " ".join(f"{name[:14]:>14}" for name, _ in designs) + "   [km/h]")
+    classic = args.units == "classic"
+    v_scale, v_unit = (3.6, "km/h") if classic else (1.0, "m/s")
+    print(f"# ride-limiting speed for {what} at {station_label(station)}; {shape_words} "
+          f"(roughness = rms elevation over {band_words}); speeds in {v_unit}")
+    print((f"{'rms [in]':>9} " if classic else "") + f"{'rms [mm]':>9} "
+          + " ".join(f"{label[:14]:>14}" for _, label, _ in designs) + f"   [{v_unit}]")
     for r in range(roughness.size):
-        cells = " ".join(f"{c.speed[r] * 3.6:14.2f}" if c.reached[r] else f"{'> ' + format(speed_range[1] * 3.6, 'g'):>14}"
-                         for c in curves)
-        print(f"{roughness[r] / INCH:9.3f} {roughness[r] * 1e3:9.2f} {cells}")
+        cells = " ".join(f"{c.speed[r] * v_scale:14.2f}" if c.reached[r]
+                         else f"{'> ' + format(speed_range[1] * v_scale, 'g'):>14}" for c in curves)
+        print((f"{roughness[r] / INCH:9.3f} " if classic else "") + f"{roughness[r] * 1e3:9.2f} {cells}")
     header = ["roughness_m", "roughness_in"]
     columns = [roughness[:, None], (roughness / INCH)[:, None]]
-    for (name, _), c in zip(designs, curves):
+    for (name, _, _), c in zip(designs, curves):
         key = name.replace(" ", "_")
         header += [f"speed_m_per_s_{key}", f"reached_{key}"]
         columns += [c.speed[:, None], c.reached[:, None].astype(float)]
@@ -85,7 +106,8 @@ def cmd_mobility(args) -> int:
         tio.write_csv(out / "mobility.csv", header, rows,
                       comments=provenance(args, terrain=f"{shape!r}, the shape only: scaled to each roughness",
                                           station=args.station, **extra))
-        tio.save_figure(plot_mobility_curves(curves, [name for name, _ in designs]), out / "mobility.png")
+        tio.save_figure(plot_mobility_curves(curves, [label for _, label, _ in designs], units=args.units),
+                        out / "mobility.png")
     print(f"# written to {out}/mobility.csv and mobility.png")
     return 0
 
@@ -96,7 +118,9 @@ def add_parser(subparsers):
     add_common(p)
     p.add_argument("--compare", action="append", metavar="FILE",
                    help="another vehicle TOML file drawn on the same figure (repeatable)")
-    p.add_argument("--roughness", default="0.1,5", help="rms roughness range 'low,high' [in] (default 0.1,5)")
+    p.add_argument("--roughness", default="0.1,5",
+                   help="rms roughness range 'low,high' in inches, or with a unit suffix: '2.5,127mm', "
+                        "'0.0025,0.127m' (default 0.1,5 [in])")
     p.add_argument("--band", help="roughness over the band 'n1,n2' [cycles/m] (default: all wavelengths)")
     p.add_argument("--detrend-length", type=float, metavar="M",
                    help="roughness of the profile detrended by a least-squares line over segments of M metres "
@@ -110,6 +134,10 @@ def add_parser(subparsers):
                                                    "instead of the absorbed power")
     p.add_argument("--gradient", action="store_true",
                    help="also write d speed / d k_s and d c_s per wheel of the first design")
+    p.add_argument("--units", choices=("si", "classic"), default="si",
+                   help="units of the plot and the printed table: si (roughness in mm, speed in m/s; default) or "
+                        "classic (roughness in inches, speed in km/h); mobility.csv always has roughness in m and in, "
+                        "speed in m/s")
     p.add_argument("--out", default="mobility", help="output directory (default mobility)")
     p.set_defaults(func=cmd_mobility, out_kind="dir")
     return p

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import LogFormatter
 
 from .._errors import InvalidParameterError
 
@@ -279,38 +280,64 @@ def plot_mode_shapes(table, wheel_x, n_modes: int | None = None) -> Figure:
     return fig
 
 
-def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
-    """The classic mobility plot: ride-limiting speed [km/h] against rms roughness [in] (log axis).
+class _PlainLog(LogFormatter):
+    """The ticks :class:`~matplotlib.ticker.LogFormatter` labels, written as plain numbers ("0.1")."""
+
+    def __call__(self, x, pos=None):
+        return f"{x:g}" if super().__call__(x, pos) else ""
+
+
+MOBILITY_UNITS = {"si": ("rms roughness [mm]", 1e3, "ride-limiting speed [m/s]", 1.0, "m/s"),
+                  "classic": ("rms roughness [in]", 1.0 / 0.0254, "ride-limiting speed [km/h]", 3.6, "km/h")}
+"""Units of the mobility plot: name -> (x label, m -> x unit, y label, m/s -> y unit, speed unit).
+``"si"``: roughness in mm, speed in m/s; ``"classic"``: roughness in inches, speed in km/h."""
+
+
+def plot_mobility_curves(curves, labels=None, title: str = "", units: str = "si") -> Figure:
+    """The mobility plot: ride-limiting speed against rms roughness (log axis).
 
     Args:
         curves: :class:`~trackride_jax.MobilityCurve` objects (one line per design), all of the
             same limit.
         labels: legend entry per curve (e.g. the design's name), optional.
         title: figure title; by default the limit, output and station.
+        units: ``"si"`` (default: roughness in mm, speed in m/s) or ``"classic"`` (roughness in
+            inches, speed in km/h); the curves' numbers are the same, only the axes' units change.
 
     Returns:
         The figure. Roughness values where the limit is not reached in the speed range are
         drawn at the highest speed searched, dotted, and say so in the legend.
+
+    Raises:
+        InvalidParameterError: no curves, one label too many or few, or unknown ``units``.
     """
     curves = list(curves)
     if not curves:
         raise InvalidParameterError("curves must hold at least one MobilityCurve")
     if labels is not None and len(labels) != len(curves):
         raise InvalidParameterError(f"labels must have one entry per curve ({len(curves)}), got {len(labels)}")
+    if units not in MOBILITY_UNITS:
+        raise InvalidParameterError(f"units must be one of {list(MOBILITY_UNITS)}, got {units!r}")
+    xlabel, x_scale, ylabel, v_scale, v_unit = MOBILITY_UNITS[units]
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     for j, c in enumerate(curves):
+        x = np.asarray(c.roughness) * x_scale
         # a marker at every roughness: a point between two where the limit is not reached (NaN) is
         # otherwise a line of zero length, and the design would not show at all
-        line, = ax.plot(c.roughness_in, c.speed * 3.6, linewidth=1.5, marker="o", markersize=3,
+        line, = ax.plot(x, c.speed * v_scale, linewidth=1.5, marker="o", markersize=3,
                         label=None if labels is None else labels[j])
         if not np.all(c.reached):
-            cap = np.where(c.reached, np.nan, c.speed_range[1] * 3.6)
-            ax.plot(c.roughness_in, cap, linestyle=":", marker="o", markersize=3, fillstyle="none", color=line.get_color(),
-                    label=f"limit not reached below {c.speed_range[1] * 3.6:g} km/h" if j == 0 else None)
+            cap = np.where(c.reached, np.nan, c.speed_range[1] * v_scale)
+            ax.plot(x, cap, linestyle=":", marker="o", markersize=3, fillstyle="none", color=line.get_color(),
+                    label=f"limit not reached below {c.speed_range[1] * v_scale:g} {v_unit}" if j == 0 else None)
     ax.set_xscale("log")
-    ax.set_xlabel("rms roughness [in]")
-    ax.set_ylabel("ride-limiting speed [km/h]")
+    # plain numbers (0.5, 60, 100), not powers of ten, on the log axis; minor ticks labelled only
+    # where the axis spans little more than a decade
+    ax.xaxis.set_major_formatter(_PlainLog(labelOnlyBase=False))
+    ax.xaxis.set_minor_formatter(_PlainLog(labelOnlyBase=False, minor_thresholds=(1.5, 0.6)))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     first = curves[0]
     station = station_label(first.station)
     _set_title(ax, title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
