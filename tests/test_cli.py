@@ -90,7 +90,14 @@ def test_atomic_write_keeps_previous_file_on_failure(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary left behind
 
 
-def test_metrics_psd_modes_commands(tmp_path, capsys):
+def test_metrics_psd_modes_commands(tmp_path, capsys, monkeypatch):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from trackride_jax import io as tio
+
+    figures, save = {}, tio.save_figure
+    monkeypatch.setattr(tio, "save_figure", lambda fig, path, **kw: (figures.__setitem__(path.name, fig),
+                                                                       save(fig, path, **kw)))
     out = tmp_path / "m"
     assert cli.main(["metrics", "--speeds", "4,12", "--station", "-1.5", "--out", str(out)]) == 0
     header, _ = _read_mixed(out / "metrics.csv")
@@ -102,8 +109,20 @@ def test_metrics_psd_modes_commands(tmp_path, capsys):
     for name in ("weighted_acceleration.png", "absorbed_power.png", "suspension_deflection.png",
                  "wheel_load_ratio.png"):
         assert (out / name).stat().st_size > 1000
+    for name in ("weighted_acceleration.png", "absorbed_power.png", "suspension_deflection.png",
+                 "wheel_load_ratio.png"):  # the station with its unit; titles inside the figure's width
+        fig = figures[name]
+        FigureCanvasAgg(fig).draw()
+        title = fig.axes[0].title
+        assert "at x = -1.5 m;" in title.get_text(), title.get_text()
+        assert title.get_window_extent().width <= fig.bbox.width, (name, title.get_text())
+    assert [t.get_text() for t in figures["suspension_deflection.png"].axes[0].get_legend().get_texts()][:2] == [
+        "wheel 1", "wheel 2"]
     assert cli.main(["psd", "--metric", "wk_vertical", "--speed", "8", "--points", "201", "--out", str(out)]) == 0
     assert (out / "psd_wk_vertical.png").exists()
+    ax = figures["psd_wk_vertical.png"].axes[0]
+    assert ax.get_title() == "PSD of ISO 2631-1 Wk-weighted vertical acceleration at the C.G., V = 8 m/s"
+    assert ax.get_xlabel() == "frequency f [Hz]" and ax.get_ylabel() == "one-sided PSD [(m/s^2)^2/Hz]"
     header, data = _read(out / "psd_wk_vertical.csv")
     assert data.shape == (201, 2) and abs(data[-1, 0] - 30.0) < 1e-12
     printed = capsys.readouterr().out

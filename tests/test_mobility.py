@@ -106,16 +106,29 @@ def test_bad_input_names_the_parameter(call, match):
         call()
 
 
-def test_cli_mobility_writes_csv_and_plot(tmp_path):
+def test_cli_mobility_writes_csv_and_plot(tmp_path, monkeypatch, capsys):
+    from trackride_jax import io as tio
     from trackride_jax.cli import main
 
+    figures, save = [], tio.save_figure
+    monkeypatch.setattr(tio, "save_figure", lambda fig, path, **kw: (figures.append(fig), save(fig, path, **kw)))
+    vfile = tmp_path / "m113.toml"
+    tio.save_vehicle(vfile, tr.paper_vehicle(), name="M113 as in the paper")
     out = tmp_path / "m"
-    assert main(["mobility", "--points", "4", "--roughness", "2,5", "--out", str(out)]) == 0
+    # 2-5 in, given in mm
+    assert main(["mobility", "--vehicle", str(vfile), "--points", "4", "--roughness", "50.8,127mm",
+                 "--out", str(out)]) == 0
     text = [line for line in (out / "mobility.csv").read_text().splitlines() if not line.startswith("#")]
-    assert text[0].startswith("roughness_m,roughness_in,speed_m_per_s_paper_vehicle")
+    assert text[0].startswith("roughness_m,roughness_in,speed_m_per_s_design")
     assert len(text) == 5 and (out / "mobility.png").stat().st_size > 0
     r_m, r_in, v, reached = (float(x) for x in text[-1].split(","))
-    assert reached == 1.0
+    assert reached == 1.0 and r_in == pytest.approx(5.0, rel=1e-14)
+    # the figure: the design under its file's name, SI units; the printed table in m/s
+    ax = figures[0].axes[0]
+    assert [t.get_text() for t in ax.get_legend().get_texts()][0] == "M113 as in the paper"
+    assert ax.get_xlabel() == "rms roughness [mm]" and ax.get_ylabel() == "ride-limiting speed [m/s]"
+    np.testing.assert_allclose(np.asarray(ax.get_lines()[0].get_ydata(), float)[-1], v, rtol=1e-15)
+    assert "M113 as in the   [m/s]" in capsys.readouterr().out
     assert abs(v - brute_force_lowest_crossing(tr.paper_vehicle(), tr.Terrain(r_m**2, 1.5), 6.0)) < 1e-6
 
 
@@ -134,7 +147,7 @@ def test_mobility_plot_shows_a_design_reached_at_one_roughness_only():
     ax = plot_mobility_curves([curve], ["one point"]).axes[0]
     design, cap = ax.get_lines()[:2]
     assert design.get_label() == "one point" and design.get_marker() == "o"
-    np.testing.assert_allclose(np.asarray(design.get_ydata(), float)[1], 8.0 * 3.6)
+    np.testing.assert_allclose(np.asarray(design.get_ydata(), float)[1], 8.0)  # m/s
     assert cap.get_marker() == "o" and cap.get_linestyle() == ":"  # the unreached ones, at 30 m/s
 
 def test_detrended_roughness_against_detrending_simulated_profiles():
