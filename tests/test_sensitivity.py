@@ -328,6 +328,9 @@ def test_heatmaps(results):
         plot_elasticity_heatmaps(res, "pitch", ("k_tt",))
     with pytest.raises(ValueError, match="not in this result"):
         plot_elasticity_heatmaps(res, "absorbed_power")
+    # a station output names its station, with the unit
+    fig = plot_elasticity_heatmaps(results["n3"][1], "station_acceleration")
+    assert fig.get_suptitle().endswith("vertical hull acceleration at x = 0.5 m")
 
 
 # -- bad input ---------------------------------------------------------------------------------

@@ -53,7 +53,7 @@ def cmd_metrics(args) -> int:
             columns.append(exceed)
     table = np.concatenate([np.asarray(c, dtype=object) for c in columns], axis=1)
     rows = [[x if isinstance(x, str) else float(x) for x in row] for row in table]
-    print(f"# ride metrics at station {args.station} (x [m] from the C.G., rearwards +), "
+    print(f"# ride metrics at {station_label(station)} (x from the C.G., rearwards +), "
           f"{terrain_words(args, terrain)}, {args.formulation} formulation")
     print("# columns: rms hull bounce and pitch acceleration at the C.G.; rms vertical acceleration at the "
           "station, unweighted and ISO 2631-1 Wk-weighted; We-weighted rms pitch; absorbed power at the station; "
@@ -82,7 +82,7 @@ def cmd_metrics(args) -> int:
                                               power_limit=f"{power_limit:g} W"))
             wheels = [f"wheel {i + 1}" for i in range(n)]
 
-            vehicle_words = Path(args.vehicle).name if args.vehicle else "paper vehicle"
+            vehicle_words = tio.file_label(args.vehicle) if args.vehicle else "paper vehicle"
             context = f"\n{vehicle_words}; at {station_label(station)}; {terrain_words(args, terrain)}"
 
             def plot(name, title, labels=None, **limit):

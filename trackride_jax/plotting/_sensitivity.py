@@ -15,6 +15,8 @@ from matplotlib.figure import Figure
 from .._errors import InvalidParameterError
 from ..model._vehicle import SUSPENSION_FIELDS
 from ..model._vehicle import VEHICLE_FIELDS
+from ..outputs._registry import get_output
+from ._figures import station_label
 
 _FIELD_TITLES = {
     "k_s": "suspension stiffness $k_s$",
@@ -99,7 +101,10 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
                         ax.text(v, i + 1, f"{value:+.2f}", ha="center", va="center", fontsize=6,
                                 color="white" if abs(value) > 0.6 * scale else "black")
     fig.colorbar(mesh, ax=list(axes), label="elasticity d ln y / d ln p [-]")
-    fig.suptitle(f"Elasticity (dimensionless) of {result.output_descriptions[o]}", fontsize=11)
+    what = result.output_descriptions[o]
+    if get_output(result.output_names[o]).uses_station:  # which station, with its unit
+        what = what.replace("at the station", f"at {station_label(result.station)}")
+    fig.suptitle(f"Elasticity (dimensionless) of {what}", fontsize=11)
     return fig
 
 
