@@ -13,8 +13,13 @@ import trackride_jax as tr
 from trackride_jax import io as tio
 from trackride_jax.analysis._mobility import MobilityCurve
 from trackride_jax.outputs._registry import get_output
-from trackride_jax.plotting import plot_metric_vs_speed, plot_mobility_curves, plot_pareto_curve, plot_psd
-from trackride_jax.plotting import plot_rms_before_after
+from trackride_jax.plotting import (
+    plot_metric_vs_speed,
+    plot_mobility_curves,
+    plot_pareto_curve,
+    plot_psd,
+    plot_rms_before_after,
+)
 
 # the terrain words the metrics command put under each title for a terrain file (its repr)
 LONG_TERRAIN = ("terrain courses/belgian_block.toml: ExponentialTerrain(sigma2=[0.004, 0.0004, 2.5e-05] m^2, "
