@@ -83,7 +83,10 @@ def cmd_metrics(args) -> int:
             wheels = [f"wheel {i + 1}" for i in range(n)]
 
             vehicle_words = tio.file_label(args.vehicle) if args.vehicle else "paper vehicle"
-            context = f"\n{vehicle_words}; at {station_label(station)}; {terrain_words(args, terrain)}"
+            # a terrain file by its name (its full description is in metrics.csv's provenance lines)
+            terrain_short = f"terrain {tio.file_label(args.terrain)}" if getattr(args, "terrain", None) else \
+                terrain_words(args, terrain)
+            context = f"\n{vehicle_words}; at {station_label(station)}; {terrain_short}"
 
             def plot(name, title, labels=None, **limit):
                 return plot_metric_vs_speed(speeds, values[name], get_output(name).axis_label, labels, title + context,
