@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import LogFormatter
 
 from .._errors import InvalidParameterError
 
@@ -18,6 +19,61 @@ _QUANTITY = {
     "bounce": ("hull bounce acceleration", "rms hull bounce acceleration [m/s$^2$]"),
     "pitch": ("hull pitch acceleration", "rms hull pitch acceleration [rad/s$^2$]"),
 }
+
+
+def fit_width(text: str, width_in: float, fontsize="large", fraction: float = 0.95) -> str:
+    """``text`` with line breaks added between words so that no line is wider than ``fraction`` x
+    ``width_in`` inches when drawn at ``fontsize`` (points or a matplotlib size name; "large" is
+    an axes title's size). Existing line breaks are kept; a single word wider than that, or a
+    ``$...$`` math span, stays whole. A title wider than its figure would otherwise widen the
+    saved PNG (saved with a tight bounding box) and shrink the plot in it."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    prop = FontProperties(size=fontsize)
+    measure = TextToPath()
+    limit = fraction * float(width_in) * 72.0  # points
+
+    def width(line):
+        math = line.count("$") >= 2 and line.count("$") % 2 == 0  # as a Text draws it: $...$ as mathtext
+        return measure.get_text_width_height_descent(line, prop, ismath=math)[0]
+
+    lines = []
+    for paragraph in text.split("\n"):
+        line = ""
+        for word in paragraph.split(" "):
+            candidate = f"{line} {word}" if line else word
+            if line and line.count("$") % 2 == 0 and width(candidate) > limit:  # never inside $math$
+                lines.append(line)
+                line = word
+            else:
+                line = candidate
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _set_title(ax, title: str, fontsize="large") -> None:
+    """The axes title, wrapped to the figure's width (:func:`fit_width`)."""
+    ax.set_title(fit_width(title, ax.figure.get_figwidth(), fontsize), fontsize=fontsize)
+
+
+_STATION_WORDS = {"cg": "the C.G.", "leading_wheel": "the leading wheel", "trailing_wheel": "the trailing wheel"}
+
+
+def station_label(station) -> str:
+    """A station for a plot label: ``"x = -1.5 m"`` for a position [m from the C.G., rearwards +],
+    ``"the C.G."`` / ``"the leading wheel"`` / ``"the trailing wheel"`` for a name, comma-joined for a
+    sequence (numbers given as text, as on the command line, count as positions)."""
+    if isinstance(station, str):
+        try:
+            station = float(station)
+        except ValueError:
+            return _STATION_WORDS.get(station, station.replace("_", " "))
+    if np.ndim(station) == 0:
+        return f"x = {float(station):g} m"
+    return ", ".join(station_label(s) for s in (station.tolist() if isinstance(station, np.ndarray) else station))
+
+
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 
@@ -152,7 +208,7 @@ def plot_metric_vs_speed(speeds, values, ylabel: str, labels=None, title: str = 
         ax.legend(fontsize=8, ncol=2)
     ax.set_xlabel("vehicle speed V [m/s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _set_title(ax, title)
     ax.set_ylim(bottom=0.0)
     ax.grid(True, alpha=0.3)
     return fig
@@ -183,7 +239,7 @@ def plot_psd(omega, psd, ylabel: str, labels=None, title: str = "") -> Figure:
         ax.legend(fontsize=8, ncol=2)
     ax.set_xlabel("frequency f [Hz]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _set_title(ax, title)
     ax.grid(True, which="both", alpha=0.3)
     return fig
 
@@ -224,41 +280,67 @@ def plot_mode_shapes(table, wheel_x, n_modes: int | None = None) -> Figure:
     return fig
 
 
-def plot_mobility_curves(curves, labels=None, title: str = "") -> Figure:
-    """The classic mobility plot: ride-limiting speed [km/h] against rms roughness [in] (log axis).
+class _PlainLog(LogFormatter):
+    """The ticks :class:`~matplotlib.ticker.LogFormatter` labels, written as plain numbers ("0.1")."""
+
+    def __call__(self, x, pos=None):
+        return f"{x:g}" if super().__call__(x, pos) else ""
+
+
+MOBILITY_UNITS = {"si": ("rms roughness [mm]", 1e3, "ride-limiting speed [m/s]", 1.0, "m/s"),
+                  "classic": ("rms roughness [in]", 1.0 / 0.0254, "ride-limiting speed [km/h]", 3.6, "km/h")}
+"""Units of the mobility plot: name -> (x label, m -> x unit, y label, m/s -> y unit, speed unit).
+``"si"``: roughness in mm, speed in m/s; ``"classic"``: roughness in inches, speed in km/h."""
+
+
+def plot_mobility_curves(curves, labels=None, title: str = "", units: str = "si") -> Figure:
+    """The mobility plot: ride-limiting speed against rms roughness (log axis).
 
     Args:
         curves: :class:`~trackride_jax.MobilityCurve` objects (one line per design), all of the
             same limit.
         labels: legend entry per curve (e.g. the design's name), optional.
         title: figure title; by default the limit, output and station.
+        units: ``"si"`` (default: roughness in mm, speed in m/s) or ``"classic"`` (roughness in
+            inches, speed in km/h); the curves' numbers are the same, only the axes' units change.
 
     Returns:
         The figure. Roughness values where the limit is not reached in the speed range are
         drawn at the highest speed searched, dotted, and say so in the legend.
+
+    Raises:
+        InvalidParameterError: no curves, one label too many or few, or unknown ``units``.
     """
     curves = list(curves)
     if not curves:
         raise InvalidParameterError("curves must hold at least one MobilityCurve")
     if labels is not None and len(labels) != len(curves):
         raise InvalidParameterError(f"labels must have one entry per curve ({len(curves)}), got {len(labels)}")
+    if units not in MOBILITY_UNITS:
+        raise InvalidParameterError(f"units must be one of {list(MOBILITY_UNITS)}, got {units!r}")
+    xlabel, x_scale, ylabel, v_scale, v_unit = MOBILITY_UNITS[units]
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     for j, c in enumerate(curves):
+        x = np.asarray(c.roughness) * x_scale
         # a marker at every roughness: a point between two where the limit is not reached (NaN) is
         # otherwise a line of zero length, and the design would not show at all
-        line, = ax.plot(c.roughness_in, c.speed * 3.6, linewidth=1.5, marker="o", markersize=3,
+        line, = ax.plot(x, c.speed * v_scale, linewidth=1.5, marker="o", markersize=3,
                         label=None if labels is None else labels[j])
         if not np.all(c.reached):
-            cap = np.where(c.reached, np.nan, c.speed_range[1] * 3.6)
-            ax.plot(c.roughness_in, cap, linestyle=":", marker="o", markersize=3, fillstyle="none", color=line.get_color(),
-                    label=f"limit not reached below {c.speed_range[1] * 3.6:g} km/h" if j == 0 else None)
+            cap = np.where(c.reached, np.nan, c.speed_range[1] * v_scale)
+            ax.plot(x, cap, linestyle=":", marker="o", markersize=3, fillstyle="none", color=line.get_color(),
+                    label=f"limit not reached below {c.speed_range[1] * v_scale:g} {v_unit}" if j == 0 else None)
     ax.set_xscale("log")
-    ax.set_xlabel("rms roughness [in]")
-    ax.set_ylabel("ride-limiting speed [km/h]")
+    # plain numbers (0.5, 60, 100), not powers of ten, on the log axis; minor ticks labelled only
+    # where the axis spans little more than a decade
+    ax.xaxis.set_major_formatter(_PlainLog(labelOnlyBase=False))
+    ax.xaxis.set_minor_formatter(_PlainLog(labelOnlyBase=False, minor_thresholds=(1.5, 0.6)))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     first = curves[0]
-    station = first.station if isinstance(first.station, str) else f"x = {float(first.station):g} m"
-    ax.set_title(title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
+    station = station_label(first.station)
+    _set_title(ax, title or f"{first.threshold:g} {first.unit} {first.output.replace('_', ' ')} at {station}")
     ax.set_ylim(bottom=0.0)
     ax.grid(True, which="both", alpha=0.3)
     if labels is not None or not all(np.all(c.reached) for c in curves):
@@ -297,7 +379,7 @@ def plot_profile_fit(fit, title: str = "") -> Figure:
     ax.axvspan(*fit.band, color="C0", alpha=0.06, label="fitted band")
     ax.set_xlabel("spatial frequency n [cycles/m]")
     ax.set_ylabel("one-sided PSD G(n) [m$^3$]")
-    ax.set_title(title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
+    _set_title(ax, title or f"ISO 8608 class {fit.iso_class} (G(n0) = {fit.gd_n0:.3g} m$^3$); "
                           f"fit error {fit.fit_error:.2g} rms, data scatter {fit.scatter:.2g}")
     ax.set_ylim(bottom=bottom)
     ax.grid(True, which="both", alpha=0.3)
