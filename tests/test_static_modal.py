@@ -99,8 +99,8 @@ def test_static_travel_sag_and_trim_constraints_against_the_core_api():
                          max_hull_sag=0.05, max_pitch_trim=0.01)
     report = p.constraint_report(p.baseline_metrics)
     sigma3 = 3 * np.asarray(tr.rms_suspension_deflection(v, terrain, speeds))  # (S, N), the core API
-    st = tr.static_equilibrium(v)
-    s_pos = np.asarray(st.suspension_compression) - preload / np.asarray(v.k_s)
+    st = tr.static_equilibrium(v.replace(preload=preload))  # the problem's designs carry the preload
+    s_pos = np.asarray(st.suspension_compression)
     items = {(it.kind, it.wheel): it for it in report.items}
     for i in range(3):
         assert items[("bump", i)].value == pytest.approx(np.max(sigma3[:, i]) + s_pos[i], rel=1e-10)
@@ -119,8 +119,8 @@ def test_static_travel_sag_and_trim_constraints_against_the_core_api():
         fd = (float(p.objective_from_values(values + e)) - float(p.objective_from_values(values - e))) / (2 * h)
         assert grad[j] == pytest.approx(fd, rel=1e-6, abs=1e-12)
     assert p.baseline_metrics.penalty > 0  # some static limit is active at the baseline (the test is not vacuous)
-    with pytest.raises(tr.InvalidParameterError, match="preload needs total_travel"):
-        tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), preload=1000.0)
+    with pytest.raises(tr.InvalidParameterError, match="preload must be non-negative"):
+        tr.TuningProblem(v, terrain, tr.MissionProfile(speeds), preload=-1000.0)
 
 
 def test_travel_limits_as_exceedance_probabilities():

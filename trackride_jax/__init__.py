@@ -55,6 +55,7 @@ from .model._static import ModeProperties as ModeProperties
 from .model._static import StaticEquilibrium as StaticEquilibrium
 from .model._static import mode_properties as mode_properties
 from .model._static import static_equilibrium as static_equilibrium
+from .analysis._diagnostics import plausibility_warnings as plausibility_warnings
 from .model._iso8608 import ISO_CLASSES as ISO_CLASSES
 from .model._iso8608 import ISO8608Terrain as ISO8608Terrain
 from .model._iso8608 import iso_class_of as iso_class_of

@@ -13,6 +13,7 @@ units (an optional ``name`` string is allowed)::
     k_w = 918000.0                 # N/m
     k_tt = 65672.0                 # N/m
     lags = [0.0, 0.848, 1.717, 2.542, 3.377, 4.187, 4.997]  # m, optional
+    preload = 30000.0              # N, optional: spring force at the rebound stop (default 0)
 
 Terrain files are TOML too, with a ``model`` key and that model's fields (SI units; an
 optional ``name``)::
@@ -47,7 +48,7 @@ import numpy as np
 from ._errors import InvalidParameterError
 from .model._vehicle import VEHICLE_FIELDS, Vehicle
 
-_REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
+_REQUIRED = tuple(f for f in VEHICLE_FIELDS if f not in ("lags", "preload"))
 
 
 def _all_numbers(value) -> bool:

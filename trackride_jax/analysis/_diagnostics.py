@@ -8,6 +8,23 @@
 * Lightly damped modes: the rms of a mode grows like 1 / sqrt(zeta); below
   :data:`LIGHT_DAMPING` (zeta = 0.05) the result hangs on a damping value that is rarely known
   that well (no physical damper on a wheel, or a data error).
+
+:func:`plausibility_warnings` checks the inputs themselves, for unit slips (kN/m typed for N/m,
+a station in the wrong unit) that the value checks of :class:`~trackride_jax.Vehicle` cannot
+see, since every such value is physical in itself. Its rules are plausibility bounds of this
+package, not design limits:
+
+* natural frequencies outside :data:`FREQUENCY_RANGE_HZ` (0.3-30 Hz): hull modes of tracked
+  vehicles lie near 1 Hz and wheel-hop modes near 10 Hz (the paper's vehicle: 0.50-8.5 Hz);
+  a factor of 30 to 1000 off either is a scaled stiffness or mass;
+* a static hull sag or spring compression above :data:`STATIC_SAG_LIMIT` (1 m), an absolute
+  rule because a vehicle carries no wheel radius or travel: it passes the paper's vehicle
+  (0.43 m at the C.G. with unloaded springs) and its soft 85.7 kN/m variant (0.58 m); with the
+  total wheel travel T known, a static position s outside [0, T] (on the bump stop, or held on
+  the rebound stop by a preload larger than the wheel's share of the weight, where the linear
+  statics do not hold);
+* a station outside the wheelbase [min wheel_x, max wheel_x] widened on each side by
+  :data:`STATION_MARGIN` (a quarter) of the wheelbase, room for the hull's overhang.
 """
 
 from __future__ import annotations
@@ -18,6 +35,9 @@ import numpy as np
 
 LIFT_OFF_PROBABILITY = 1.35e-3  # P(Z > 3) for a standard normal Z
 LIGHT_DAMPING = 0.05
+FREQUENCY_RANGE_HZ = (0.3, 30.0)
+STATIC_SAG_LIMIT = 1.0  # m
+STATION_MARGIN = 0.25  # of the wheelbase, each side
 
 
 def lift_off_probability(ratio):
@@ -53,4 +73,66 @@ def ride_warnings(vehicle, speeds=None, wheel_load_ratio=None) -> list[str]:
         out.append(f"lightly damped modes: {light.size} mode(s) with damping ratio below {LIGHT_DAMPING:g} (lowest "
                    f"{table.damping_ratio[k]:.3g}, {table.kind[k]} at {table.natural_frequency_hz[k]:.3g} Hz); "
                    f"their response grows like 1/sqrt(zeta), so check the damping data")
+    return out
+
+
+def plausibility_warnings(vehicle, station=None, total_travel=None) -> list[str]:
+    """One-sentence warnings where the inputs look like a unit slip or leave the model's range.
+
+    The rules (see the module docstring, all bounds stated there): natural frequencies outside
+    :data:`FREQUENCY_RANGE_HZ` [Hz], naming the mode; static hull sag at the C.G. or a static
+    spring compression above :data:`STATIC_SAG_LIMIT` [m]; a spring compression below 0 (the
+    preload holds the wheel on its rebound stop) or, with ``total_travel``, above it (the wheel
+    rests on its bump stop); a station outside the wheelbase widened by :data:`STATION_MARGIN`
+    of it on each side. Never raises for what it flags; the results are computed as given.
+
+    Args:
+        vehicle: one concrete :class:`~trackride_jax.Vehicle`.
+        station: x [m from the C.G., rearwards +], a station name or a sequence of those, or None
+            (not checked). Names resolve inside the wheelbase and always pass.
+        total_travel: wheel travel from the rebound stop to the bump stop [m], scalar or one per
+            wheel, or None (unknown: the absolute rule only).
+
+    Returns:
+        Sentences (no trailing period), wheels and modes numbered from 1; empty when all is plausible.
+    """
+    from ..model._static import static_equilibrium
+    from ..outputs._metrics import modal_analysis
+    from ..outputs._registry import resolve_stations
+
+    out = []
+    lo, hi = FREQUENCY_RANGE_HZ
+    table = modal_analysis(vehicle)
+    for i, (f, kind) in enumerate(zip(np.asarray(table.natural_frequency_hz), table.kind)):
+        if not lo <= f <= hi:
+            out.append(f"implausible natural frequency: mode {i + 1} ({kind}) at {f:.3g} Hz, outside {lo:g}-{hi:g} Hz; "
+                       f"check the units of the stiffness (N/m) and mass (kg) data")
+    st = static_equilibrium(vehicle)
+    sag = float(st.hull_sag)
+    s = np.asarray(st.suspension_compression, dtype=float)
+    words = f"static hull sag {sag:.3g} m, pitch trim {np.degrees(float(st.pitch_trim)):.3g} deg"
+    if abs(sag) > STATIC_SAG_LIMIT or np.max(np.abs(s)) > STATIC_SAG_LIMIT:
+        w = int(np.argmax(np.abs(s)))
+        out.append(f"implausible static deflection: {words}, spring compression up to {s[w]:.3g} m (wheel {w + 1}), "
+                   f"beyond {STATIC_SAG_LIMIT:g} m; check the units of k_s (N/m), k_w (N/m) and the masses (kg)")
+    below = np.nonzero(s < 0)[0]
+    if below.size:
+        out.append(f"preload above the static load: wheel(s) {', '.join(str(i + 1) for i in below)} would sit "
+                   f"{-s.min():.3g} m above the rebound stop (spring compression {s.min():.3g} m); a real wheel stays on "
+                   f"its stop, which the linear statics do not model, so check preload (N)")
+    if total_travel is not None:
+        t = np.broadcast_to(np.asarray(total_travel, dtype=float), s.shape)
+        over = np.nonzero(s > t)[0]
+        if over.size:
+            w = int(over[np.argmax((s - t)[over])])
+            out.append(f"static position beyond the bump stop: wheel(s) {', '.join(str(i + 1) for i in over)} compress "
+                       f"more than the total travel at rest (wheel {w + 1}: {s[w]:.3g} m of {t[w]:.3g} m)")
+    if station is not None:
+        x = np.asarray(resolve_stations(vehicle, station), dtype=float)
+        wx = np.asarray(vehicle.wheel_x, dtype=float)
+        margin = STATION_MARGIN * (wx[-1] - wx[0])
+        a, b = wx[0] - margin, wx[-1] + margin
+        for xi in x[(x < a) | (x > b)]:
+            out.append(f"station outside the vehicle: x = {xi:g} m lies beyond the wheelbase {wx[0]:g} to {wx[-1]:g} m "
+                       f"(with {margin:.3g} m overhang allowed each side); check its unit (m from the C.G., rearwards +)")
     return out

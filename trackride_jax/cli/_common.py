@@ -58,7 +58,33 @@ def vehicle_from_args(args):
         changes["k_s"] = args.k_s
     if args.c_s is not None:
         changes["c_s"] = args.c_s
-    return vehicle.replace(**changes) if changes else vehicle
+    vehicle = vehicle.replace(**changes) if changes else vehicle
+    warn_implausible(args, vehicle)
+    return vehicle
+
+
+def warn_implausible(args, vehicle) -> None:
+    """Print :func:`~trackride_jax.plausibility_warnings` of the command's vehicle, station
+    (``--station``) and, for ``tune``, ``--total-travel`` / ``--preload``: one ``warning:`` line
+    each on stderr. Never an error: input the library refuses is left to the command to report."""
+    import sys
+
+    from ..analysis._diagnostics import plausibility_warnings
+
+    station = getattr(args, "station", None)
+    if station is not None:
+        station = parse_station(station)
+    try:
+        if getattr(args, "preload", None) is not None:
+            vehicle = vehicle.replace(preload=args.preload)
+        try:
+            lines = plausibility_warnings(vehicle, station, getattr(args, "total_travel", None))
+        except InvalidParameterError:  # e.g. an unknown station name: checked again, and reported, by the command
+            lines = plausibility_warnings(vehicle, None, getattr(args, "total_travel", None))
+    except InvalidParameterError:
+        return
+    for line in lines:
+        print(f"warning: {line}", file=sys.stderr)
 
 
 def terrain_from_args(args):

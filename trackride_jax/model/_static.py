@@ -1,13 +1,21 @@
 """Static equilibrium and modal properties of a design, exact and differentiable.
 
 Static equilibrium (the model's linear springs under gravity, y positive up, x positive
-rearwards): K q_s = -[m_h g, 0, m_w g]. From q_s = [y_h, theta_h, y_1..y_N]:
+rearwards): K q_s = -[m_h g, 0, m_w g] + T^T P, with P the suspension preload per wheel
+(``Vehicle.preload``, 0 N when None) and T the deflection matrix. Preload convention: spring i
+carries P_i with its wheel on the rebound stop and P_i + k_s,i s_i at compression s_i from
+there (a pre-twisted torsion bar), so the reference q = 0 is every wheel on its rebound stop with
+the wheel springs unloaded. The solution is valid while every s_i >= 0: a wheel whose preload
+exceeds its share of the weight stays on its stop, which the linear springs do not model (s_i < 0
+then; :func:`trackride_jax.plausibility_warnings` flags it). Without preload this is the
+equilibrium of unloaded springs. From q_s = [y_h, theta_h, y_1..y_N]:
 
-* hull sag at the C.G. = -y_h [m] (positive down: the ride height lost under load),
+* hull sag at the C.G. = -y_h [m] (positive down: the drop from the rebound-stop geometry),
 * pitch trim = theta_h [rad] (positive when the rear, x > 0, rises: nose-down for a
   rearwards-positive x... see the sign note below),
-* suspension compression per wheel delta_i = -(y_h + x_i theta_h - y_i) [m] (positive when the
-  spring is compressed), its force k_s,i delta_i [N], and the wheel loads -k_w,i y_i [N].
+* suspension compression per wheel s_i = -(y_h + x_i theta_h - y_i) [m] from the rebound stop
+  (positive when the spring is compressed), its force P_i + k_s,i s_i [N], and the wheel loads
+  -k_w,i y_i [N].
 
 Sign note: the hull moves y_h + x theta_h at station x, so theta_h > 0 lifts the stations behind
 the C.G. and lowers those ahead of it, i.e. nose-down when the leading wheels are at x < 0.
@@ -33,10 +41,12 @@ class StaticEquilibrium(NamedTuple):
     """The design at rest under gravity (see the module docstring for signs).
 
     Attributes:
-        hull_sag: drop of the C.G. from the unloaded springs [m] (positive down).
+        hull_sag: drop of the C.G. from the rebound-stop geometry (the unloaded springs without
+            preload) [m] (positive down).
         pitch_trim: hull pitch angle at rest [rad] (positive: stations behind the C.G. rise).
-        suspension_compression: static compression of each suspension spring [m], shape (N,).
-        suspension_force: k_s,i times it [N], shape (N,).
+        suspension_compression: static compression s_i of each suspension spring from its
+            rebound stop [m], shape (N,) (the static position the travel is measured from).
+        suspension_force: P_i + k_s,i s_i, the spring force with preload P_i [N], shape (N,).
         wheel_loads: static contact load of each road wheel [N], shape (N,) (sum = weight).
     """
 
@@ -55,7 +65,10 @@ def static_equilibrium(vehicle, g: float = GRAVITY) -> StaticEquilibrium:
     """
     q = static_displacements(vehicle, g)
     compression = -(deflection_matrix(vehicle) @ q)
-    return StaticEquilibrium(-q[0], q[1], compression, vehicle.k_s * compression, -vehicle.k_w * q[2:])
+    force = vehicle.k_s * compression
+    if vehicle.preload is not None:
+        force = force + vehicle.preload
+    return StaticEquilibrium(-q[0], q[1], compression, force, -vehicle.k_w * q[2:])
 
 
 class ModeProperties(NamedTuple):

@@ -209,7 +209,12 @@ _SINGULAR_STIFFNESS_COND = 1e13
 
 
 def static_displacements(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
-    """q_s, shape (N+2,): K q_s = -[m_h g, 0, m_w g] (y positive up) [m, rad]; NaN without support.
+    """q_s, shape (N+2,): K q_s = -[m_h g, 0, m_w g] + T^T P (y positive up) [m, rad]; NaN without support.
+
+    P is the suspension preload per wheel [N] (``vehicle.preload``, 0 when None): a spring at
+    compression s from its rebound stop pushes hull and wheel apart with P + k_s s, i.e. the
+    constant force pair T^T P on top of the linear springs (T: :func:`deflection_matrix`), so
+    q = 0 is the geometry with every wheel on its rebound stop and the wheel springs unloaded.
 
     A vehicle whose K is singular has no static equilibrium: every k_s = 0 leaves the hull
     unsupported, every k_w = 0 (and no other ground contact) lets the whole vehicle fall. Such a
@@ -232,15 +237,20 @@ def static_displacements(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
 @jax.jit
 def _static_solve(vehicle, stiffness, g):
     weight = jnp.concatenate([jnp.stack([vehicle.hull_mass * g, jnp.zeros(())]), vehicle.wheel_mass * g])
-    q_static = jnp.linalg.solve(stiffness, -weight)
+    force = -weight
+    if vehicle.preload is not None:  # None: no preload (the same program as before for such vehicles)
+        force = force + deflection_matrix(vehicle).T @ vehicle.preload
+    q_static = jnp.linalg.solve(stiffness, force)
     return q_static * jnp.where(jnp.all(jnp.isfinite(q_static)), 1.0, jnp.nan)
 
 
 def static_wheel_loads(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
     """Static vertical load on each road wheel [N], shape (N,): the model's equilibrium under gravity.
 
-    Solves K q_s = -[m_h g, 0, m_w g] (y positive up) and returns the contact force
-    -k_wi y_i,s, so the loads add up to the total weight (m_h + sum m_wi) g. A vehicle with no
+    Solves K q_s = -[m_h g, 0, m_w g] + T^T P (y positive up, P the suspension preload, see
+    :func:`static_displacements`) and returns the contact force -k_wi y_i,s, so the loads add up
+    to the total weight (m_h + sum m_wi) g (the preload is internal: it only moves load between
+    wheels, where the hull rests on more than two of them). A vehicle with no
     static equilibrium (a singular K: every k_s or every k_w zero) is refused, or NaN when traced.
     """
     return -vehicle.k_w * static_displacements(vehicle, g)[2:]

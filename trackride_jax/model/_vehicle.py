@@ -9,6 +9,10 @@ Sign and position conventions (paper, section 2 and Figure 1):
   the leading wheel read ``lags[i] / V`` seconds earlier. Default ``wheel_x - wheel_x[0]``.
 * Displacements y_h, y_i [m] and pitch theta_h [rad] are positive so that the suspension
   deflection at wheel i is ``y_h + a_i theta_h - y_i`` (paper eqs. 1-3).
+* ``preload[i]`` [N] is the force suspension spring i already carries with the wheel on its
+  rebound stop (a pre-twisted torsion bar): the spring force at compression s >= 0 from that
+  stop is ``preload[i] + k_s[i] s``. It moves the static equilibrium only (a constant force);
+  the dynamics, being about the equilibrium, do not see it. ``None`` (default) means 0 N.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ VEHICLE_FIELDS: dict[str, tuple[str, str, str]] = {
     "k_w": ("wheel", "N/m", "wheel + track-pad stiffness k_wi"),
     "k_tt": ("scalar", "N/m", "track-tension spring rate between adjacent wheels"),
     "lags": ("wheel", "m", "distance of each wheel behind the leading wheel"),
+    "preload": ("wheel", "N", "suspension spring force at the rebound stop (torsion-bar preload)"),
 }
 _FIELD_NAMES = tuple(VEHICLE_FIELDS)
 SUSPENSION_FIELDS = ("k_s", "c_s")
@@ -68,6 +73,10 @@ class Vehicle:
         lags: distance of each wheel behind the leading wheel [m], non-decreasing, >= 0,
             shape (N,). ``None`` (default) derives them from ``wheel_x`` (``wheel_x -
             wheel_x[0]``), and keeps deriving them after ``replace(wheel_x=...)``.
+        preload: suspension spring force with the wheel on its rebound stop [N], >= 0, shape
+            (N,) or scalar: the spring pushes hull and wheel apart with ``preload + k_s s`` at
+            compression s >= 0 from the stop (:func:`~trackride_jax.static_equilibrium`).
+            ``None`` (default): no preload (0 N; the pytree then has no preload leaf).
 
     Raises:
         InvalidParameterError: a value is non-physical (checked when values are concrete;
@@ -80,7 +89,7 @@ class Vehicle:
     __slots__ = _FIELD_NAMES
 
     def __init__(self, *, hull_mass, hull_pitch_inertia, wheel_mass, wheel_x, k_s, c_s, k_w,
-                 k_tt, lags=None):
+                 k_tt, lags=None, preload=None):
         require_x64()
         wheel_x = _as_f64("wheel_x", wheel_x)
         if wheel_x.ndim != 1 or wheel_x.shape[0] < 2:
@@ -88,10 +97,11 @@ class Vehicle:
                 f"wheel_x must be a 1-D array of N >= 2 wheel positions [m], got shape {wheel_x.shape}")
         n = wheel_x.shape[0]
         values = dict(hull_mass=hull_mass, hull_pitch_inertia=hull_pitch_inertia,
-                      wheel_mass=wheel_mass, k_s=k_s, c_s=c_s, k_w=k_w, k_tt=k_tt, lags=lags)
+                      wheel_mass=wheel_mass, k_s=k_s, c_s=c_s, k_w=k_w, k_tt=k_tt, lags=lags,
+                      preload=preload)
         fields = {"wheel_x": wheel_x}
         for name, value in values.items():
-            if name == "lags" and value is None:
+            if name in ("lags", "preload") and value is None:
                 fields[name] = None
                 continue
             arr = _as_f64(name, value)
@@ -137,6 +147,13 @@ class Vehicle:
             return self.wheel_x - self.wheel_x[..., :1]
         return self.lags
 
+    @property
+    def preload_forces(self) -> jax.Array:
+        """Suspension preload per wheel [N], shape (N,): ``preload``, or zeros when it is None."""
+        if self.preload is None:
+            return jnp.zeros_like(self.wheel_x)
+        return self.preload
+
     def linear_system(self):
         """The model as a :class:`~trackride_jax.LinearSystem` (F_X, D_X, lags): what the
         covariance methods solve. Independent of speed and terrain."""
@@ -155,7 +172,8 @@ class Vehicle:
         return Vehicle(**kwargs)
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as a dict of numpy arrays / floats (``lags`` omitted when derived)."""
+        """The fields as a dict of numpy arrays / floats (``lags`` omitted when derived, ``preload``
+        when None)."""
         out = {}
         for name in _FIELD_NAMES:
             value = getattr(self, name)
@@ -190,7 +208,9 @@ def value_rules(vehicle):
     for name in ("hull_mass", "hull_pitch_inertia", "wheel_mass"):
         arr = np.asarray(getattr(vehicle, name))
         yield name, arr, np.isfinite(arr) & (arr > 0), f"positive and finite [{VEHICLE_FIELDS[name][1]}]"
-    for name in ("k_s", "c_s", "k_w", "k_tt"):
+    for name in ("k_s", "c_s", "k_w", "k_tt", "preload"):
+        if getattr(vehicle, name) is None:
+            continue
         arr = np.asarray(getattr(vehicle, name))
         yield name, arr, np.isfinite(arr) & (arr >= 0), f"non-negative and finite [{VEHICLE_FIELDS[name][1]}]"
     x = np.asarray(vehicle.wheel_x)
@@ -205,8 +225,8 @@ def value_rules(vehicle):
 def validate_vehicle(vehicle: Vehicle) -> None:
     """Check the values of a concrete vehicle; raise :class:`InvalidParameterError` if bad.
 
-    Checks (:func:`value_rules`): masses and inertia positive and finite; stiffness and
-    damping non-negative and finite; ``wheel_x`` finite and strictly increasing; ``lags``
+    Checks (:func:`value_rules`): masses and inertia positive and finite; stiffness, damping
+    and preload non-negative and finite; ``wheel_x`` finite and strictly increasing; ``lags``
     finite, >= 0, non-decreasing. Whether the vehicle has a stationary response at all is
     checked separately by :func:`trackride_jax.check_stationary`.
     """

@@ -4,7 +4,8 @@ A *stacked* Vehicle is an ordinary :class:`~trackride_jax.Vehicle` PyTree whose 
 carries one more leading axis, the design axis: scalar fields have shape ``(B,)``, per-wheel
 fields ``(B, N)``. Build one with :func:`stack_vehicles` and take it apart with
 :func:`unstack_vehicles`. All designs of a stack have the same number of wheels N and either
-all carry explicit ``lags`` or all derive them from ``wheel_x``.
+all carry explicit ``lags`` or all derive them from ``wheel_x``; a stack where some designs
+carry a ``preload`` gives the others a preload of 0 N.
 
 :func:`sweep_hull_accelerations` is one jit-compiled call over all designs of the stack
 (``vmap`` on accelerators and for the modal solver, ``lax.map`` otherwise on CPU: see
@@ -83,6 +84,8 @@ def stack_vehicles(vehicles: Sequence[Vehicle]) -> Vehicle:
             raise InvalidParameterError(
                 f"vehicles[{i}] and vehicles[0] disagree on lags (one explicit, one derived from "
                 "wheel_x); give explicit lags to all designs or to none")
+    if any(v.preload is not None for v in vehicles):  # no preload is 0 N: one pytree for the stack
+        vehicles = [v if v.preload is not None else v.replace(preload=0.0) for v in vehicles]
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *vehicles)
 
 

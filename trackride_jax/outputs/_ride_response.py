@@ -120,7 +120,7 @@ def ride_response(vehicle, terrain, speeds, outputs=DEFAULT_RESPONSE_OUTPUTS, st
     Raises:
         InvalidParameterError: unknown output, bad speeds or station, or traced inputs.
     """
-    from ..analysis._diagnostics import ride_warnings
+    from ..analysis._diagnostics import plausibility_warnings, ride_warnings
 
     names = (outputs,) if isinstance(outputs, str) else tuple(outputs)
     if not is_concrete(vehicle, terrain, speeds):
@@ -140,5 +140,5 @@ def ride_response(vehicle, terrain, speeds, outputs=DEFAULT_RESPONSE_OUTPUTS, st
         descriptions[spec.name] = spec.description
         columns[spec.name] = spec.columns(n, x.shape[1])
     ratio = values.get("wheel_load_ratio")
-    warnings = tuple(ride_warnings(vehicle, v, ratio))
+    warnings = tuple(ride_warnings(vehicle, v, ratio)) + tuple(plausibility_warnings(vehicle, station))
     return RideResponse(v, values, units, descriptions, columns, station, warnings)

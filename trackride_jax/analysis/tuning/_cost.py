@@ -214,11 +214,12 @@ def _evaluate_vehicle(static, data, vehicle):
     else:
         hull_f = wheel_z = jnp.asarray(jnp.nan)
     if static.static_limits:
-        # the wheel's static position above its rebound stop, s = compression - preload / k_s [m]; with
-        # total travel T (rebound to bump stop) the bump side needs 3 sigma + s <= T, the rebound side
-        # 3 sigma <= s, both written as g <= 1 without a division by s
+        # the wheel's static position above its rebound stop, s [m]: the spring compression of the static
+        # equilibrium, the vehicle's preload included; with total travel T (rebound to bump stop) the bump
+        # side needs 3 sigma + s <= T, the rebound side 3 sigma <= s, both written as g <= 1 without a
+        # division by s
         st = static_equilibrium(vehicle)
-        s_pos = st.suspension_compression - data["preload"] / vehicle.k_s
+        s_pos = st.suspension_compression
         t_tot = data["total_travel"]
         z = data["stop_sigmas"]
         bump_g = (z * defl + s_pos) / t_tot

@@ -201,12 +201,17 @@ class TuningProblem:
         min_wheel_damping: lower limit of the lowest wheel-mode damping ratio (0 < zeta < 1;
             None: none).
         total_travel: wheel travel from the rebound stop to the bump stop [m] (scalar or one per
-            wheel; None: none). With it the static position s_i = compression - preload_i / k_s,i
-            (:func:`~trackride_jax.static_equilibrium`) uses travel: the bump side needs
-            3 sigma_d + s_i <= T_i, the rebound side 3 sigma_d <= s_i, so soft springs that sag
-            into the bump travel are penalised.
-        preload: torsion-bar preload per wheel [N] (scalar or (N,); default 0: the unloaded wheel
-            rests on its rebound stop with the spring relaxed); needs ``total_travel``.
+            wheel; None: none). With it the static position s_i, the spring's compression from its
+            rebound stop (``suspension_compression`` of :func:`~trackride_jax.static_equilibrium`,
+            preload included), uses travel: the bump side needs 3 sigma_d + s_i <= T_i, the
+            rebound side 3 sigma_d <= s_i, so soft springs that sag into the bump travel are
+            penalised.
+        preload: torsion-bar preload per wheel [N] (scalar or (N,)); None (default): the
+            vehicle's own ``preload`` field (0 N when it has none: the unloaded wheel rests on its
+            rebound stop with the spring relaxed). Given, it replaces the vehicle's preload for
+            every design of the problem (baseline and tuned), so the static position, sag, trim
+            and static wheel loads of the constraints are those of
+            :func:`~trackride_jax.static_equilibrium` for the tuned vehicle.
         travel_exceedance: instead of 3 sigma, the largest probability p that a wheel is at a
             stop at a given instant (Gaussian response, 0 < p < 0.5). With ``travel_limit`` (a
             symmetric travel +-L) the limit becomes z sigma_d <= L with z = Phi^-1(1 - p / 2)
@@ -305,12 +310,16 @@ class TuningProblem:
             self.travel_sigmas, self.stop_sigmas = float(norm.isf(p / 2)), float(norm.isf(p))
         t_tot = _positive("total_travel", total_travel, "m", shape=(n,))
         self.total_travel = None if t_tot is None else np.broadcast_to(t_tot, (n,)).astype(float)
-        if preload is not None and total_travel is None:
-            raise InvalidParameterError("preload needs total_travel (the wheel travel from the rebound to the bump stop)")
-        pre = np.zeros(n) if preload is None else np.broadcast_to(np.asarray(preload, dtype=float), (n,)).astype(float)
-        if not np.all(np.isfinite(pre) & (pre >= 0)):
-            raise InvalidParameterError(f"preload must be non-negative and finite [N], got {format_value(pre)}")
-        self.preload = None if preload is None else pre
+        if preload is not None:  # overrides the vehicle's own preload (the designs carry it)
+            try:
+                pre = np.broadcast_to(np.asarray(preload, dtype=float), (n,)).astype(float)
+            except (TypeError, ValueError):
+                raise InvalidParameterError(f"preload must be a number or one per wheel [N], got {preload!r}") from None
+            if not np.all(np.isfinite(pre) & (pre >= 0)):
+                raise InvalidParameterError(f"preload must be non-negative and finite [N], got {format_value(pre)}")
+            vehicle = vehicle.replace(preload=pre)
+            self.vehicle = vehicle
+        self.preload = None if vehicle.preload is None else np.asarray(vehicle.preload, dtype=float)
         sag = _positive("max_hull_sag", max_hull_sag, "m")
         self.max_hull_sag = None if sag is None else float(sag)
         trim = _positive("max_pitch_trim", max_pitch_trim, "rad")
@@ -370,7 +379,7 @@ class TuningProblem:
             load_fraction=f64(self.load_fraction or np.inf), margin=f64(margin),
             min_hull_frequency=f64(self.min_hull_frequency or 0.0), min_wheel_damping=f64(self.min_wheel_damping or 0.0),
             total_travel=f64(self.total_travel if self.total_travel is not None else np.full(n, np.inf)),
-            preload=f64(pre), max_hull_sag=f64(self.max_hull_sag or np.inf),
+            max_hull_sag=f64(self.max_hull_sag or np.inf),
             max_pitch_trim=f64(self.max_pitch_trim or np.inf),
             penalty_weight=f64(self.penalty_weight),
             baseline_comfort=f64(1.0), k_map=f64(k_map), c_map=f64(c_map), log_lo=f64(np.log(lo)),
