@@ -291,8 +291,13 @@ def test_physics_warnings_lift_off_and_light_damping(capsys):
     assert quiet == []
     light = v.replace(c_s=[22520.0, 0, 0, 0, 0, 0, 22520.0])
     assert any("lightly damped modes" in s for s in ride_warnings(light))
-    assert main(["metrics", "--speeds", "4,12"]) == 0
-    assert "# warning: wheel lift-off" in capsys.readouterr().out
+    assert main(["metrics", "--speeds", "4,12", "--station", "10"]) == 0  # 10 m: beyond the 5 m wheelbase
+    cap = capsys.readouterr()
+    assert "# warning: wheel lift-off" in cap.out
+    assert "warning: station outside the vehicle: x = 10 m" in cap.err  # a plausibility warning, not an error
+    st = tr.static_equilibrium(v)
+    assert (f"# at rest: static hull sag {float(st.hull_sag):.4g} m, pitch trim "
+            f"{np.degrees(float(st.pitch_trim)):.3g} deg") in cap.out
 
 
 def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
@@ -302,8 +307,12 @@ def test_infeasible_tuning_exits_nonzero(tmp_path, capsys):
     tr.io.save_vehicle(vfile, vehicle_n3().replace(c_s=9000.0))  # optimiser (Adam's step compiles 2-3x faster)
     assert main(["tune", "--vehicle", str(vfile), "--speeds", "4,12", "--min-hull-frequency", "0", "--steps", "2",
                  "--optimizer", "adam", "--travel-limit", "0.001", "--quiet", "--out", str(tmp_path / "t")]) == 3
-    err = capsys.readouterr().err
+    cap = capsys.readouterr()
+    err = cap.err
     assert "violates" in err and "stopped (max_steps) before converging" in err  # 2 steps: not a verdict
+    base = tr.static_equilibrium(vehicle_n3().replace(c_s=9000.0))
+    assert (f"at rest: baseline static hull sag {float(base.hull_sag):.4g} m, pitch trim "
+            f"{np.degrees(float(base.pitch_trim)):.3g} deg; tuned static hull sag") in cap.out
 
 
 def test_sensitivity_bands_overrides_progress_and_provenance(tmp_path, capsys):

@@ -133,6 +133,21 @@ def load_terrain(path):
         raise TerrainFileError(f"terrain file {path}: {exc}") from None
 
 
+def profile_header(path) -> list[str]:
+    """The column names of a CSV profile's header line (stripped; ``[]`` for an empty file).
+
+    Raises:
+        TerrainFileError: the file cannot be read.
+    """
+    path = Path(path)
+    try:
+        with path.open() as f:
+            first = f.readline()
+    except OSError as exc:
+        raise TerrainFileError(f"profile file {path}: cannot be read ({exc.strerror})") from None
+    return [p.strip() for p in first.split(",")] if first.strip() else []
+
+
 def load_profile(path, distance_unit=1.0, elevation_unit=1.0):
     """(distance [m], elevation [m]) from a CSV profile: a header line, then two numeric columns
     (distance, elevation) in the units given as metres per unit (e.g. 1e-3 for mm).

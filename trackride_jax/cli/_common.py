@@ -63,6 +63,15 @@ def vehicle_from_args(args):
     return vehicle
 
 
+def static_words(vehicle) -> str:
+    """``static hull sag X m, pitch trim Y deg``: the design at rest (:func:`~trackride_jax.static_equilibrium`,
+    preload included; sag positive down, trim positive when the stations behind the C.G. rise)."""
+    from ..model._static import static_equilibrium
+
+    st = static_equilibrium(vehicle)
+    return f"static hull sag {float(st.hull_sag):.4g} m, pitch trim {float(np.degrees(st.pitch_trim)):.3g} deg"
+
+
 def warn_implausible(args, vehicle) -> None:
     """Print :func:`~trackride_jax.plausibility_warnings` of the command's vehicle, station
     (``--station``) and, for ``tune``, ``--total-travel`` / ``--preload``: one ``warning:`` line

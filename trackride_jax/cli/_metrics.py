@@ -6,8 +6,8 @@ import numpy as np
 
 from .. import io as tio
 from .._validate import check_positive
-from ._common import (add_common, parse_speeds, parse_station, provenance, vehicle_from_args, terrain_from_args,
-                      terrain_words, uninterrupted)
+from ._common import (add_common, parse_speeds, parse_station, provenance, static_words, vehicle_from_args,
+                      terrain_from_args, terrain_words, uninterrupted)
 
 
 COLUMNS = ("bounce", "pitch", "station_acceleration", "wk_vertical", "we_pitch", "absorbed_power", "deflection",
@@ -70,6 +70,7 @@ def cmd_metrics(args) -> int:
               f"{v_['deflection'][j].max():12.4f} {exceed[j].max():10.3g} {v_['wheel_load_ratio'][j].max():14.3f}"
               f"  {comfort[j]}")
     print(f"# ride-limiting speed ({power_limit:g} W): {limit_message}")
+    print(f"# at rest: {static_words(vehicle)} (from the rebound-stop geometry; + = stations behind the C.G. rise)")
     from ..analysis._diagnostics import ride_warnings
 
     for sentence in ride_warnings(vehicle, speeds, values["wheel_load_ratio"]):

@@ -2,10 +2,34 @@
 
 from __future__ import annotations
 
+import re
+
 from .. import io as tio
 from .._errors import InvalidParameterError
 
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "ft": 0.3048}
+_HEADER_UNITS = {**{u: u for u in UNITS}, "km": "km", "um": "um", "inch": "in", "inches": "in", "feet": "ft"}
+"""Unit words a profile column name may end with -> the unit's name (the option's where it has one)."""
+
+
+def header_unit(column: str):
+    """The unit a profile column name states, or None: its last word when that is a length unit
+    (``elevation_mm``, ``elevation [mm]``, ``height (in)``, ``distance_km`` -> mm, mm, in, km)."""
+    words = [w for w in re.split(r"[^A-Za-z]+", column.lower()) if w]
+    return _HEADER_UNITS.get(words[-1]) if len(words) >= 2 else None
+
+
+def header_warnings(header, distance_unit: str, elevation_unit: str) -> list[str]:
+    """Sentences where the profile's header names a unit other than the one in use."""
+    out = []
+    for column, (what, used) in zip(header, (("distance", distance_unit), ("elevation", elevation_unit))):
+        unit = header_unit(column)
+        if unit is not None and unit != used:
+            how = (f"give --{what}-unit {unit}" if unit in UNITS else
+                   f"--{what}-unit offers {', '.join(UNITS)}: convert the column")
+            out.append(f"the profile's {what} column {column!r} names the unit {unit}, but it is read in {used} "
+                       f"(--{what}-unit {used}); {how}")
+    return out
 
 
 def _pair(text, option):
@@ -22,10 +46,16 @@ def cmd_terrain(args) -> int:
 
     from ..model._profile_fit import fit_profile
 
+    import sys
+
     distance, elevation = tio.load_profile(args.profile, distance_unit=UNITS[args.distance_unit],
                                            elevation_unit=UNITS[args.elevation_unit])
     band = _pair(args.band, "--band") if args.band else None
     fit = fit_profile(distance, elevation, band=band, segment_length=args.segment)
+    for line in header_warnings(tio.profile_header(args.profile), args.distance_unit, args.elevation_unit):
+        print(f"warning: {line}", file=sys.stderr)
+    for line in fit.warnings:
+        print(f"warning: {line}; if so, give --elevation-unit", file=sys.stderr)
     out = Path(args.out)
     name = Path(args.profile).stem
     from ._common import uninterrupted

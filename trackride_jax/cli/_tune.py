@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import CommandParser, parse_speeds, provenance, uninterrupted, vehicle_from_args
+from ._common import CommandParser, parse_speeds, provenance, static_words, uninterrupted, vehicle_from_args
 
 CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -413,6 +413,8 @@ def summary_text(problem, result) -> str:
              f"worst rms pitch: baseline {b.pitch.max():.4g}  tuned {m.pitch.max():.4g} rad/s^2",
              f"worst 3-sigma travel: baseline {3 * b.deflection.max():.4g}  tuned {3 * m.deflection.max():.4g} m; "
              f"worst load ratio: baseline {b.load_ratio.max():.4g}  tuned {m.load_ratio.max():.4g}",
+             f"at rest: baseline {static_words(result.baseline_vehicle)}; tuned {static_words(result.vehicle)} "
+             f"(from the rebound-stop geometry; + = stations behind the C.G. rise)",
              "parameters (baseline -> tuned):"]
     base_values = problem.initial_values
     for name, unit_p, v0, v1 in zip(problem.parameter_names, problem.parameter_units, base_values, result.values):

@@ -49,6 +49,10 @@ class ProfileFit(NamedTuple):
         scatter: the relative standard deviation of Welch's estimate by itself.
         gd_n0: the fitted G(n0 = 0.1 cycles/m) [m^3] and iso_class: its ISO 8608 class.
         spacing: sample spacing [m]; length: profile length [m].
+        warnings: sentences flagging a doubtful fit (no trailing period): a G(n0) above the
+            top of class H in :data:`~trackride_jax.ISO_CLASSES` (double its geometric mean,
+            2 x 262 144e-6 m^3), rougher than the roughest ISO 8608 class, as when elevations in
+            mm are read as metres (which scales G by 1e6). ``iso_class`` still reads "H" there.
     """
 
     terrain: ExponentialTerrain
@@ -61,6 +65,7 @@ class ProfileFit(NamedTuple):
     iso_class: str
     spacing: float
     length: float
+    warnings: tuple = ()
 
     def plot(self, title: str = ""):
         """Measured and fitted PSD (log-log) with the ISO 8608 class limits (w = 2); a Figure."""
@@ -165,7 +170,14 @@ def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=
     segments = 1 + 2 * (s.size - nperseg) // nperseg  # with 50 % overlap
     scatter = 1.0 / math.sqrt(max(1.0, 0.9 * segments))  # Hann, 50 % overlap: ~0.9 effective per segment
     gd = float(terrain.spatial_psd(N0)[0])
-    return ProfileFit(terrain, n, g, (n1, n2), fit_error, scatter, gd, iso_class_of(gd), dx, float(s[-1] - s[0]))
+    warnings = []
+    h_upper = 2.0 * ISO_CLASSES["H"]
+    if gd >= h_upper:
+        warnings.append(f"G(n0 = {N0:g} cycles/m) = {gd:.4g} m^3 is above ISO 8608 class H (upper limit {h_upper:.4g} "
+                        f"m^3, {gd / h_upper:.3g} times it): are the elevations in another unit than metres "
+                        f"(mm read as m scales G by 1e6)?")
+    return ProfileFit(terrain, n, g, (n1, n2), fit_error, scatter, gd, iso_class_of(gd), dx, float(s[-1] - s[0]),
+                      tuple(warnings))
 
 
 def iso_class_lines(n):
