@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import vehicle_n3
 
 import trackride_jax as tr
-from helpers import vehicle_n3
 from trackride_jax.cli import main
 
 G = 9.80665

@@ -42,11 +42,10 @@ def _pair(text, option):
 
 def cmd_terrain(args) -> int:
     """Run ``trackride terrain fit``: read, fit, write the terrain file and the plot."""
+    import sys
     from pathlib import Path
 
     from ..model._profile_fit import fit_profile
-
-    import sys
 
     distance, elevation = tio.load_profile(args.profile, distance_unit=UNITS[args.distance_unit],
                                            elevation_unit=UNITS[args.elevation_unit])
