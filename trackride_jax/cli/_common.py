@@ -72,10 +72,11 @@ def static_words(vehicle) -> str:
     return f"static hull sag {float(st.hull_sag):.4g} m, pitch trim {float(np.degrees(st.pitch_trim)):.3g} deg"
 
 
-def warn_implausible(args, vehicle) -> None:
+def warn_implausible(args, vehicle, what: str | None = None) -> None:
     """Print :func:`~trackride_jax.plausibility_warnings` of the command's vehicle, station
     (``--station``) and, for ``tune``, ``--total-travel`` / ``--preload``: one ``warning:`` line
-    each on stderr. Never an error: input the library refuses is left to the command to report."""
+    each on stderr (after ``what: `` when given, naming the design). Never an error: input the
+    library refuses is left to the command to report."""
     import sys
 
     from ..analysis._diagnostics import plausibility_warnings
@@ -83,17 +84,19 @@ def warn_implausible(args, vehicle) -> None:
     station = getattr(args, "station", None)
     if station is not None:
         station = parse_station(station)
+    travel = getattr(args, "total_travel", None)
+    travel = travel if travel is not None and travel > 0 else None  # a bad value is the command's to report
     try:
         if getattr(args, "preload", None) is not None:
             vehicle = vehicle.replace(preload=args.preload)
         try:
-            lines = plausibility_warnings(vehicle, station, getattr(args, "total_travel", None))
+            lines = plausibility_warnings(vehicle, station, travel)
         except InvalidParameterError:  # e.g. an unknown station name: checked again, and reported, by the command
-            lines = plausibility_warnings(vehicle, None, getattr(args, "total_travel", None))
+            lines = plausibility_warnings(vehicle, None, travel)
     except InvalidParameterError:
         return
     for line in lines:
-        print(f"warning: {line}", file=sys.stderr)
+        print(f"warning: {what + ': ' if what else ''}{line}", file=sys.stderr)
 
 
 def terrain_from_args(args):

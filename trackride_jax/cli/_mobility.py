@@ -7,7 +7,7 @@ import numpy as np
 from .. import io as tio
 from .._errors import InvalidParameterError
 from ..model._terrain import Terrain
-from ._common import add_common, parse_station, provenance, uninterrupted, vehicle_from_args
+from ._common import add_common, parse_station, provenance, uninterrupted, vehicle_from_args, warn_implausible
 
 
 def _pair(text, option, unit):
@@ -30,6 +30,7 @@ def cmd_mobility(args) -> int:
     designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]
     for path in args.compare or ():
         designs.append((Path(path).stem, tio.load_vehicle(path)))
+        warn_implausible(args, designs[-1][1], designs[-1][0])
     # the shape: --terrain FILE, else first-order with cut-off --alpha; its scale is set per roughness
     shape = tio.load_terrain(args.terrain) if args.terrain else Terrain(1.0, args.alpha)
     band = _pair(args.band, "--band", "cycles/m") if args.band else None

@@ -84,7 +84,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--total-travel", type=float,
                    help="wheel travel rebound stop to bump stop [m]: 3-sigma travel measured from the static position "
                         "on both sides (soft springs sag into the bump travel)")
-    p.add_argument("--preload", type=float, help="torsion-bar preload per wheel [N] (with --total-travel; default 0)")
+    p.add_argument("--preload", type=float,
+                   help="torsion-bar preload per wheel [N]: the spring force with the wheel on its rebound stop "
+                        "(replaces the vehicle file's preload; default: the file's, else 0)")
     p.add_argument("--max-hull-sag", type=float, help="largest static drop of the C.G. [m]")
     p.add_argument("--max-pitch-trim", type=float, help="largest static |pitch trim| [rad]")
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
