@@ -126,7 +126,7 @@ def test_tuning_constraint_reads_the_vehicles_preload_as_static_equilibrium_does
 def test_plausibility_warnings_flag_unit_slips_and_pass_the_paper_vehicle():
     paper = tr.paper_vehicle()
     assert tr.plausibility_warnings(paper, "cg") == []
-    assert tr.plausibility_warnings(tr.paper_vehicle(k_s=85675.0)) == []  # the paper's soft variant, 0.58 m sag
+    assert tr.plausibility_warnings(tr.paper_vehicle(k_s=85675.0)) == []  # the paper's soft variant, 0.56 m sag
     slip = tr.plausibility_warnings(tr.paper_vehicle(k_s=115.0))  # kN/m typed for N/m
     assert any("natural frequency" in w and "hull bounce" in w for w in slip)
     assert any("static deflection" in w for w in slip)

@@ -19,7 +19,8 @@ package, not design limits:
   a factor of 30 to 1000 off either is a scaled stiffness or mass;
 * a static hull sag or spring compression above :data:`STATIC_SAG_LIMIT` (1 m), an absolute
   rule because a vehicle carries no wheel radius or travel: it passes the paper's vehicle
-  (0.43 m at the C.G. with unloaded springs) and its soft 85.7 kN/m variant (0.58 m); with the
+  (0.43 m at the C.G., springs compressed up to 0.53 m, without preload) and its soft
+  85.7 kN/m variant (0.56 m, up to 0.71 m); with the
   total wheel travel T known, a static position s outside [0, T] (on the bump stop, or held on
   the rebound stop by a preload larger than the wheel's share of the weight, where the linear
   statics do not hold);
