@@ -13,6 +13,7 @@ units (an optional ``name`` string is allowed)::
     k_w = 918000.0                 # N/m
     k_tt = 65672.0                 # N/m
     lags = [0.0, 0.848, 1.717, 2.542, 3.377, 4.187, 4.997]  # m, optional
+    preload = 30000.0              # N, optional: spring force at the rebound stop (default 0)
 
 Terrain files are TOML too, with a ``model`` key and that model's fields (SI units; an
 optional ``name``)::
@@ -47,7 +48,7 @@ import numpy as np
 from ._errors import InvalidParameterError
 from .model._vehicle import VEHICLE_FIELDS, Vehicle
 
-_REQUIRED = tuple(f for f in VEHICLE_FIELDS if f != "lags")
+_REQUIRED = tuple(f for f in VEHICLE_FIELDS if f not in ("lags", "preload"))
 
 
 def _all_numbers(value) -> bool:
@@ -142,6 +143,21 @@ def load_terrain(path):
         return ISO8608Terrain(data["class"] if "class" in data else data["gd_n0"], **kw)
     except (InvalidParameterError, TypeError, ValueError) as exc:
         raise TerrainFileError(f"terrain file {path}: {exc}") from None
+
+
+def profile_header(path) -> list[str]:
+    """The column names of a CSV profile's header line (stripped; ``[]`` for an empty file).
+
+    Raises:
+        TerrainFileError: the file cannot be read.
+    """
+    path = Path(path)
+    try:
+        with path.open() as f:
+            first = f.readline()
+    except OSError as exc:
+        raise TerrainFileError(f"profile file {path}: cannot be read ({exc.strerror})") from None
+    return [p.strip() for p in first.split(",")] if first.strip() else []
 
 
 def load_profile(path, distance_unit=1.0, elevation_unit=1.0):

@@ -58,7 +58,45 @@ def vehicle_from_args(args):
         changes["k_s"] = args.k_s
     if args.c_s is not None:
         changes["c_s"] = args.c_s
-    return vehicle.replace(**changes) if changes else vehicle
+    vehicle = vehicle.replace(**changes) if changes else vehicle
+    warn_implausible(args, vehicle)
+    return vehicle
+
+
+def static_words(vehicle) -> str:
+    """``static hull sag X m, pitch trim Y deg``: the design at rest (:func:`~trackride_jax.static_equilibrium`,
+    preload included; sag positive down, trim positive when the stations behind the C.G. rise)."""
+    from ..model._static import static_equilibrium
+
+    st = static_equilibrium(vehicle)
+    return f"static hull sag {float(st.hull_sag):.4g} m, pitch trim {float(np.degrees(st.pitch_trim)):.3g} deg"
+
+
+def warn_implausible(args, vehicle, what: str | None = None) -> None:
+    """Print :func:`~trackride_jax.plausibility_warnings` of the command's vehicle, station
+    (``--station``) and, for ``tune``, ``--total-travel`` / ``--preload``: one ``warning:`` line
+    each on stderr (after ``what: `` when given, naming the design). Never an error: input the
+    library refuses is left to the command to report."""
+    import sys
+
+    from ..analysis._diagnostics import plausibility_warnings
+
+    station = getattr(args, "station", None)
+    if station is not None:
+        station = parse_station(station)
+    travel = getattr(args, "total_travel", None)
+    travel = travel if travel is not None and travel > 0 else None  # a bad value is the command's to report
+    try:
+        if getattr(args, "preload", None) is not None:
+            vehicle = vehicle.replace(preload=args.preload)
+        try:
+            lines = plausibility_warnings(vehicle, station, travel)
+        except InvalidParameterError:  # e.g. an unknown station name: checked again, and reported, by the command
+            lines = plausibility_warnings(vehicle, None, travel)
+    except InvalidParameterError:
+        return
+    for line in lines:
+        print(f"warning: {what + ': ' if what else ''}{line}", file=sys.stderr)
 
 
 def terrain_from_args(args):

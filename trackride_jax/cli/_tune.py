@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import CommandParser, parse_speeds, provenance, uninterrupted, vehicle_from_args
+from ._common import CommandParser, parse_speeds, provenance, static_words, uninterrupted, vehicle_from_args
 
 CHECKPOINT_FORMAT = "trackride-tuning-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -84,7 +84,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--total-travel", type=float,
                    help="wheel travel rebound stop to bump stop [m]: 3-sigma travel measured from the static position "
                         "on both sides (soft springs sag into the bump travel)")
-    p.add_argument("--preload", type=float, help="torsion-bar preload per wheel [N] (with --total-travel; default 0)")
+    p.add_argument("--preload", type=float,
+                   help="torsion-bar preload per wheel [N]: the spring force with the wheel on its rebound stop "
+                        "(replaces the vehicle file's preload; default: the file's, else 0)")
     p.add_argument("--max-hull-sag", type=float, help="largest static drop of the C.G. [m]")
     p.add_argument("--max-pitch-trim", type=float, help="largest static |pitch trim| [rad]")
     p.add_argument("--solver", default="auto", choices=("auto", "modal", "bartels-stewart", "kronecker"),
@@ -413,6 +415,8 @@ def summary_text(problem, result) -> str:
              f"worst rms pitch: baseline {b.pitch.max():.4g}  tuned {m.pitch.max():.4g} rad/s^2",
              f"worst 3-sigma travel: baseline {3 * b.deflection.max():.4g}  tuned {3 * m.deflection.max():.4g} m; "
              f"worst load ratio: baseline {b.load_ratio.max():.4g}  tuned {m.load_ratio.max():.4g}",
+             f"at rest: baseline {static_words(result.baseline_vehicle)}; tuned {static_words(result.vehicle)} "
+             f"(from the rebound-stop geometry; + = stations behind the C.G. rise)",
              "parameters (baseline -> tuned):"]
     base_values = problem.initial_values
     for name, unit_p, v0, v1 in zip(problem.parameter_names, problem.parameter_units, base_values, result.values):
