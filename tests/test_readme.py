@@ -30,7 +30,7 @@ def _python_blocks(path):
 
 def _run_page(path, monkeypatch):
     monkeypatch.chdir(ROOT)  # the examples read files of examples/ by relative paths
-    namespace = {}  # the blocks of one page run in order, in one session
+    namespace = {}  # the blocks of one page run in order, in one namespace
     for block in _python_blocks(path):
         exec(compile(block, str(path.relative_to(ROOT)), "exec"), namespace)
 
