@@ -5,7 +5,8 @@ first-order components, c = 0.004, 0.0005 m^2, a = 0.3, 2.5 rad/m), with what a 
 adds: a 0.5 % grade and an elevation quantised to 0.1 mm. Each component is an
 Ornstein-Uhlenbeck process in distance, sampled exactly (no discretisation error):
 h[j+1] = rho h[j] + sqrt(c (1 - rho^2)) e[j], rho = exp(-a dx), e standard normal, h[0] drawn
-from the stationary distribution. Seeded (numpy's PCG64), so the file is reproduced bit for
+from the stationary distribution. The normal deviates come from numpy's PCG64 bit stream (fixed
+for a seed across numpy versions) by the Box-Muller transform, so the file is reproduced bit for
 bit: ``python examples/make_profile.py`` rewrites it, ``--check`` compares instead.
 
 Fit a terrain to it with ``trackride terrain fit examples/profile.csv`` (docs/walkthrough.md).
@@ -29,15 +30,23 @@ RESOLUTION = 1e-4  # m, elevation quantum (0.1 mm)
 HERE = Path(__file__).resolve().parent
 
 
+def _standard_normal(bits, n):
+    """n standard normal deviates by Box-Muller from 2n raw 64-bit draws of a PCG64 stream."""
+    raw = bits.random_raw(2 * n)
+    u = ((raw >> np.uint64(11)).astype(float) + 1.0) * 2.0**-53  # uniform on (0, 1]
+    return np.array([math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+                     for u1, u2 in zip(u[0::2], u[1::2])])
+
+
 def profile(seed: int = SEED):
     """(distance [m], elevation [m]) of the example profile, before quantisation."""
     n = int(round(LENGTH / STEP)) + 1
     distance = np.arange(n) * STEP
-    rng = np.random.Generator(np.random.PCG64(seed))
+    bits = np.random.PCG64(seed)
     elevation = GRADE * distance
     for c, a in COMPONENTS:
         rho = math.exp(-a * STEP)
-        e = rng.standard_normal(n)
+        e = _standard_normal(bits, n)
         h = np.empty(n)
         h[0] = math.sqrt(c) * e[0]
         gain = math.sqrt(c * (1.0 - rho * rho))
