@@ -6,7 +6,7 @@ Three dampings of the paper's vehicle (Table 1: c_s = 22520 N s/m; half and doub
 paper's terrain shape (first-order, alpha = 1.5 rad/m; roughness = rms elevation over all
 wavelengths), absorbed power at the C.G., 50 roughness values 0.1-5 in (2.54-127 mm), speeds
 0.5-30 m/s. Writes mobility_paper.csv (roughness in m and in, speed in m/s) and mobility_paper.png
-(roughness in mm, speed in m/s) in DIR (default docs/images, the figure the README shows). Each curve is one exact level set of one speed sweep (trackride_jax.mobility_curve).
+(roughness in mm, speed in m/s) in DIR (default docs/images, the figure docs/terrain.md shows). Each curve is one exact level set of one speed sweep (trackride_jax.mobility_curve).
 """
 
 from __future__ import annotations

@@ -121,7 +121,7 @@ def test_csv_to_standard_output_is_whole_or_ends_with_status_141(monkeypatch, re
 @pytest.mark.parametrize("argv,option", [(["rms", "--k-s", "abc"], "--k-s"), (["rms", "--solver", "lu"], "--solver"),
                                          (["terrain", "foo", "x.csv"], "action"), (["rms", "--bogus"], "--bogus")])
 def test_argparse_errors_are_one_line_with_status_2(capsys, argv, option):
-    """Bad input is one line naming the option and status 2 (README), argparse's own errors too."""
+    """Bad input is one line naming the option and status 2 (docs/cli.md), argparse's own errors too."""
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
