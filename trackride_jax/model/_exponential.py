@@ -25,6 +25,12 @@ class ExponentialTerrain(TerrainModel):
             given (then computed from it).
         a: component wave-numbers [rad/m], shape (K,).
         noise_intensity: optional Q [m^2 rad/m], shape (K, K), for correlated components.
+        band: optional (n1, n2) [cycles/m], 0 < n1 < n2 < inf: the spatial-frequency band over
+            which the components follow a measured or prescribed spectrum (a fitted profile
+            keeps its band here). Outside it the spectrum is the fit's extension, so a roughness
+            over all wavelengths is not a property of the data; ``terrain_roughness`` and
+            ``mobility_curve`` warn when it is used without a band or a detrending length.
+            None (default): no band (the components are the model).
 
     Raises:
         InvalidParameterError: for non-positive wave-numbers, negative variances without Q, a Q
@@ -33,7 +39,7 @@ class ExponentialTerrain(TerrainModel):
 
     parameters = {"c": "m^2", "a": "rad/m"}
 
-    def __init__(self, c, a, noise_intensity=None):
+    def __init__(self, c, a, noise_intensity=None, band=None):
         if any(np.iscomplexobj(x) for x in (c, a, noise_intensity) if x is not None):
             raise InvalidParameterError("c, a and noise_intensity of an ExponentialTerrain must be real; oscillatory "
                                         "(complex) components need a model with a real shaping filter "
@@ -61,6 +67,7 @@ class ExponentialTerrain(TerrainModel):
         object.__setattr__(self, "c", c)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "_q", q)
+        object.__setattr__(self, "band", _check_band(band))
 
     def __setattr__(self, name, value):
         raise AttributeError("ExponentialTerrain is immutable; build a new one")
@@ -80,11 +87,12 @@ class ExponentialTerrain(TerrainModel):
         return (4 * a / (a**2 + om**2)) @ c
 
     def tree_flatten(self):
-        return (self.c, self.a, self._q), None
+        return (self.c, self.a, self._q), self.band
 
     @classmethod
     def tree_unflatten(cls, aux, children):
         obj = object.__new__(cls)
+        object.__setattr__(obj, "band", aux)
         object.__setattr__(obj, "c", children[0])
         object.__setattr__(obj, "a", children[1])
         object.__setattr__(obj, "_q", children[2] if len(children) > 2 else None)  # (c, a) alone: independent
@@ -93,5 +101,19 @@ class ExponentialTerrain(TerrainModel):
     def __repr__(self):
         if is_concrete(self.c, self.a):
             q = "" if self._q is None else f", noise_intensity=<{self.a.shape[0]}x{self.a.shape[0]}>"
-            return f"ExponentialTerrain(c={np.asarray(self.c).tolist()}, a={np.asarray(self.a).tolist()}{q})"
+            band = "" if self.band is None else f", band={self.band}"
+            return f"ExponentialTerrain(c={np.asarray(self.c).tolist()}, a={np.asarray(self.a).tolist()}{q}{band})"
         return "ExponentialTerrain(<traced>)"
+
+
+def _check_band(band):
+    """None, or (n1, n2) [cycles/m] as floats with 0 < n1 < n2 < inf (a ValueError naming ``band`` otherwise)."""
+    if band is None:
+        return None
+    try:
+        n1, n2 = (float(b) for b in band)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"band must be None or (n1, n2) [cycles/m], got {band!r}") from None
+    if not (0 < n1 < n2 < np.inf):
+        raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2 < inf, got {band!r}")
+    return (n1, n2)

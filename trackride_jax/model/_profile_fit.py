@@ -15,11 +15,30 @@ Steps (each stated in the result):
    the relative error (relative to the previous iterate's fit, four passes, so that the
    measured PSD's scatter does not bias the fit low), each bin weighted so that every decade
    of n counts the same (bins are uniform in n, so the short wavelengths would dominate
-   otherwise). First-order atoms alone (independent components, c_k >= 0) follow slopes
-   0 <= w <= 2; with second-order atoms (signed, correlated components with a noise-intensity
-   matrix) slopes up to 4. By default (``steep=None``) both are fitted and the second is kept
-   only when it lowers the fit error by more than 10 %: a spectrum that is n^-2 or flatter
-   keeps the simpler, independent model.
+   otherwise). The lowest Welch bins (index below ``EXACT_BINS``) are compared with the
+   *expected Welch estimate* of each atom, not its PSD: the window's leakage from the longer
+   wavelengths and the power the per-segment detrend removes change them by tens of per cent
+   (a Welch bin 2 of an n^-3 spectrum reads about twice the PSD), and fitting the PSD to them
+   put that error into the band's roughness. First-order atoms alone (independent components,
+   c_k >= 0) follow slopes 0 <= w <= 2; with second-order atoms (signed, correlated
+   components with a noise-intensity matrix) slopes up to 4. By default (``steep=None``) both
+   are fitted and the second is kept only when it lowers the fit error by more than 10 %: a
+   spectrum that is n^-2 or flatter keeps the simpler, independent model.
+
+   Outside the band, the rule: the measured PSD says nothing below n1, and an unconstrained
+   fit put there whatever helped in the band (measured on FFT-synthesised n^-2 to n^-3
+   profiles: a detrended rms over the profile's length 3-5 times the data's own, an
+   all-wavelength rms 4-8 times). So below n1 the fit follows pseudo-observations of the
+   edge: G(n1) (n / n1)^-w_e, with w_e the fit's power-law slope over the band's lowest decade
+   (``edge_slope``; clipped to 0-2 for independent components, 0-4 with pairs), weighted as
+   the band's bins per decade, down to n_L = 1 / (the profile's length), the longest
+   wavelength the data hold; no wave-number lies below 2 pi n_L, so the fit is flat below
+   n_L (every atom is flat below its lowest pole: G(0) <= 4 G(n_L)) and its variance is
+   bounded. Above n2 every component falls as n^-2 (pairs as n^-4) beyond the highest
+   wave-number, 2 pi n2 sqrt(10). The band is kept on the terrain (``terrain.band``) and in
+   its terrain file; a roughness of it should be taken over that band or detrended
+   (``terrain_roughness(..., band=...)`` / ``detrend_length=``), which then agrees with the
+   same statistic of the data within its scatter.
 4. The fit error reported is the rms relative difference between the fit and the measured
    PSD over the band, next to the scatter Welch's estimate has by itself: a fit error close
    to the scatter means the fit is as good as the data allow.
@@ -35,7 +54,17 @@ import numpy as np
 from .._errors import InvalidParameterError
 from ._exponential import ExponentialTerrain
 from ._iso8608 import ISO_CLASSES, N0, iso_class_of
-from ._spectral_fit import atom_psd, component_psd, components_from_atoms, pole_grid
+from ._spectral_fit import atom_psd, components_from_atoms
+
+EXACT_BINS = 64
+"""Welch bins below this index are fitted by their exact expected value (:func:`_welch_response`);
+above it the window's leakage and the detrend change a bin by well under 1 %."""
+EDGE_SPAN = 10.0
+"""The edge slope is the fit's power-law slope over [n1, min(n2, n1 x EDGE_SPAN)] (a decade)."""
+MAX_EDGE_SLOPE = 4.0
+"""Largest edge slope continued below the band (the steepest the atoms follow); 2 without pairs."""
+EXTENSION_PER_DECADE = 8
+"""Pseudo-observations per decade below the band."""
 
 
 class ProfileFit(NamedTuple):
@@ -49,6 +78,9 @@ class ProfileFit(NamedTuple):
         scatter: the relative standard deviation of Welch's estimate by itself.
         gd_n0: the fitted G(n0 = 0.1 cycles/m) [m^3] and iso_class: its ISO 8608 class.
         spacing: sample spacing [m]; length: profile length [m].
+        edge_slope: the slope w of the fit at the band's lower edge, continued below it down
+            to ``flat_below`` [cycles/m] (1 / the profile's length), below which the fit is flat
+            (module docstring, step 3).
     """
 
     terrain: ExponentialTerrain
@@ -61,6 +93,8 @@ class ProfileFit(NamedTuple):
     iso_class: str
     spacing: float
     length: float
+    edge_slope: float = math.nan
+    flat_below: float = math.nan
 
     def plot(self, title: str = ""):
         """Measured and fitted PSD (log-log) with the ISO 8608 class limits (w = 2); a Figure."""
@@ -87,15 +121,44 @@ def _uniform(distance, elevation):
     return s, h, dx
 
 
-def _fit_atoms(nb, gb, weight, a, pairs):
-    """(c, a, Q, rms relative error) of the reweighted NNLS fit of atoms on poles a to the bins (nb, gb)."""
+def _welch_response(n, nperseg, dx, a, pairs):
+    """E[Welch estimate] [m^3] of every atom at Welch bins n [cycles/m]: (len(n), atoms), as :func:`atom_psd`.
+
+    A segment x (length N, spacing dx) is detrended by a least-squares line (a projection P)
+    and windowed (periodic Hann w), so the bin at n = k / (N dx) is
+    E|X_k|^2 = u^H R u with u = P (w e^{-2 pi i k t / N}) and R the Toeplitz correlation of the
+    samples: sum over lags l of R(l dx) sum_t conj(u_t) u_{t + l} (the inner sum by FFT), times
+    2 dx / sum w^2 (one-sided density, ``scipy.signal.welch``). Exact for the sampled profile:
+    it holds the leakage of the window, the power the detrend removes and the aliasing.
+    """
+    n = np.asarray(n, dtype=float)
+    k = np.rint(n * nperseg * dx).astype(int)
+    t = np.arange(nperseg)
+    w = np.hanning(nperseg + 1)[:-1]  # scipy's periodic Hann (get_window("hann", N))
+    v = w[:, None] * np.exp(-2j * np.pi * np.outer(t, k) / nperseg)
+    b = np.c_[np.ones(nperseg), t - 0.5 * (nperseg - 1)]
+    u = v - b @ np.linalg.lstsq(b, v, rcond=None)[0]  # the detrend is a projection: P (w e^{-i omega t})
+    spec = np.fft.fft(u, 2 * nperseg, axis=0)
+    r = np.fft.ifft(np.abs(spec) ** 2, axis=0)[:nperseg].real  # sum_t conj(u_t) u_{t + lag}
+    r[1:] *= 2.0  # lags of both signs (R is even)
+    lag = t * dx
+    corr = np.exp(-np.outer(lag, a))  # unit Lorentzians: R = exp(-a |lag|)
+    if pairs:
+        ai, aj = a[:-1], a[1:]
+        d, s = aj - ai, ai + aj
+        corr = np.hstack([corr, corr[:, :-1] / (2 * ai * d * s) - corr[:, 1:] / (2 * aj * d * s)])
+    return 2.0 * dx / np.sum(w**2) * (r.T @ corr)
+
+
+def _fit_atoms(nb, gb, weight, basis, a, pairs):
+    """(x, fitted, rms relative error) of the reweighted NNLS fit of the atoms ``basis`` to the bins (nb, gb)."""
     from scipy.optimize import nnls
 
-    basis = atom_psd(nb, a, pairs)
     # relative least squares, reweighted by the previous fit: dividing by the noisy measured
     # PSD itself biases the fit low (E[1 / G_measured] > 1 / E[G_measured]); dividing by the
     # fit does not
     ref = gb
+    x = np.zeros(basis.shape[1])
     for _ in range(4):
         m = basis / ref[:, None] * weight[:, None]
         scale = np.max(m, axis=0)
@@ -104,9 +167,40 @@ def _fit_atoms(nb, gb, weight, a, pairs):
         if not np.any(x > 0):
             break
         ref = basis @ x
+    return x
+
+
+def _local_slope(n_lo, n_hi, a, x, pairs):
+    """-d log G / d log n of the atom combination x, least squares over [n_lo, n_hi] [cycles/m]."""
+    n = np.geomspace(n_lo, n_hi, 16)
+    g = atom_psd(n, a, pairs) @ x
+    return float(-np.polyfit(np.log(n), np.log(g), 1)[0])
+
+
+def _fit_extended(n, g, sel, nperseg, dx, n1, n2, n_flat, per_decade, pairs):
+    """The fit of the module docstring, steps 3-4 (constrained below the band): (c, a, Q, fit error, edge slope)."""
+    nb, gb = n[sel], g[sel]
+    a = 2 * np.pi * np.geomspace(n_flat, n2 * math.sqrt(10.0),
+                                 int(math.ceil((math.log10(n2 / n_flat) + 0.5) * per_decade)) + 1)
+    basis = atom_psd(nb, a, pairs)
+    low = np.rint(nb * nperseg * dx) < EXACT_BINS  # the lowest bins: the expected Welch estimate itself
+    if np.any(low):
+        basis[low] = _welch_response(nb[low], nperseg, dx, a, pairs)
+    bin_width = 1.0 / (nperseg * dx)
+    weight = 1.0 / np.sqrt(nb)  # every decade counts the same (bins are uniform in n)
+    x = _fit_atoms(nb, gb, weight, basis, a, pairs)
+    slope = float(np.clip(_local_slope(n1, min(n2, n1 * EDGE_SPAN), a, x, pairs), 0.0, MAX_EDGE_SLOPE if pairs else 2.0))
+    if n_flat < n1 and np.any(x > 0):
+        # pseudo-observations below the band, as many per decade as the band's bins weigh: G(n1) (n / n1)^-slope
+        count = max(2, int(math.ceil(EXTENSION_PER_DECADE * math.log10(n1 / n_flat))))
+        ne = np.geomspace(n_flat, n1, count + 1)[:-1]
+        ge = float((atom_psd(np.array([n1]), a, pairs) @ x)[0]) * (ne / n1) ** -slope
+        we = np.full(ne.size, math.sqrt(math.log(10.0) / (bin_width * EXTENSION_PER_DECADE)))
+        x = _fit_atoms(np.r_[ne, nb], np.r_[ge, gb], np.r_[we, weight], np.vstack([atom_psd(ne, a, pairs), basis]),
+                       a, pairs)
+    fitted = basis @ x
     c, a_kept, q = components_from_atoms(x, a, pairs)
-    fitted = component_psd(nb, c, a_kept)
-    return c, a_kept, q, float(np.sqrt(np.mean((fitted / gb - 1.0) ** 2)))
+    return c, a_kept, q, float(np.sqrt(np.mean((fitted / gb - 1.0) ** 2))), slope
 
 
 def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=4, steep=None) -> ProfileFit:
@@ -128,7 +222,7 @@ def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=
             error (module docstring).
 
     Returns:
-        :class:`ProfileFit`.
+        :class:`ProfileFit`; its terrain carries ``band`` (n1, n2).
     """
     from scipy.signal import welch
 
@@ -150,22 +244,22 @@ def fit_profile(distance, elevation, band=None, segment_length=None, per_decade=
     sel = (n >= n1) & (n <= n2) & (g > 0)
     if np.count_nonzero(sel) < 8:
         raise InvalidParameterError(f"band {band!r} holds fewer than 8 Welch bins; widen it or shorten the segments")
-    nb, gb = n[sel], g[sel]
-    a = pole_grid(n1, n2, int(math.ceil((math.log10(n2 / n1) + 2.0) * per_decade)) + 1)
-    weight = 1.0 / np.sqrt(nb)  # every decade counts the same (bins are uniform in n)
+    length = s.size * dx  # the longest wavelength the profile holds [m]
+    n_flat = min(n1, 1.0 / length)
     if steep is None:
-        fits = [_fit_atoms(nb, gb, weight, a, False), _fit_atoms(nb, gb, weight, a, True)]
+        fits = [_fit_extended(n, g, sel, nperseg, dx, n1, n2, n_flat, per_decade, pairs) for pairs in (False, True)]
         best = fits[1] if fits[1][3] < 0.9 * fits[0][3] else fits[0]
     else:
-        best = _fit_atoms(nb, gb, weight, a, bool(steep))
-    c, a_kept, q, fit_error = best
+        best = _fit_extended(n, g, sel, nperseg, dx, n1, n2, n_flat, per_decade, bool(steep))
+    c, a_kept, q, fit_error, slope = best
     if c.size == 0:
         raise InvalidParameterError("the profile's spectrum could not be fitted (no positive component)")
-    terrain = ExponentialTerrain(c, a_kept, q)
+    terrain = ExponentialTerrain(c, a_kept, q, band=(n1, n2))
     segments = 1 + 2 * (s.size - nperseg) // nperseg  # with 50 % overlap
     scatter = 1.0 / math.sqrt(max(1.0, 0.9 * segments))  # Hann, 50 % overlap: ~0.9 effective per segment
     gd = float(terrain.spatial_psd(N0)[0])
-    return ProfileFit(terrain, n, g, (n1, n2), fit_error, scatter, gd, iso_class_of(gd), dx, float(s[-1] - s[0]))
+    return ProfileFit(terrain, n, g, (n1, n2), fit_error, scatter, gd, iso_class_of(gd), dx, float(s[-1] - s[0]),
+                      slope, n_flat)
 
 
 def iso_class_lines(n):
