@@ -133,3 +133,96 @@ def test_bad_profile_file_names_the_line(tmp_path):
     assert main(["terrain", "fit", str(path), "--out", str(tmp_path / "o")]) == 2
     with pytest.raises(tr.InvalidParameterError, match="line 3"):
         tr.io.load_profile(path)
+
+
+# -- roughness of a fitted terrain against the data's own statistics ---------------------------
+
+def fft_profile(psd, dx, n, seed, oversample=4):
+    """A Gaussian profile with one-sided PSD psd(n) [m^3] (n in cycles/m), independently of the
+    package: FFT synthesis (random complex amplitudes, var = sum G dn) on a grid ``oversample``
+    times finer, then every ``oversample``-th sample kept: sampled without an anti-alias filter,
+    as a profilometer does (shorter wavelengths fold back). Periodic over n dx, so courses cut
+    from it hold wavelengths longer than themselves."""
+    rng = np.random.default_rng(seed)
+    m = n * oversample
+    f = np.fft.rfftfreq(m, dx / oversample)
+    amp = np.zeros(f.size)
+    amp[1:-1] = np.sqrt(psd(f[1:-1]) * f[1]) / 2  # irfft's 2 Re(.) of each term: variance 4 amp^2 = G dn
+    x = (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)) * amp
+    return (np.fft.irfft(x, m) * m)[::oversample]
+
+
+def bandpass_ms(h, dx, band):
+    """Mean square [m^2] of a course between band[0] and band[1] cycles/m, from its own FFT (mean and
+    line removed, Hann window, Parseval: var = 2 sum_k |X_k|^2 / (N sum w^2) over the band's bins)."""
+    t = np.arange(h.size) - (h.size - 1) / 2
+    x = h - h.mean()
+    x = x - t * (x @ t) / (t @ t)
+    w = np.hanning(h.size)
+    p = 2 * np.abs(np.fft.rfft(x * w)) ** 2 / (h.size * np.sum(w**2))
+    f = np.fft.rfftfreq(h.size, dx)
+    return float(np.sum(p[(f >= band[0]) & (f <= band[1])]))
+
+
+def detrended_ms(h, per):
+    """Mean square [m^2] of a course cut into segments of ``per`` samples, each minus its least-squares line."""
+    seg = h[:h.size // per * per].reshape(-1, per)
+    t = np.arange(per) - (per - 1) / 2
+    res = seg - seg.mean(axis=1, keepdims=True)
+    res = res - np.outer(res @ t / (t @ t), t)
+    return float(np.mean(res**2))
+
+
+@pytest.mark.parametrize("waviness", [2.0, 3.0])
+def test_fitted_roughness_agrees_with_the_data_in_every_convention(waviness):
+    """Twelve 819 m courses cut from one ISO-8608-like profile G(n) = 4e-3 (n / 0.1)^-w m^3 (a power
+    law far below the fitted band, sampled at 0.1 m with aliasing), each fitted by default. Over
+    the courses, the fitted terrain's mean square over its band and detrended over 6.1 m (20 ft),
+    an eighth of the course and the whole course agrees with the same statistic of the data
+    (band-pass by its FFT; per-segment least-squares detrend) within 3 standard errors of the
+    data's own mean (its course-to-course scatter). Before the fit was constrained below its band,
+    the course-length statistic was 4.3 (w = 2) and 2.6 (w = 3) times the data's in rms."""
+    per, dx, courses = 8192, 0.1, 12
+    h_all = fft_profile(lambda n: 4e-3 * (n / 0.1) ** -waviness, dx, per * courses, seed=1)
+    fitted, data = [], []
+    for i in range(courses):
+        h = h_all[i * per:(i + 1) * per]
+        fit = tr.fit_profile(np.arange(per) * dx, h)
+        fitted.append([tr.terrain_roughness(fit.terrain, band=fit.band) ** 2]
+                      + [tr.terrain_roughness(fit.terrain, detrend_length=k * dx) ** 2 for k in (61, per // 8, per)])
+        data.append([bandpass_ms(h, dx, fit.band)] + [detrended_ms(h, k) for k in (61, per // 8, per)])
+    fitted, data = np.array(fitted), np.array(data)
+    se = data.std(axis=0, ddof=1) / np.sqrt(courses)
+    z = (fitted.mean(axis=0) - data.mean(axis=0)) / se
+    assert np.all(np.abs(z) < 3.0), dict(zip(["band", "6.1 m", "L/8", "L"], z))
+    # the rule outside the band: flat below n_L = 1 / L (no atom below it: G(0) <= 4 G(n_L)); the band kept
+    assert fit.flat_below == pytest.approx(1 / (per * dx))
+    assert fit.terrain.spatial_psd(fit.flat_below / 100)[0] <= 4 * fit.terrain.spatial_psd(fit.flat_below)[0]
+    assert fit.terrain.band == fit.band
+
+
+def test_expected_welch_estimate_against_the_dense_covariance():
+    """The fit's model of the lowest Welch bins (window leakage, per-segment detrend) against
+    u^H R u with the dense Toeplitz correlation matrix of the samples (scipy.linalg)."""
+    import scipy.linalg as sl
+    from scipy.signal import get_window
+
+    from trackride_jax.model._profile_fit import _welch_response
+
+    nseg, dx = 128, 0.1
+    a = np.array([0.3, 1.1, 4.0])
+    k = np.arange(1, 12)
+    got = _welch_response(k / (nseg * dx), nseg, dx, a, pairs=True)
+    w = get_window("hann", nseg)
+    t = np.arange(nseg)
+    b = np.c_[np.ones(nseg), t]
+    proj = np.eye(nseg) - b @ np.linalg.pinv(b)
+    u = proj @ (w[:, None] * np.exp(-2j * np.pi * np.outer(t, k) / nseg))
+    cols = []
+    for j in range(a.size):
+        cols.append(sl.toeplitz(np.exp(-a[j] * dx * t)))
+    for j in range(a.size - 1):  # pair atom: c_i e^{-a_i s} + c_j e^{-a_j s} (model._spectral_fit)
+        ai, aj = a[j], a[j + 1]
+        cols.append(cols[j] / (2 * ai * (aj - ai) * (ai + aj)) - cols[j + 1] / (2 * aj * (aj - ai) * (ai + aj)))
+    want = np.stack([2 * dx / np.sum(w**2) * np.real(np.einsum("ik,ij,jk->k", u.conj(), r, u)) for r in cols], axis=1)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
