@@ -139,3 +139,30 @@ def test_metric_plots_draw_their_limit_lines():
     flat = [line for line in ax.get_lines() if np.allclose(line.get_ydata(), 6.0)]
     assert len(flat) == 1 and flat[0].get_label() == "ride limit 6 W"
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["ride limit 6 W"]
+
+
+def test_default_terrain_is_described_with_its_rms_and_iso_class(tmp_path, capsys):
+    """The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is named on stderr and in the CSV
+    provenance with its rms and ISO 8608 class; its G_d(n) is checked against the Fourier integral
+    of its autocorrelation (scipy quad, cosine weight), and its class against the class limits."""
+    import math
+
+    from scipy.integrate import quad
+
+    from trackride_jax.cli import main
+
+    terrain = tr.Terrain(0.01, 1.5)
+    for n in (0.01, 0.1, 1.0):
+        integral = quad(lambda s: 0.01 * math.exp(-1.5 * s), 0, np.inf, weight="cos", wvar=2 * math.pi * n)[0]
+        assert terrain.spatial_psd(n) == pytest.approx(4 * integral, rel=1e-8)  # one-sided: 2 x two-sided
+    assert quad(terrain.spatial_psd, 0, np.inf)[0] == pytest.approx(0.01, rel=1e-8)
+    gd = float(terrain.spatial_psd(0.1))
+    assert 0.5 * tr.ISO_CLASSES["F"] <= gd < 2 * tr.ISO_CLASSES["F"]  # 0.0227 m^3: class F
+    path = tmp_path / "rms.csv"
+    assert main(["rms", "--speeds", "5", "--out", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert "# note: the default terrain" in err and "rms elevation 0.1 m" in err and "class F" in err
+    assert f"= {gd:.3g} m^3" in err
+    assert "# terrain note: the default terrain" in path.read_text()
+    assert main(["rms", "--speeds", "5", "--sigma2", "0.002", "--out", str(path)]) == 0
+    assert "note" not in capsys.readouterr().err and "terrain note" not in path.read_text()

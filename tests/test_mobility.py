@@ -167,3 +167,66 @@ def test_detrended_roughness_against_detrending_simulated_profiles():
         tr.terrain_roughness(terrain, band=(0.1, 1.0), detrend_length=6.1)
     with pytest.raises(tr.InvalidParameterError, match="detrend_length must be positive"):
         tr.terrain_roughness(terrain, detrend_length=-1.0)
+
+
+def test_all_wavelength_roughness_of_a_banded_terrain_warns():
+    """An ISO 8608 or fitted terrain follows its spectrum over a band only: its all-wavelength
+    roughness warns and names band= / detrend_length=; with either, or for a first-order
+    terrain, no warning. The roughness itself is unchanged."""
+    import warnings
+
+    iso = tr.ISO8608Terrain("E", 2.0, band=(0.05, 3.0))
+    fitted = tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5], band=(0.02, 1.25))
+    for terrain in (iso, fitted):
+        with pytest.warns(tr.AllWavelengthRoughnessWarning, match=r"band=\(.*detrend_length="):
+            r = tr.terrain_roughness(terrain)
+        assert r == pytest.approx(np.sqrt(float(np.real(np.sum(terrain.exponential_components()[0])))), rel=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tr.AllWavelengthRoughnessWarning)
+        tr.terrain_roughness(iso, band=iso.band)
+        tr.terrain_roughness(fitted, detrend_length=6.1)
+        tr.terrain_roughness(COURSE)
+        tr.terrain_roughness(tr.ExponentialTerrain([0.004], [0.3]))
+
+
+def test_mobility_curve_warns_for_a_banded_terrain(monkeypatch):
+    import warnings
+
+    from trackride_jax.analysis import _mobility
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args):  # the warning comes before the sweep; stop there (no compile)
+        raise Stop
+
+    monkeypatch.setattr(_mobility, "_sweep", stop)
+    fitted = tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5], band=(0.02, 1.25))
+    for kw, count in (({}, 1), ({"band": (0.02, 1.25)}, 0), ({"detrend_length": 6.1}, 0)):
+        with warnings.catch_warnings(record=True) as caught, pytest.raises(Stop):
+            warnings.simplefilter("always")
+            tr.mobility_curve(FIVE, fitted, [0.02], **kw)
+        hits = [w for w in caught if issubclass(w.category, tr.AllWavelengthRoughnessWarning)]
+        assert len(hits) == count and all("0.02-1.25 cycles/m" in str(w.message) for w in hits)
+        assert all(w.filename == __file__ for w in hits)  # reported at the caller's line
+
+
+def test_cli_mobility_warns_once_on_stderr_for_a_banded_terrain(tmp_path, capsys, monkeypatch):
+    from trackride_jax.analysis import _mobility
+    from trackride_jax.cli import main
+
+    # the ride quantity replaced by a cheap one (power = speed^2 W at the terrain's scale): only the warning is tested
+    monkeypatch.setattr(_mobility, "ride_metric", lambda vehicle, terrain, speeds, *args: np.asarray(speeds)[:, None] ** 2)
+
+    path = tmp_path / "fitted.toml"
+    tr.save_terrain(path, tr.ExponentialTerrain([0.004], [0.3], band=(0.05, 3.0)))
+    out = tmp_path / "m"
+    args = ["mobility", "--terrain", str(path), "--points", "2", "--roughness", "1,2", "--out", str(out)]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "warning" in line]
+    assert len(lines) == 1 and "--band 0.05,3" in lines[0] and "--detrend-length" in lines[0], err
+    assert "Warning:" not in err  # the library's warning is not shown a second time
+    assert "# warning: " in (out / "mobility.csv").read_text()
+    assert main(args + ["--band", "0.05,3"]) == 0
+    assert "warning" not in capsys.readouterr().err

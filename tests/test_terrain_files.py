@@ -127,3 +127,24 @@ def test_argparse_errors_are_one_line_with_status_2(capsys, argv, option):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and option in err and "usage" not in err, err
+
+
+def test_exponential_terrain_file_keeps_its_band(tmp_path):
+    """A fitted terrain's band is written and read back (also through a PyTree round trip); a file
+    without one (as written before) still loads, with no band; a bad band is named."""
+    import jax
+
+    terrain = tr.ExponentialTerrain([0.004, 0.0005], [0.3, 2.5], band=(0.0195, 1.25))
+    path = tmp_path / "fitted.toml"
+    tr.save_terrain(path, terrain, name="fitted")
+    assert "band = [0.0195, 1.25]" in path.read_text()
+    back = tr.load_terrain(path)
+    assert back.band == (0.0195, 1.25)
+    np.testing.assert_array_equal(np.asarray(back.c), np.asarray(terrain.c))
+    assert jax.tree_util.tree_map(lambda x: x, terrain).band == (0.0195, 1.25)
+    old = tmp_path / "old.toml"
+    old.write_text('model = "exponential"\nc = [0.004, 0.0005]\na = [0.3, 2.5]\n')
+    assert tr.load_terrain(old).band is None
+    old.write_text('model = "exponential"\nc = [0.004]\na = [0.3]\nband = [1.0, 0.5]\n')
+    with pytest.raises(tr.TerrainFileError, match="band must be"):
+        tr.load_terrain(old)

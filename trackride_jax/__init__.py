@@ -17,6 +17,7 @@ from .solvers._covariance import check_stationary as check_stationary
 from .solvers._covariance import forcing_matrix as forcing_matrix
 from .solvers._covariance import stationary_covariance as stationary_covariance
 from ._errors import Float64Required as Float64Required
+from ._errors import AllWavelengthRoughnessWarning as AllWavelengthRoughnessWarning
 from ._errors import InvalidParameterError as InvalidParameterError
 from ._errors import ModalIllConditionedError as ModalIllConditionedError
 from ._errors import SolveInaccurateError as SolveInaccurateError

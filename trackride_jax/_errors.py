@@ -30,6 +30,13 @@ class SolveInaccurateError(ValueError):
     closed form wherever it is exact, which handles most such designs."""
 
 
+class AllWavelengthRoughnessWarning(UserWarning):
+    """A roughness over all wavelengths was taken of a terrain model that follows a spectrum over a
+    band only (a fitted profile, an ISO 8608 spectrum): its variance outside the band is the fit's
+    extension, not the data's or the standard's. Give a band or a detrending length instead
+    (``band=`` / ``detrend_length=``; ``--band`` / ``--detrend-length`` on the command line)."""
+
+
 class Float64Required(RuntimeError):
     """JAX is running with 64-bit floats disabled; trackride_jax refuses to compute in float32."""
 

@@ -30,6 +30,7 @@ optional ``name``)::
     c = [0.004, 0.0005]
     a = [0.3, 2.5]
     # noise_intensity = [[...], ...]  # m^2 rad/m, (K, K), optional: correlated (signed) components
+    # band = [0.0195, 1.25]        # cycles/m, optional: the band a fitted spectrum follows
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ class TerrainFileError(InvalidParameterError):
 TERRAIN_FILE_MODELS = {
     "first_order": {"sigma2": "m^2", "alpha": "rad/m"},
     "iso8608": {"class": "A-H", "gd_n0": "m^3", "waviness": "1", "band": "cycles/m", "tolerance": "1"},
-    "exponential": {"c": "m^2", "a": "rad/m", "noise_intensity": "m^2 rad/m"},
+    "exponential": {"c": "m^2", "a": "rad/m", "noise_intensity": "m^2 rad/m", "band": "cycles/m"},
 }
 """Terrain-file ``model`` -> its fields and units."""
 
@@ -125,7 +126,7 @@ def load_terrain(path):
         if model == "first_order":
             return Terrain(data["sigma2"], data["alpha"])
         if model == "exponential":
-            return ExponentialTerrain(data["c"], data["a"], q)
+            return ExponentialTerrain(data["c"], data["a"], q, band=data.get("band"))
         kw = {k: data[k] for k in ("waviness", "band", "tolerance") if k in data}
         return ISO8608Terrain(data["class"] if "class" in data else data["gd_n0"], **kw)
     except (InvalidParameterError, TypeError, ValueError) as exc:
@@ -188,6 +189,9 @@ def terrain_to_toml(terrain, name: str | None = None) -> str:
         if q is not None:
             rows = ",\n    ".join(_toml_value(row) for row in np.asarray(q))
             lines.append(f"noise_intensity = [\n    {rows},\n]  # m^2 rad/m: correlated components")
+        band = getattr(terrain, "band", None)
+        if band is not None:
+            lines.append(f"band = {_toml_value(band)}  # cycles/m: the band the spectrum follows")
     return "\n".join(lines) + "\n"
 
 

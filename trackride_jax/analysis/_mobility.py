@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import InvalidParameterError, is_concrete
+from .._errors import AllWavelengthRoughnessWarning, InvalidParameterError, is_concrete
 from .._validate import check_positive
 from ..model._system import vehicle_state_space
 from ..outputs._metrics import DEFAULT_ABSORBED_POWER_LIMIT, ride_metric
@@ -80,7 +80,45 @@ def terrain_roughness(terrain, band=None, detrend_length=None) -> float:
 
     Returns:
         the rms elevation [m] (a Python float; divide by 0.0254 for inches).
+
+    Warns:
+        AllWavelengthRoughnessWarning: with neither ``band`` nor ``detrend_length`` for a model
+            that has a band of its own (``terrain.band``: a fitted profile, an ISO 8608 spectrum),
+            whose all-wavelength variance is set by its fit outside that band.
     """
+    warn_all_wavelength(terrain, band, detrend_length, stacklevel=3)
+    return _roughness(terrain, band, detrend_length)
+
+
+def model_band(terrain):
+    """The band (n1, n2) [cycles/m] a terrain model follows its spectrum over, or None (``terrain.band``)."""
+    band = getattr(terrain, "band", None)
+    return None if band is None else tuple(float(b) for b in band)
+
+
+def all_wavelength_words(terrain) -> str | None:
+    """Why an all-wavelength roughness of ``terrain`` is not its data's (a sentence), or None when it is."""
+    band = model_band(terrain)
+    if band is None:
+        return None
+    return (f"the roughness over all wavelengths of this {type(terrain).__name__} is set by its spectrum outside "
+            f"the band {band[0]:.4g}-{band[1]:.4g} cycles/m it follows (the fit's extension there, not the data's or "
+            f"the standard's)")
+
+
+def warn_all_wavelength(terrain, band, detrend_length, stacklevel=2):
+    """Warn (:class:`AllWavelengthRoughnessWarning`) when the all-wavelength roughness of a banded model is used."""
+    import warnings
+
+    words = all_wavelength_words(terrain) if band is None and detrend_length is None else None
+    if words is not None:
+        n1, n2 = model_band(terrain)
+        warnings.warn(f"{words}; pass band=({n1:.4g}, {n2:.4g}) or detrend_length= (e.g. 6.1 m, 20 ft) for a "
+                      f"roughness the data define", AllWavelengthRoughnessWarning, stacklevel=stacklevel + 1)
+
+
+def _roughness(terrain, band=None, detrend_length=None) -> float:
+    """:func:`terrain_roughness` without the warning."""
     c, a = (np.asarray(x) for x in terrain.exponential_components())  # complex: oscillatory pairs (real sums)
     if not np.iscomplexobj(c) and not np.iscomplexobj(a):
         c, a = c.astype(float), a.astype(float)
@@ -475,6 +513,8 @@ def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER
             :func:`terrain_roughness`); None = the rms over all wavelengths.
         detrend_length: instead of ``band``, the roughness is the rms of the profile detrended
             by a least-squares line over segments of this length [m] (see :func:`terrain_roughness`).
+            With neither, a terrain with a band of its own (a fitted profile, an ISO 8608
+            spectrum) warns (:class:`~trackride_jax.AllWavelengthRoughnessWarning`).
         speed_range: (lowest, highest) speed [m/s]; n_grid: fewest sweep points.
         formulation, solver: as :func:`~trackride_jax.rms_hull_accelerations`.
         xtol: accuracy of each speed [m/s].
@@ -490,7 +530,8 @@ def mobility_curve(vehicle, terrain, roughness, threshold=DEFAULT_ABSORBED_POWER
     r = np.atleast_1d(np.asarray(roughness, dtype=float))
     if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r) & (r > 0)):
         raise InvalidParameterError(f"roughness must be positive finite values [m], got {roughness!r}")
-    r0 = terrain_roughness(terrain, band, detrend_length)
+    warn_all_wavelength(terrain, band, detrend_length, stacklevel=2)
+    r0 = _roughness(terrain, band, detrend_length)
     q = _Quantity(vehicle, terrain, output, station, formulation, solver)
     sweep = _sweep(q, sweep_grid(vehicle, (lo, hi), n_grid))
     levels = _level(spec, threshold) * (r0 / r) ** 2

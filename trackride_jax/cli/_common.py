@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 
 import numpy as np
 
@@ -62,12 +63,46 @@ def vehicle_from_args(args):
 
 
 def terrain_from_args(args):
-    """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``."""
+    """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``.
+
+    The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is said on stderr in one note line
+    (:func:`default_terrain_note`).
+    """
+    import sys
+
     from ..model._terrain import Terrain
 
     if getattr(args, "terrain", None):
         return tio.load_terrain(args.terrain)
-    return Terrain(args.sigma2, args.alpha)
+    terrain = Terrain(args.sigma2, args.alpha)
+    note = default_terrain_note(terrain)
+    if note:
+        print(f"# note: {note}", file=sys.stderr)
+    return terrain
+
+
+DEFAULT_SIGMA2, DEFAULT_ALPHA = 0.01, 1.5
+"""The command line's default first-order terrain: sigma2 [m^2], alpha [rad/m] (the paper's Table 1)."""
+
+
+def default_terrain_note(terrain):
+    """What the default first-order terrain is (a sentence), or None for any other terrain.
+
+    Its rms elevation sqrt(sigma2) over all wavelengths and its ISO 8608 class, from its one-sided
+    PSD at n0 = 0.1 cycles/m: G_d(n) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2) [m^3]
+    (``Terrain.spatial_psd``; the class limits of ISO 8608, ``iso_class_of``).
+    """
+    from ..model._iso8608 import N0, iso_class_of
+    from ..model._terrain import Terrain
+
+    if type(terrain) is not Terrain or (float(terrain.sigma2), float(terrain.alpha)) != (DEFAULT_SIGMA2, DEFAULT_ALPHA):
+        return None
+    gd = float(terrain.spatial_psd(N0))
+    return (f"the default terrain sigma2={DEFAULT_SIGMA2:g} m^2, alpha={DEFAULT_ALPHA:g} rad/m (paper Table 1) is very "
+            f"rough: rms elevation {float(terrain.sigma2) ** 0.5:.3g} m; G_d(n0 = {N0:g} cycles/m) = 4 sigma2 alpha / "
+            f"(alpha^2 + (2 pi n0)^2) = {gd:.3g} m^3, ISO 8608 class {iso_class_of(gd)} (nominal: the spectrum is flat "
+            f"below alpha / 2 pi = {DEFAULT_ALPHA / (2 * math.pi):.3g} cycles/m, not the ISO n^-2); give "
+            f"--sigma2/--alpha or --terrain FILE for a course")
 
 
 def terrain_words(args, terrain) -> str:
@@ -208,6 +243,8 @@ def provenance(args, *, terrain=None, station=None, **extra) -> list:
         words = terrain if isinstance(terrain, str) else repr(terrain)
         lines.append(f"terrain: {_file_words(args.terrain)}: {words}" if getattr(args, "terrain", None)
                      else f"terrain: {words}")
+        if not isinstance(terrain, str) and default_terrain_note(terrain):
+            lines.append(f"terrain note: {default_terrain_note(terrain)}")
     if station is not None:
         lines.append(f"station: {station} (x [m] from the C.G., rearwards +)")
     for key in ("solver", "formulation"):
@@ -226,8 +263,9 @@ def add_common(p, solver=True, terrain_file=True):
     p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
-    p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
-    p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
+    p.add_argument("--sigma2", type=float, default=DEFAULT_SIGMA2,
+                   help=f"terrain variance [m^2] (default {DEFAULT_SIGMA2:g}: rms 0.1 m, ISO 8608 class F at n0)")
+    p.add_argument("--alpha", type=float, default=DEFAULT_ALPHA, help=f"terrain coefficient [rad/m] (default {DEFAULT_ALPHA:g})")
     if terrain_file:
         p.add_argument("--terrain", metavar="FILE",
                        help="terrain TOML file (first_order, iso8608 or exponential; replaces --sigma2/--alpha)")

@@ -22,9 +22,12 @@ def _pair(text, option, unit):
 
 def cmd_mobility(args) -> int:
     """Run ``trackride mobility``: one exact level set per design, one CSV, one plot."""
+    import sys
+    import warnings
     from pathlib import Path
 
-    from ..analysis._mobility import INCH, mobility_curve
+    from .._errors import AllWavelengthRoughnessWarning
+    from ..analysis._mobility import INCH, all_wavelength_words, mobility_curve
     from ..plotting._figures import plot_mobility_curves
 
     designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]
@@ -51,9 +54,17 @@ def cmd_mobility(args) -> int:
     kw = dict(threshold=threshold, station=station, output=output, speed_range=speed_range, band=band,
               detrend_length=args.detrend_length,
               formulation=args.formulation, solver=args.solver)
+    caution = None
+    if band is None and args.detrend_length is None and all_wavelength_words(shape) is not None:
+        n1, n2 = shape.band
+        caution = (f"{all_wavelength_words(shape)}; use --band {n1:.4g},{n2:.4g} or --detrend-length M "
+                   f"(e.g. 6.1 for 20 ft)")
+        print(f"# warning: {caution}", file=sys.stderr)
     curves = []
-    for j, (name, vehicle) in enumerate(designs):
-        curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
+    with warnings.catch_warnings():  # said once on stderr above, in the command's words
+        warnings.simplefilter("ignore", AllWavelengthRoughnessWarning)
+        for j, (name, vehicle) in enumerate(designs):
+            curves.append(mobility_curve(vehicle, shape, roughness, gradient=args.gradient and j == 0, **kw))
     shape_words = f"terrain shape {shape!r}" if args.terrain else f"first-order terrain shape, alpha={args.alpha} rad/m"
     band_words = ("all wavelengths" if band is None else f"{band[0]:g}-{band[1]:g} cycles/m") if \
         args.detrend_length is None else f"segments of {args.detrend_length:g} m, each detrended by a least-squares line"
@@ -80,7 +91,8 @@ def cmd_mobility(args) -> int:
     rows = [[float(x) for x in row] for row in table]
     out = Path(args.out)
     compare = ", ".join(str(f) for f in (args.compare or [])) or None
-    extra = dict(limit=what, roughness_band=band_words) | ({"compared_with": compare} if compare else {})
+    extra = dict(limit=what, roughness_band=band_words) | ({"compared_with": compare} if compare else {}) | \
+        ({"warning": caution} if caution else {})
     with uninterrupted():  # both files or neither
         tio.write_csv(out / "mobility.csv", header, rows,
                       comments=provenance(args, terrain=f"{shape!r}, the shape only: scaled to each roughness",

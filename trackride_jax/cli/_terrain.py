@@ -38,6 +38,11 @@ def cmd_terrain(args) -> int:
           f"{'correlated (steeper than n^-2)' if fit.terrain.noise_intensity() is not None else 'independent'} components")
     print(f"# G(n0 = 0.1 cycles/m) = {fit.gd_n0:.4g} m^3 (ISO 8608 class {fit.iso_class}); rms relative fit error "
           f"{fit.fit_error:.3g} against a Welch scatter of {fit.scatter:.3g}")
+    w_lo, w_hi = fit.edge_slopes
+    print(f"# outside the band the fit continues at its edge slopes (n^-{w_lo:.2f} down to {fit.flat_below:.3g} "
+          f"cycles/m = 1 / the profile's length, flat below; n^-{w_hi:.2f} above); the band is kept in the file: "
+          f"take roughness over it (trackride mobility --band {fit.band[0]:.4g},{fit.band[1]:.4g}) or detrended "
+          f"(--detrend-length M)")
     print(f"# written to {out}/{name}.toml and {name}_psd_fit.png")
     return 0
 

@@ -468,9 +468,16 @@ def _merge_history(previous_rows, history):
 
 # -- command --------------------------------------------------------------------------------------------
 
+def _default_terrain_notes(problem):
+    from ._common import default_terrain_note
+
+    return sorted({default_terrain_note(t) for t in problem.terrains} - {None})
+
+
 def _provenance(args, problem):
     terrains = "; ".join(repr(t) for t in problem.terrains)
-    return provenance(args, measure=problem.measure, terrains=terrains)
+    notes = _default_terrain_notes(problem)
+    return provenance(args, measure=problem.measure, terrains=terrains, **({"terrain_note": notes[0]} if notes else {}))
 
 
 def cmd_pareto(args) -> int:
@@ -525,6 +532,8 @@ def cmd_tune(args) -> int:
         raise InvalidParameterError(f"--out: {str(out)!r} holds a tuning checkpoint; pass --resume to continue it, "
                                     "--overwrite to start afresh there, or another --out")
     problem = problem_from_args(args)
+    for note in _default_terrain_notes(problem):
+        print(f"# note: {note}", file=sys.stderr)
     start, offset, previous = None, 0, None
     if args.resume:
         ckpt = read_checkpoint(out, problem)

@@ -306,6 +306,18 @@ class Terrain(TerrainModel):
         """The profile's variance, var(h) = sigma2 [m^2]."""
         return self.sigma2
 
+    def spatial_psd(self, n):
+        """One-sided spatial PSD G_d(n) [m^3] at spatial frequency n [cycles/m] (concrete values, numpy).
+
+        The Fourier transform of sigma2 exp(-alpha |ds|), folded onto n >= 0 (ISO 8608's
+        G_d): G_d(n) = 2 int R(ds) e^{-2 pi i n ds} d(ds) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2),
+        so that int_0^inf G_d(n) dn = sigma2. Flat (4 sigma2 / alpha) below n = alpha / (2 pi),
+        n^-2 above it.
+        """
+        om = 2 * np.pi * np.asarray(n, dtype=float)
+        s2, a = float(self.sigma2), float(self.alpha)
+        return 4 * s2 * a / (a**2 + om**2)
+
     def corner_frequency(self, speed) -> jax.Array:
         """alpha V [rad/s]: the pole of the shaping filter at speed V [m/s]."""
         return self.alpha * speed
