@@ -142,8 +142,8 @@ def test_metric_plots_draw_their_limit_lines():
 
 
 def test_default_terrain_is_described_with_its_rms_and_iso_class(tmp_path, capsys):
-    """The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is named on stderr and in the CSV
-    provenance with its rms and ISO 8608 class; its G_d(n) is checked against the Fourier integral
+    """The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is named in the output header and in
+    the CSV provenance with its rms and ISO 8608 class; its G_d(n) is checked against the Fourier integral
     of its autocorrelation (scipy quad, cosine weight), and its class against the class limits."""
     import math
 
@@ -160,9 +160,9 @@ def test_default_terrain_is_described_with_its_rms_and_iso_class(tmp_path, capsy
     assert 0.5 * tr.ISO_CLASSES["F"] <= gd < 2 * tr.ISO_CLASSES["F"]  # 0.0227 m^3: class F
     path = tmp_path / "rms.csv"
     assert main(["rms", "--speeds", "5", "--out", str(path)]) == 0
-    err = capsys.readouterr().err
-    assert "# note: the default terrain" in err and "rms elevation 0.1 m" in err and "class F" in err
-    assert f"= {gd:.3g} m^3" in err
-    assert "# terrain note: the default terrain" in path.read_text()
+    captured = capsys.readouterr()
+    assert "(the default: very rough, rms elevation 0.1 m, ISO 8608 class F" in captured.out and not captured.err
+    note = [line for line in path.read_text().splitlines() if line.startswith("# terrain note:")]
+    assert len(note) == 1 and "rms elevation 0.1 m" in note[0] and "class F" in note[0] and f"= {gd:.3g} m^3" in note[0]
     assert main(["rms", "--speeds", "5", "--sigma2", "0.002", "--out", str(path)]) == 0
-    assert "note" not in capsys.readouterr().err and "terrain note" not in path.read_text()
+    assert "(the default" not in capsys.readouterr().out and "terrain note" not in path.read_text()

@@ -190,7 +190,8 @@ def test_two_slope_spectrum_within_one_percent_including_the_kink(w):
     a_t, b_t, c_t = t.shaping_filter()
     p = solve_continuous_lyapunov(a_t, -b_t @ b_t.T)
     assert float(t.variance) == pytest.approx(float(c_t @ p @ c_t), rel=1e-9)
-    assert tr.terrain_roughness(t) == pytest.approx(np.sqrt(float(c_t @ p @ c_t)), rel=1e-9)
+    with pytest.warns(tr.AllWavelengthRoughnessWarning):  # a banded model: its all-wavelength roughness warns
+        assert tr.terrain_roughness(t) == pytest.approx(np.sqrt(float(c_t @ p @ c_t)), rel=1e-9)
 
 
 def test_two_slope_terrain_everywhere_against_independent_references():

@@ -65,28 +65,23 @@ def vehicle_from_args(args):
 def terrain_from_args(args):
     """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``.
 
-    The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is said on stderr in one note line
-    (:func:`default_terrain_note`).
+    The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is described where the command
+    names its terrain (:func:`terrain_words`, :func:`provenance`; :func:`default_terrain_note`).
     """
-    import sys
-
     from ..model._terrain import Terrain
 
     if getattr(args, "terrain", None):
         return tio.load_terrain(args.terrain)
-    terrain = Terrain(args.sigma2, args.alpha)
-    note = default_terrain_note(terrain)
-    if note:
-        print(f"# note: {note}", file=sys.stderr)
-    return terrain
+    return Terrain(args.sigma2, args.alpha)
 
 
 DEFAULT_SIGMA2, DEFAULT_ALPHA = 0.01, 1.5
 """The command line's default first-order terrain: sigma2 [m^2], alpha [rad/m] (the paper's Table 1)."""
 
 
-def default_terrain_note(terrain):
-    """What the default first-order terrain is (a sentence), or None for any other terrain.
+def default_terrain_note(terrain, short=False):
+    """What the default first-order terrain is (a sentence; ``short``: a parenthesis for a header
+    line), or None for any other terrain.
 
     Its rms elevation sqrt(sigma2) over all wavelengths and its ISO 8608 class, from its one-sided
     PSD at n0 = 0.1 cycles/m: G_d(n) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2) [m^3]
@@ -98,6 +93,9 @@ def default_terrain_note(terrain):
     if type(terrain) is not Terrain or (float(terrain.sigma2), float(terrain.alpha)) != (DEFAULT_SIGMA2, DEFAULT_ALPHA):
         return None
     gd = float(terrain.spatial_psd(N0))
+    if short:
+        return (f"the default: very rough, rms elevation {float(terrain.sigma2) ** 0.5:.3g} m, ISO 8608 class "
+                f"{iso_class_of(gd)} at n0 = {N0:g} cycles/m")
     return (f"the default terrain sigma2={DEFAULT_SIGMA2:g} m^2, alpha={DEFAULT_ALPHA:g} rad/m (paper Table 1) is very "
             f"rough: rms elevation {float(terrain.sigma2) ** 0.5:.3g} m; G_d(n0 = {N0:g} cycles/m) = 4 sigma2 alpha / "
             f"(alpha^2 + (2 pi n0)^2) = {gd:.3g} m^3, ISO 8608 class {iso_class_of(gd)} (nominal: the spectrum is flat "
@@ -109,7 +107,8 @@ def terrain_words(args, terrain) -> str:
     """How the terrain of a command is described in its output header."""
     if getattr(args, "terrain", None):
         return f"terrain {args.terrain}: {terrain!r}"
-    return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m"
+    note = default_terrain_note(terrain, short=True)
+    return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m" + (f" ({note})" if note else "")
 
 
 @contextlib.contextmanager

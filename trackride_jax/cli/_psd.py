@@ -6,7 +6,15 @@ import numpy as np
 
 from .. import io as tio
 from .._errors import InvalidParameterError
-from ._common import add_common, parse_station, provenance, terrain_from_args, uninterrupted, vehicle_from_args
+from ._common import (
+    add_common,
+    default_terrain_note,
+    parse_station,
+    provenance,
+    terrain_from_args,
+    uninterrupted,
+    vehicle_from_args,
+)
 
 
 def cmd_psd(args) -> int:
@@ -43,6 +51,8 @@ def cmd_psd(args) -> int:
         summary = f"variance up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
             f"{x:.4g} {square} (rms {np.sqrt(x):.4g} {unit})" for x in var)
     print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
+    if default_terrain_note(terrain):
+        print(f"# note: {default_terrain_note(terrain)}")
     out = Path(args.out)
     where = f", station {args.station}" if spec.per == "station" or "station" in args.metric else ""
     with uninterrupted():  # both files or neither

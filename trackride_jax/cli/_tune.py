@@ -533,7 +533,7 @@ def cmd_tune(args) -> int:
                                     "--overwrite to start afresh there, or another --out")
     problem = problem_from_args(args)
     for note in _default_terrain_notes(problem):
-        print(f"# note: {note}", file=sys.stderr)
+        print(f"# note: {note}")
     start, offset, previous = None, 0, None
     if args.resume:
         ckpt = read_checkpoint(out, problem)

@@ -52,7 +52,7 @@ finite), but not at n1: a fit with steep (w > 2) atoms keeps rising with a local
 G(n1) = 2.4e4, where the w1 = 2 law would give 900), so the *total* variance and an
 all-wavelength roughness are dominated by wavelengths longer than the band. Use a band
 (``terrain_roughness(..., band=...)``, ``mobility_curve(..., band=...)``) or a detrending
-length for roughness; the vehicle's responses (hull accelerations, deflections, wheel loads)
+length for roughness (without either they warn: ``AllWavelengthRoughnessWarning``); the vehicle's responses (hull accelerations, deflections, wheel loads)
 filter those wavelengths out. Above n2 the fit falls as n^-2 (w <= 2, and two-slope fits,
 whose band-pass oscillatory atoms fall as n^-2) or n^-4 (single-slope w > 2).
 """
