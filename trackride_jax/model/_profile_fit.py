@@ -180,7 +180,7 @@ def _sampled_atom_psd(n, dx, a, pairs):
 
 
 def _fit_atoms(nb, gb, weight, basis, a, pairs):
-    """(x, fitted, rms relative error) of the reweighted NNLS fit of the atoms ``basis`` to the bins (nb, gb)."""
+    """Atom weights x >= 0 of the reweighted NNLS fit of the atoms ``basis`` (rows: bins) to the bins (nb, gb)."""
     from scipy.optimize import nnls
 
     # relative least squares, reweighted by the previous fit: dividing by the noisy measured
