@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 
 import numpy as np
 
@@ -100,7 +101,11 @@ def warn_implausible(args, vehicle, what: str | None = None) -> None:
 
 
 def terrain_from_args(args):
-    """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``."""
+    """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``.
+
+    The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is described where the command
+    names its terrain (:func:`terrain_words`, :func:`provenance`; :func:`default_terrain_note`).
+    """
     from ..model._terrain import Terrain
 
     if getattr(args, "terrain", None):
@@ -108,11 +113,40 @@ def terrain_from_args(args):
     return Terrain(args.sigma2, args.alpha)
 
 
+DEFAULT_SIGMA2, DEFAULT_ALPHA = 0.01, 1.5
+"""The command line's default first-order terrain: sigma2 [m^2], alpha [rad/m] (the paper's Table 1)."""
+
+
+def default_terrain_note(terrain, short=False):
+    """What the default first-order terrain is (a sentence; ``short``: a parenthesis for a header
+    line), or None for any other terrain.
+
+    Its rms elevation sqrt(sigma2) over all wavelengths and its ISO 8608 class, from its one-sided
+    PSD at n0 = 0.1 cycles/m: G_d(n) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2) [m^3]
+    (``Terrain.spatial_psd``; the class limits of ISO 8608, ``iso_class_of``).
+    """
+    from ..model._iso8608 import N0, iso_class_of
+    from ..model._terrain import Terrain
+
+    if type(terrain) is not Terrain or (float(terrain.sigma2), float(terrain.alpha)) != (DEFAULT_SIGMA2, DEFAULT_ALPHA):
+        return None
+    gd = float(terrain.spatial_psd(N0))
+    if short:
+        return (f"the default: very rough, rms elevation {float(terrain.sigma2) ** 0.5:.3g} m, ISO 8608 class "
+                f"{iso_class_of(gd)} at n0 = {N0:g} cycles/m")
+    return (f"the default terrain sigma2={DEFAULT_SIGMA2:g} m^2, alpha={DEFAULT_ALPHA:g} rad/m (paper Table 1) is very "
+            f"rough: rms elevation {float(terrain.sigma2) ** 0.5:.3g} m; G_d(n0 = {N0:g} cycles/m) = 4 sigma2 alpha / "
+            f"(alpha^2 + (2 pi n0)^2) = {gd:.3g} m^3, ISO 8608 class {iso_class_of(gd)} (nominal: the spectrum is flat "
+            f"below alpha / 2 pi = {DEFAULT_ALPHA / (2 * math.pi):.3g} cycles/m, not the ISO n^-2); give "
+            f"--sigma2/--alpha or --terrain FILE for a course")
+
+
 def terrain_words(args, terrain) -> str:
     """How the terrain of a command is described in its output header."""
     if getattr(args, "terrain", None):
         return f"terrain {args.terrain}: {terrain!r}"
-    return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m"
+    note = default_terrain_note(terrain, short=True)
+    return f"sigma2={args.sigma2} m^2, alpha={args.alpha} rad/m" + (f" ({note})" if note else "")
 
 
 @contextlib.contextmanager
@@ -246,6 +280,8 @@ def provenance(args, *, terrain=None, station=None, **extra) -> list:
         words = terrain if isinstance(terrain, str) else repr(terrain)
         lines.append(f"terrain: {_file_words(args.terrain)}: {words}" if getattr(args, "terrain", None)
                      else f"terrain: {words}")
+        if not isinstance(terrain, str) and default_terrain_note(terrain):
+            lines.append(f"terrain note: {default_terrain_note(terrain)}")
     if station is not None:
         lines.append(f"station: {station} (x [m] from the C.G., rearwards +)")
     for key in ("solver", "formulation"):
@@ -264,8 +300,9 @@ def add_common(p, solver=True, terrain_file=True):
     p.add_argument("--vehicle", help="vehicle TOML file (default: the paper's vehicle)")
     p.add_argument("--k-s", type=float, help="override suspension stiffness for all wheels [N/m]")
     p.add_argument("--c-s", type=float, help="override suspension damping for all wheels [N s/m]")
-    p.add_argument("--sigma2", type=float, default=0.01, help="terrain variance [m^2] (default 0.01)")
-    p.add_argument("--alpha", type=float, default=1.5, help="terrain coefficient [rad/m] (default 1.5)")
+    p.add_argument("--sigma2", type=float, default=DEFAULT_SIGMA2,
+                   help=f"terrain variance [m^2] (default {DEFAULT_SIGMA2:g}: rms 0.1 m, ISO 8608 class F at n0)")
+    p.add_argument("--alpha", type=float, default=DEFAULT_ALPHA, help=f"terrain coefficient [rad/m] (default {DEFAULT_ALPHA:g})")
     if terrain_file:
         p.add_argument("--terrain", metavar="FILE",
                        help="terrain TOML file (first_order, iso8608 or exponential; replaces --sigma2/--alpha)")
