@@ -18,6 +18,24 @@ Besides the raw derivatives dy/dp [unit of y per unit of p] the result holds the
 (e.g. ``c_s = 0``, ``lags[1] = 0``) has elasticity 0 by convention; its raw derivative is kept.
 An output that is exactly 0 has undefined elasticities (NaN).
 
+Because an elasticity is 0 for every parameter at 0, it hides the damping of an undamped wheel,
+often the strongest lever. Parameters are therefore ranked by the *scaled effect*
+dy/dp * s / y (dimensionless; the % change of the output for a step of 1 % of the scale s,
+linearised), defined at 0 too. The scale s is stated per parameter (``parameter_scales``, with
+its rule in ``scale_rules``; see :func:`parameter_scales`):
+
+1. a parameter that is not 0: its own value, s = p (signed) - then the scaled effect *is* the
+   elasticity;
+2. a per-wheel (or other array) parameter at 0 while other entries of its field are not: the
+   mean abs(value) of the non-zero entries of the same field of the same vehicle (the damping
+   of an undamped wheel is stepped by 1 % of the mean damper of the damped wheels);
+3. a parameter at 0 whose whole field is 0: ``c_s`` gets 30 % of the critical damping
+   2 sqrt(k m) of one wheel's share of the hull mass on the mean suspension spring,
+   s = 0.6 sqrt(mean(k_s) hull_mass / N) (a chosen reference damping ratio 0.3, not a
+   recommendation); ``k_tt`` gets the mean ``k_s``; any other field gets 1 of its unit;
+4. ``scales=`` of :func:`sensitivities` replaces any of these for the parameters or fields it
+   names (then a non-zero parameter's effect differs from its elasticity by s / p).
+
 Conventions:
 
 * Wheels are numbered from 1 (the leading wheel) to N, as in the paper: ``"k_s[3]"`` is the
@@ -33,7 +51,8 @@ Conventions:
 * The output station (``station``) is a fixed position [m]; a station given by name is
   resolved once, before differentiation, and does not move with ``wheel_x``.
 * Speed bands are closed intervals [lo, hi] m/s: a speed on a boundary belongs to both bands.
-  Parameters are ranked within a band by the mean abs(elasticity) over the band's speeds.
+  Parameters are ranked within a band by the mean abs(scaled effect) over the band's speeds
+  (``by="elasticity"``: the mean abs(elasticity), which puts every parameter at 0 last).
 
 Jacobian cost: one reverse pass per output and speed (the pullback vectorised with ``vmap``,
 as ``jax.jacrev`` does). The Jacobian is taken through the package's public, individually
@@ -68,7 +87,7 @@ from ..model._vehicle import VEHICLE_FIELDS, Vehicle
 
 __all__ = ["DEFAULT_OUTPUTS", "DEFAULT_BANDS", "GEOMETRY_FIELDS", "default_bands", "TERRAIN_PARAMETERS", "JACOBIAN_HEADER", "RankedParameter",
            "Sensitivities", "sensitivities", "evaluate_outputs", "output_labels", "rank_parameters",
-           "top_parameters", "jacobian_rows", "parse_bands"]
+           "top_parameters", "jacobian_rows", "parse_bands", "parameter_scales", "REFERENCE_DAMPING_RATIO"]
 
 
 DEFAULT_OUTPUTS = ("bounce", "pitch")
@@ -104,8 +123,14 @@ TERRAIN_PARAMETERS = dict(Terrain.parameters)
 """The first-order terrain's parameters (name -> unit); other terrain models list theirs in ``.parameters``."""
 
 JACOBIAN_HEADER = ("output", "output_unit", "speed_m_per_s", "parameter", "parameter_unit", "output_value",
-                   "parameter_value", "derivative", "derivative_unit", "elasticity")
-"""Columns of :func:`jacobian_rows` (and of ``jacobian.csv``)."""
+                   "parameter_value", "derivative", "derivative_unit", "elasticity", "parameter_scale",
+                   "scaled_effect")
+"""Columns of :func:`jacobian_rows` (and of ``jacobian.csv``); ``parameter_scale`` [parameter unit] is the
+scale s of the scaled effect dy/dp * s / y (see the module notes)."""
+
+REFERENCE_DAMPING_RATIO = 0.3
+"""The damping ratio of the reference damper used as the scale of ``c_s`` when no wheel of the vehicle
+is damped (rule 3 of the module notes): a chosen reference for sizing a step, not a recommendation."""
 
 # -- result containers -------------------------------------------------------------------------
 
@@ -121,6 +146,13 @@ class RankedParameter(NamedTuple):
         min_elasticity, max_elasticity: range over the band (same sign: the effect does not
             change direction inside the band).
         mean_derivative: mean dy/dp over the band [unit of y per unit of p].
+        mean_abs_effect: mean abs(scaled effect dy/dp * s / y) over the band (the ranking key
+            by default): the % change of the output per step of 1 % of the scale s.
+        mean_effect, min_effect, max_effect: signed mean and range of the scaled effect over the band.
+        scale: the scale s [unit of p]; scale_rule: how s was chosen (words).
+        key: the ranked statistic itself (``mean_abs_effect``, or ``mean_abs_elasticity`` when
+            ranked with ``by="elasticity"``); ranked_by: ``"effect"`` or ``"elasticity"``.
+        band: the band ranked over, (name, lowest [m/s], highest [m/s]).
     """
 
     rank: int
@@ -133,6 +165,32 @@ class RankedParameter(NamedTuple):
     min_elasticity: float
     max_elasticity: float
     mean_derivative: float
+    mean_abs_effect: float = float("nan")
+    mean_effect: float = float("nan")
+    min_effect: float = float("nan")
+    max_effect: float = float("nan")
+    scale: float = float("nan")
+    scale_rule: str = ""
+    key: float = float("nan")
+    ranked_by: str = "elasticity"
+    band: tuple = ()
+
+    @property
+    def ranked_min(self) -> float:
+        """Lowest value over the band of the ranked quantity (scaled effect or elasticity)."""
+        return self.min_effect if self.ranked_by == "effect" else self.min_elasticity
+
+    @property
+    def ranked_max(self) -> float:
+        """Highest value over the band of the ranked quantity (scaled effect or elasticity)."""
+        return self.max_effect if self.ranked_by == "effect" else self.max_elasticity
+
+    @property
+    def signed_key(self) -> float:
+        """The ranked statistic with the sign of the effect: ``-key`` when the ranked quantity is
+        negative at every speed of the band, ``+key`` otherwise (check ``ranked_min`` and
+        ``ranked_max`` for a sign change)."""
+        return -self.key if self.ranked_max < 0 else self.key
 
 
 class Sensitivities(NamedTuple):
@@ -164,6 +222,12 @@ class Sensitivities(NamedTuple):
         terrain_parameters: the fields of the terrain model (``("sigma2", "alpha")`` for the
             first-order terrain); their parameters are ranked only with ``include_terrain``.
         terrain_units: their units.
+        parameter_scales: the scale s of each parameter's scaled effect, shape (P,) [their units]
+            (see :func:`parameter_scales`; None for a result built without it: the default rules
+            are then applied to ``parameter_values``).
+        scale_rules: words for how each scale was chosen, length P.
+
+    The scaled effects dy/dp * s / y are the property ``effects`` (O, S, P).
     """
 
     outputs: tuple
@@ -187,6 +251,29 @@ class Sensitivities(NamedTuple):
     formulation: str
     terrain_parameters: tuple = tuple(TERRAIN_PARAMETERS)
     terrain_units: tuple = tuple(TERRAIN_PARAMETERS.values())
+    parameter_scales: np.ndarray | None = None
+    scale_rules: tuple | None = None
+
+    def scales(self) -> tuple:
+        """(scales (P,) [parameter units], rules (P,) words): ``parameter_scales`` and ``scale_rules``,
+        or the default rules applied to ``parameter_values`` for a result built without them."""
+        if self.parameter_scales is not None:
+            rules = self.scale_rules if self.scale_rules is not None else ("given",) * len(self.parameters)
+            return np.asarray(self.parameter_scales, dtype=np.float64), tuple(rules)
+        return parameter_scales(self.parameters, self.parameter_fields, self.parameter_units, self.parameter_values,
+                                self.n_wheels)
+
+    @property
+    def effects(self) -> np.ndarray:
+        """Scaled effects dy/dp * s / y, shape (O, S, P), dimensionless: the % change of the output per
+        step of 1 % of the parameter's scale s (``scales()``), linearised. Equal to the elasticity where
+        s = p (every non-zero parameter under the default rules); defined, unlike it, for p = 0; NaN
+        where y = 0."""
+        s, _ = self.scales()
+        values = self.values[:, :, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            eff = self.derivatives * s[None, None, :] / values
+        return np.where(values == 0.0, np.nan, eff)
 
     def output_index(self, output: str) -> int:
         """Index of an output label (``"pitch"``, ``"deflection[2]"``) in ``outputs``."""
@@ -209,15 +296,27 @@ class Sensitivities(NamedTuple):
         """d ln y / d ln p at every speed, shape (S,), dimensionless."""
         return self.elasticities[self.output_index(output), :, self.parameter_index(parameter)]
 
-    def field_elasticities(self, output: str, field: str) -> np.ndarray:
-        """Elasticities of a per-wheel field, shape (N, S) (wheel 1 first), e.g. for heat maps."""
+    def effect(self, output: str, parameter: str) -> np.ndarray:
+        """Scaled effect dy/dp * s / y at every speed, shape (S,), dimensionless (see ``effects``)."""
+        return self.effects[self.output_index(output), :, self.parameter_index(parameter)]
+
+    def _field_columns(self, field: str) -> list:
         if field not in VEHICLE_FIELDS or VEHICLE_FIELDS[field][0] != "wheel":
             raise InvalidParameterError(f"field must be a per-wheel Vehicle field, got {field!r}")
         cols = [j for j, f in enumerate(self.parameter_fields) if f == field]
         if not cols:
             raise InvalidParameterError(f"field {field!r} has no parameters in this result "
                                         f"(lags appear only for a vehicle with explicit lags)")
-        return self.elasticities[self.output_index(output)][:, cols].T
+        return cols
+
+    def field_elasticities(self, output: str, field: str) -> np.ndarray:
+        """Elasticities of a per-wheel field, shape (N, S) (wheel 1 first)."""
+        return self.elasticities[self.output_index(output)][:, self._field_columns(field)].T
+
+    def field_effects(self, output: str, field: str) -> np.ndarray:
+        """Scaled effects of a per-wheel field, shape (N, S) (wheel 1 first), e.g. for heat maps."""
+        o, cols = self.output_index(output), self._field_columns(field)
+        return self.effects[o][:, cols].T
 
     def band_speeds(self, band) -> np.ndarray:
         """Boolean mask (S,) of the speeds inside ``band`` (a name of ``bands`` or (lo, hi))."""
@@ -225,10 +324,10 @@ class Sensitivities(NamedTuple):
         return (self.speeds >= lo) & (self.speeds <= hi)
 
     def rank(self, output: str, band, top: int = 5, include_terrain: bool = False, fields=None,
-             include_geometry: bool = False):
+             include_geometry: bool = False, by: str = "effect"):
         """Top-``top`` parameters for ``output`` in ``band``: see :func:`rank_parameters`."""
         return rank_parameters(self, output, band, top=top, include_terrain=include_terrain, fields=fields,
-                               include_geometry=include_geometry)
+                               include_geometry=include_geometry, by=by)
 
     def jacobian_rows(self):
         """The full Jacobian as CSV-ready rows: see :func:`jacobian_rows`."""
@@ -379,6 +478,88 @@ def _parameter_table(vehicle, terrain):
     return labels, fields, wheels, units, np.array(values)
 
 
+def _check_scales(scales, labels, fields) -> dict:
+    """``scales`` of :func:`sensitivities`: mapping parameter label or field -> scale > 0 [its unit]."""
+    if scales is None:
+        return {}
+    if not isinstance(scales, Mapping):
+        raise InvalidParameterError(f"scales must be a mapping parameter label or field -> scale > 0 "
+                                    f"[parameter unit], got {scales!r}")
+    out = {}
+    for key, value in scales.items():
+        if key not in labels and key not in fields:
+            raise InvalidParameterError(f"scales: unknown parameter or field {key!r}; valid: fields "
+                                        f"{sorted(set(fields))} or labels such as {labels[min(3, len(labels) - 1)]!r}")
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"scales: the scale of {key!r} must be a number > 0, got {value!r}") from None
+        if not (math.isfinite(x) and x > 0):
+            raise InvalidParameterError(f"scales: the scale of {key!r} must be finite and > 0, got {value!r}")
+        out[key] = x
+    return out
+
+
+def parameter_scales(labels, fields, units, values, n_wheels: int, scales=None) -> tuple:
+    """The scale s of each parameter's scaled effect dy/dp * s / y, and the rule that chose it.
+
+    Rules, in order (the module notes give the reasons):
+
+    1. ``scales`` names the parameter (its label, e.g. ``"c_s[3]"``) or its field (``"c_s"``):
+       that value [parameter unit], rule ``"given"``;
+    2. p != 0: s = p (signed), rule ``"value"`` - the scaled effect is then the elasticity;
+    3. p = 0 with non-zero entries of the same field: s = mean abs(value) of those entries
+       (e.g. the mean c_s of the damped wheels);
+    4. p = 0 with its whole field 0: ``c_s``: s = 2 * REFERENCE_DAMPING_RATIO *
+       sqrt(mean(k_s) * hull_mass / N) [N s/m], the damper of damping ratio 0.3 for one wheel's
+       share of the hull mass on the mean suspension spring; ``k_tt``: the mean ``k_s`` [N/m];
+       any other: 1 [parameter unit].
+
+    Args:
+        labels, fields, units, values: the parameter table (as ``Sensitivities.parameters``,
+            ``parameter_fields``, ``parameter_units``, ``parameter_values``).
+        n_wheels: N.
+        scales: optional mapping label or field -> scale > 0 [parameter unit].
+
+    Returns:
+        (scales, shape (P,) float64 [parameter units]; rules, tuple of P strings in words).
+
+    Raises:
+        InvalidParameterError: ``scales`` is not a mapping, names an unknown parameter or field,
+            or gives a scale that is not finite and > 0.
+    """
+    labels, fields, units = tuple(labels), tuple(fields), tuple(units)
+    values = np.asarray(values, dtype=np.float64)
+    given = _check_scales(scales, labels, fields)
+
+    def mean_of(field):
+        x = np.abs(values[[j for j, f in enumerate(fields) if f == field]])
+        x = x[x != 0.0]
+        return float(np.mean(x)) if x.size else None
+
+    out, rules = np.empty(len(labels)), []
+    for j, (label, field, unit, p) in enumerate(zip(labels, fields, units, values)):
+        if label in given or field in given:
+            out[j] = given.get(label, given.get(field))
+            rules.append("given")
+        elif p != 0.0:
+            out[j] = p
+            rules.append("value")
+        elif (m := mean_of(field)) is not None:
+            out[j] = m
+            rules.append(f"mean |{field}| of the entries that are not 0")
+        elif field == "c_s" and mean_of("k_s") is not None and mean_of("hull_mass") is not None:
+            out[j] = 2 * REFERENCE_DAMPING_RATIO * math.sqrt(mean_of("k_s") * mean_of("hull_mass") / n_wheels)
+            rules.append(f"damping ratio {REFERENCE_DAMPING_RATIO:g} of hull_mass/N on the mean k_s")
+        elif field == "k_tt" and mean_of("k_s") is not None:
+            out[j] = mean_of("k_s")
+            rules.append("mean k_s")
+        else:
+            out[j] = 1.0
+            rules.append(f"1 {unit} (no reference; give scales=)")
+    return out, tuple(rules)
+
+
 def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
     cols = []
     for field, (kind, _, _) in VEHICLE_FIELDS.items():
@@ -392,7 +573,7 @@ def _flatten_jacobian(jac_vehicle, jac_terrain, n_out, n_speeds):
 
 
 def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAULT_OUTPUTS, station=0.0,
-                  bands=None, formulation: str = "exact", solver="auto") -> Sensitivities:
+                  bands=None, formulation: str = "exact", solver="auto", scales=None) -> Sensitivities:
     """Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter.
 
     One reverse-mode Jacobian of a function that evaluates all ``outputs`` at all ``speeds`` gives
@@ -416,13 +597,17 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
         formulation: ``"exact"`` (default) or ``"paper"`` (eq. 12 as printed).
         solver: Lyapunov solver, as :func:`~trackride_jax.stationary_covariance`
             (``"auto"``, the default, ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``).
+        scales: optional mapping parameter label (``"c_s[3]"``) or field (``"c_s"``) -> the scale s
+            [parameter unit, > 0] of its scaled effect dy/dp * s / y, in place of the default
+            rules (:func:`parameter_scales`: the value itself, or for a parameter at 0 the mean of
+            the field's non-zero entries). Changes no derivative or elasticity.
 
     Returns:
         :class:`Sensitivities`.
 
     Raises:
         InvalidParameterError: unknown output (the message lists the valid ones), empty or
-            non-positive speeds, bad bands, bad station, traced inputs.
+            non-positive speeds, bad bands, bad station, bad scales, traced inputs.
         NotStationaryError: the vehicle has no stationary response.
 
     Example:
@@ -446,6 +631,8 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
     solver = get_solver(solver)
     check_stationary(vehicle)
     x_station = _check_station(vehicle, station)
+    labels, fields, wheels, units, p = _parameter_table(vehicle, terrain)
+    scale_values, scale_rules = parameter_scales(labels, fields, units, p, vehicle.n_wheels, scales)
 
     def jacobian(method):
         fn = functools.partial(evaluate_outputs, speeds=speeds, station=x_station, names=names,
@@ -472,7 +659,6 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
 
     values = np.asarray(y, dtype=np.float64)
     n_out, n_speeds = values.shape
-    labels, fields, wheels, units, p = _parameter_table(vehicle, terrain)
     deriv = _flatten_jacobian(jac_v, jac_t, n_out, n_speeds)
     with np.errstate(divide="ignore", invalid="ignore"):
         elast = deriv * p[None, None, :] / values[:, :, None]
@@ -498,14 +684,20 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
         parameter_units=tuple(units), parameter_values=p, derivatives=deriv, elasticities=elast,
         station=x_station, bands=band_table, n_wheels=vehicle.n_wheels,
         terrain=tuple(float(x) for x, f in zip(p, fields) if f in terrain.parameters), formulation=formulation,
-        terrain_parameters=tuple(terrain.parameters), terrain_units=tuple(terrain.parameters.values()))
+        terrain_parameters=tuple(terrain.parameters), terrain_units=tuple(terrain.parameters.values()),
+        parameter_scales=scale_values, scale_rules=scale_rules)
 
 
 # -- ranking -----------------------------------------------------------------------------------
 
 def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, include_terrain: bool = False,
-                    fields=None, include_geometry: bool = False) -> list:
-    """The ``top`` parameters with the largest mean abs(elasticity) of ``output`` over ``band``.
+                    fields=None, include_geometry: bool = False, by: str = "effect") -> list:
+    """The ``top`` parameters with the largest mean abs(scaled effect) of ``output`` over ``band``.
+
+    The scaled effect dy/dp * s / y (``Sensitivities.effects``) is the elasticity for a parameter
+    that is not 0 and, unlike it, is defined for one at 0 (an undamped wheel's ``c_s``): see the
+    module notes for the scale s. The ranked statistic is in each entry's ``key`` (and
+    ``signed_key``, with the sign of the effect), so that the number shown is the number ranked.
 
     Args:
         result: from :func:`sensitivities`.
@@ -518,14 +710,18 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
             next two).
         include_geometry: also rank the geometry (``GEOMETRY_FIELDS``: wheel positions and
             lag distances; default False, or when ``fields`` names them).
+        by: ``"effect"`` (default: mean abs(scaled effect)) or ``"elasticity"`` (mean
+            abs(elasticity), which puts every parameter at 0 last).
 
     Returns:
         list of :class:`RankedParameter`, most influential first (ties keep parameter order).
 
     Raises:
-        InvalidParameterError: unknown output, band or field, ``top`` < 1, or a band that
-            contains none of the result's speeds.
+        InvalidParameterError: unknown output, band or field, ``top`` < 1, ``by`` not
+            ``"effect"``/``"elasticity"``, or a band that contains none of the result's speeds.
     """
+    if by not in ("effect", "elasticity"):
+        raise InvalidParameterError(f"by must be 'effect' or 'elasticity', got {by!r}")
     o = result.output_index(output)
     name, lo, hi = _resolve_band(result, band)
     if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
@@ -544,23 +740,28 @@ def rank_parameters(result: Sensitivities, output: str, band, top: int = 5, incl
             if (include_terrain or f not in result.terrain_parameters) and (fields is None or f in fields)
             and (include_geometry or fields is not None or f not in GEOMETRY_FIELDS)]
     e = result.elasticities[o][mask][:, cols]  # (S_band, P')
+    x = result.effects[o][mask][:, cols]
     d = result.derivatives[o][mask][:, cols]
+    scale, rules = result.scales()
     with warnings.catch_warnings():  # all-NaN columns (an output that is 0) give NaN quietly
         warnings.simplefilter("ignore", RuntimeWarning)
-        key = np.nanmean(np.abs(e), axis=0)
-        mean_e = np.nanmean(e, axis=0)
+        abs_e, abs_x = np.nanmean(np.abs(e), axis=0), np.nanmean(np.abs(x), axis=0)
+        mean_e, mean_x = np.nanmean(e, axis=0), np.nanmean(x, axis=0)
         min_e, max_e = np.nanmin(e, axis=0), np.nanmax(e, axis=0)
-    key = np.where(np.isnan(key), -np.inf, key)
-    order = np.argsort(-key, kind="stable")[:top]
+        min_x, max_x = np.nanmin(x, axis=0), np.nanmax(x, axis=0)
+    key = abs_x if by == "effect" else abs_e
+    order = np.argsort(-np.where(np.isnan(key), -np.inf, key), kind="stable")[:top]
     ranked = []
     for r, k in enumerate(order):
         j = cols[k]
         ranked.append(RankedParameter(
             rank=r + 1, parameter=result.parameters[j], field=result.parameter_fields[j],
             wheel=result.parameter_wheels[j], unit=result.parameter_units[j],
-            mean_abs_elasticity=float(key[k]) if np.isfinite(key[k]) else float("nan"),
-            mean_elasticity=float(mean_e[k]), min_elasticity=float(min_e[k]), max_elasticity=float(max_e[k]),
-            mean_derivative=float(np.mean(d[:, k]))))
+            mean_abs_elasticity=float(abs_e[k]), mean_elasticity=float(mean_e[k]), min_elasticity=float(min_e[k]),
+            max_elasticity=float(max_e[k]), mean_derivative=float(np.mean(d[:, k])),
+            mean_abs_effect=float(abs_x[k]), mean_effect=float(mean_x[k]), min_effect=float(min_x[k]),
+            max_effect=float(max_x[k]), scale=float(scale[j]), scale_rule=rules[j], key=float(key[k]),
+            ranked_by=by, band=(name, lo, hi)))
     return ranked
 
 
@@ -570,7 +771,7 @@ def _bands_with_speeds(result, bands):
 
 
 def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terrain: bool = False,
-                   fields=None, include_geometry: bool = False) -> dict:
+                   fields=None, include_geometry: bool = False, by: str = "effect") -> dict:
     """Rankings for every output and every band that contains computed speeds.
 
     Returns:
@@ -579,7 +780,7 @@ def top_parameters(result: Sensitivities, top: int = 5, bands=None, include_terr
     """
     used, table = _bands_with_speeds(result, bands)
     sub = result._replace(bands=table)
-    return {o: {b[0]: rank_parameters(sub, o, b[0], top, include_terrain, fields, include_geometry) for b in used}
+    return {o: {b[0]: rank_parameters(sub, o, b[0], top, include_terrain, fields, include_geometry, by) for b in used}
             for o in result.outputs}
 
 
@@ -592,13 +793,16 @@ def jacobian_rows(result: Sensitivities) -> list:
     floats (full precision when written with :func:`trackride_jax.io.write_csv`).
     """
     rows = []
+    scale, _ = result.scales()
+    effects = result.effects
     for o, label in enumerate(result.outputs):
         unit = result.output_units[o]
         for s, v in enumerate(result.speeds):
             for j, par in enumerate(result.parameters):
                 rows.append([label, unit, float(v), par, result.parameter_units[j], float(result.values[o, s]),
                              float(result.parameter_values[j]), float(result.derivatives[o, s, j]),
-                             f"{unit} per {result.parameter_units[j]}", float(result.elasticities[o, s, j])])
+                             f"{unit} per {result.parameter_units[j]}", float(result.elasticities[o, s, j]),
+                             float(scale[j]), float(effects[o, s, j])])
     return rows
 
 

@@ -3,13 +3,19 @@
     trackride sensitivity [--vehicle FILE] [--k-s N/m] [--c-s Ns/m] [--speeds 1:18:1]
                           [--sigma2 0.01] [--alpha 1.5] [--terrain FILE]
                           [--outputs bounce,pitch,...] [--station X|cg|leading_wheel|trailing_wheel]
-                          [--bands 1-6,6-12,12-18] [--include-geometry]
+                          [--bands 1-6,6-12,12-18] [--include-geometry] [--scales c_s=15000,...]
                           [--formulation exact|paper] [--solver auto|...] [--top 5] [--out DIR]
 
 Writes, each atomically (:mod:`trackride_jax.io`), into DIR (default ``sensitivity``):
 ``report.md`` (ranked tables and summary), ``jacobian.csv`` (every output x speed x parameter:
-value, derivative, elasticity) and ``heatmap_<output>.png`` (elasticity w.r.t. k_s and c_s,
-wheel x speed) for each output; prints the summary and the paths.
+value, derivative, elasticity, scale, scaled effect) and ``heatmap_<output>.png`` (scaled effect
+w.r.t. k_s and c_s, wheel x speed) for each output; prints the summary and the paths.
+
+Parameters are ranked by their scaled effect (dy/dp) s / y: the % change of the output for a step
+of 1 % of the parameter's scale s, which is the parameter's value when it is not 0 (the effect is
+then its elasticity) and, for a parameter at 0, the mean of the non-zero entries of its field (the
+damping of an undamped wheel: the mean damper of the damped wheels); ``--scales`` sets s by
+parameter or field (see :func:`~trackride_jax.analysis._sensitivity.parameter_scales`).
 
 Wire it into a parser with :func:`add_parser` (for ``trackride_jax.cli``).
 """
@@ -78,9 +84,27 @@ def parse_band_list(text: str) -> tuple:
         raise InvalidParameterError(f"--{exc}") from None
 
 
+def parse_scales(text: str) -> dict:
+    """Scales from ``"c_s=15000,k_tt=60000"``: parameter label or field -> scale [its unit]
+    (validated by :func:`~trackride_jax.sensitivities`)."""
+    scales = {}
+    for part in (p.strip() for p in str(text).split(",") if p.strip()):
+        key, sep, value = part.partition("=")
+        try:
+            if not sep or not key.strip():
+                raise ValueError
+            scales[key.strip()] = float(value)
+        except ValueError:
+            raise InvalidParameterError(f"--scales must be a comma list of parameter=scale or field=scale "
+                                        f"(e.g. c_s=15000 or c_s[3]=15000), got {part!r}") from None
+    if not scales:
+        raise InvalidParameterError(f"--scales must give at least one parameter=scale, got {text!r}")
+    return scales
+
+
 def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=None, outputs=DEFAULT_CLI_OUTPUTS,
                     station=0.0, formulation: str = "exact", top: int = 5, solver="auto", bands=None,
-                    include_geometry: bool = False, provenance=()):
+                    include_geometry: bool = False, provenance=(), scales=None):
     """Compute the sensitivities and write the report files into ``out_dir`` (each atomically).
 
     Args:
@@ -93,6 +117,8 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
             ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``.
         bands: speed bands of the rankings (default ``default_bands``).
         include_geometry: rank wheel positions and lags too.
+        scales: scales of the scaled effects, parameter label or field -> s [its unit] (default:
+            the rules of :func:`~trackride_jax.analysis._sensitivity.parameter_scales`).
         provenance: "key: value" lines written at the top of jacobian.csv and report.md.
 
     Returns:
@@ -109,7 +135,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
     terrain = Terrain(0.01, 1.5) if terrain is None else terrain
     speeds = np.arange(1.0, 19.0) if speeds is None else speeds
     result = sensitivities(vehicle, terrain, speeds, outputs=outputs, station=station, formulation=formulation,
-                           solver=solver, bands=bands)
+                           solver=solver, bands=bands, scales=scales)
     # validates top before anything is written
     report = sensitivity_report_markdown(result, top=top, provenance=provenance, include_geometry=include_geometry)
     paths = {"jacobian.csv": out / "jacobian.csv", "report.md": out / "report.md"}
@@ -140,6 +166,15 @@ def cmd_sensitivity(args) -> int:
     outputs = parse_outputs(args.outputs)
     station = parse_station(args.station)
     bands = parse_band_list(args.bands) if args.bands else None
+    scales = parse_scales(args.scales) if getattr(args, "scales", None) else None
+    if scales is not None:  # checked against this vehicle's parameters before any work
+        from ..analysis._sensitivity import _parameter_table, parameter_scales
+
+        labels, fields, _, units, values = _parameter_table(vehicle, terrain)
+        try:
+            parameter_scales(labels, fields, units, values, vehicle.n_wheels, scales)
+        except InvalidParameterError as exc:
+            raise InvalidParameterError(f"--{exc}") from None
     if bands is not None and not any(np.any((speeds >= lo) & (speeds <= hi)) for _, lo, hi in bands):
         raise InvalidParameterError(f"--bands: no speed of --speeds lies in any band ({args.bands!r}; speeds "
                                     f"{speeds.min():g}-{speeds.max():g} m/s): the report would rank nothing")
@@ -150,9 +185,10 @@ def cmd_sensitivity(args) -> int:
           flush=True)
     result, paths = run_sensitivity(args.out, vehicle, terrain, speeds, outputs, station, args.formulation,
                                     args.top, args.solver, bands, args.include_geometry,
-                                    provenance(args, terrain=terrain, station=args.station))
+                                    provenance(args, terrain=terrain, station=args.station), scales)
     print(f"# ride sensitivities, {args.formulation} formulation, {terrain_words(args, terrain)}, "
-          f"station x={result.station:g} m")
+          f"station x={result.station:g} m; ranked by the scaled effect (% of the output per 1 % step of each "
+          f"parameter's scale: its value, or for a parameter at 0 the mean of its field's non-zero entries)")
     for sentence in summary_sentences(result):
         print(f"- {sentence}")
     print("# written:")
@@ -173,7 +209,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sensitivity", help="exact gradient sensitivities: which wheel, which parameter, at which speed",
         description="Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter "
-                    "at each speed; writes report.md, jacobian.csv and heat maps.")
+                    "at each speed; writes report.md, jacobian.csv and heat maps. Parameters are ranked by the "
+                    "scaled effect (dy/dp) s / y, the %% change of the output for a step of 1 %% of the parameter's "
+                    "scale s: its value when it is not 0 (the effect is then the elasticity), else the mean of the "
+                    "non-zero entries of its field (an undamped wheel's c_s: the mean c_s of the damped wheels); "
+                    "when the whole field is 0, c_s: the damper of damping ratio 0.3 for one wheel's share of the "
+                    "hull mass on the mean k_s, k_tt: the mean k_s, else 1 of its unit.")
     add_common(p)
     p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
     p.add_argument("--outputs", default=",".join(DEFAULT_CLI_OUTPUTS),
@@ -186,6 +227,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                                    "computed speeds in up to three groups)")
     p.add_argument("--include-geometry", action="store_true",
                    help="also rank wheel positions and lag distances (geometry, not tuning knobs)")
+    p.add_argument("--scales", help="scales s of the scaled effects, 'field=s' or 'parameter=s' [its unit], e.g. "
+                                    "'c_s=15000' or 'c_s[3]=15000' (default: the parameter's value, for one at 0 the "
+                                    "mean of its field's non-zero entries)")
     p.add_argument("--top", type=int, default=5, help="parameters per ranking table (default 5)")
     p.add_argument("--out", default="sensitivity", help="output directory (default: sensitivity)")
     p.set_defaults(func=cmd_sensitivity, out_kind="dir")

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from .._errors import InvalidParameterError
 from ..model._vehicle import SUSPENSION_FIELDS
 from ..model._vehicle import VEHICLE_FIELDS
+from ..report._sensitivity import format_effect
 
 _FIELD_TITLES = {
     "k_s": "suspension stiffness $k_s$",
@@ -48,8 +49,23 @@ def _check_fields(result, fields):
     return fields
 
 
-def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> Figure:
-    """Heat maps wheel x speed of the elasticity of ``output`` w.r.t. per-wheel fields.
+_QUANTITIES = {
+    "effect": ("scaled effect (dy/dp) s / y [% per 1 % step of s]",
+               "Scaled effect of {desc} (s = the parameter's value: the elasticity; * = parameter at 0, "
+               "s = its reference scale)"),
+    "elasticity": ("elasticity d ln y / d ln p [-]", "Elasticity (dimensionless) of {desc}"),
+}
+
+
+def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS, quantity: str = "effect") -> Figure:
+    """Heat maps wheel x speed of the scaled effect (or elasticity) of ``output`` w.r.t. per-wheel fields.
+
+    ``quantity="effect"`` (default) shows the scaled effect dy/dp * s / y
+    (:attr:`~trackride_jax.Sensitivities.effects`: the % change of the output per step of 1 % of
+    the parameter's scale s), which equals the elasticity for a parameter that is not 0 and, unlike
+    the elasticity, is not 0 for a parameter at 0 (the damping of an undamped wheel): such cells
+    carry a ``*`` after their value, and the scale of each is stated in the report.
+    ``quantity="elasticity"`` shows d ln y / d ln p (0 for a parameter at 0).
 
     One panel per field (default k_s and c_s), side by side, sharing one diverging colour
     scale centred on 0 (red: raising the parameter at that wheel increases the output, blue:
@@ -61,18 +77,24 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
         result: a :class:`~trackride_jax.Sensitivities`.
         output: an output label of the result (``"pitch"``, ``"deflection[3]"``).
         fields: per-wheel Vehicle field(s), default ``("k_s", "c_s")``.
+        quantity: ``"effect"`` (default) or ``"elasticity"``; the colour bar names it.
 
     Returns:
         The figure (not shown, not saved).
 
     Raises:
-        InvalidParameterError: unknown output or field.
+        InvalidParameterError: unknown output, field or quantity.
     """
+    if quantity not in _QUANTITIES:
+        raise InvalidParameterError(f"quantity must be one of {list(_QUANTITIES)}, got {quantity!r}")
     o = result.output_index(output)
     fields = _check_fields(result, fields)
     order = np.argsort(result.speeds, kind="stable")
     speeds = np.asarray(result.speeds)[order]
-    grids = [result.field_elasticities(output, f)[:, order] for f in fields]  # (N, S) each
+    get = result.field_effects if quantity == "effect" else result.field_elasticities
+    grids = [get(output, f)[:, order] for f in fields]  # (N, S) each
+    at_zero = [np.array([result.parameter_values[j] == 0.0 for j, g in enumerate(result.parameter_fields) if g == f])
+               for f in fields]  # (N,) each: the parameter is 0 at that wheel
     finite = np.concatenate([g[np.isfinite(g)] for g in grids]) if grids else np.array([])
     scale = float(np.max(np.abs(finite))) if finite.size else 1.0
     scale = scale if scale > 0 else 1.0
@@ -84,7 +106,7 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
     x_edges, y_edges = _edges(speeds), np.arange(n + 1) + 0.5
     annotate = speeds.size <= 10 and n <= 12  # values in the cells only while they stay legible
     mesh = None
-    for ax, field, grid in zip(axes, fields, grids):
+    for ax, field, grid, zero in zip(axes, fields, grids, at_zero):
         mesh = ax.pcolormesh(x_edges, y_edges, grid, cmap="RdBu_r", norm=norm, shading="flat")
         ax.set_ylim(n + 0.5, 0.5)  # wheel 1 (leading) at the top
         ax.set_yticks(np.arange(1, n + 1))
@@ -96,16 +118,18 @@ def plot_elasticity_heatmaps(result, output: str, fields=SUSPENSION_FIELDS) -> F
                 for s, v in enumerate(speeds):
                     value = grid[i, s]
                     if np.isfinite(value):
-                        ax.text(v, i + 1, f"{value:+.2f}", ha="center", va="center", fontsize=6,
+                        star = "*" if zero[i] and quantity == "effect" else ""
+                        ax.text(v, i + 1, format_effect(value) + star, ha="center", va="center", fontsize=6,
                                 color="white" if abs(value) > 0.6 * scale else "black")
-    fig.colorbar(mesh, ax=list(axes), label="elasticity d ln y / d ln p [-]")
-    fig.suptitle(f"Elasticity (dimensionless) of {result.output_descriptions[o]}", fontsize=11)
+    bar, title = _QUANTITIES[quantity]
+    fig.colorbar(mesh, ax=list(axes), label=bar)
+    fig.suptitle(title.format(desc=result.output_descriptions[o]), fontsize=10)
     return fig
 
 
-def plot_elasticity_heatmap(result, output: str, field: str = "k_s") -> Figure:
-    """One heat map wheel x speed of the elasticity of ``output`` w.r.t. ``field``.
+def plot_elasticity_heatmap(result, output: str, field: str = "k_s", quantity: str = "effect") -> Figure:
+    """One heat map wheel x speed of the scaled effect (or elasticity) of ``output`` w.r.t. ``field``.
 
     As :func:`plot_elasticity_heatmaps` with a single field (e.g. ``"k_s"`` or ``"c_s"``).
     """
-    return plot_elasticity_heatmaps(result, output, (field,))
+    return plot_elasticity_heatmaps(result, output, (field,), quantity)

@@ -38,11 +38,34 @@ def parameter_phrase(field: str, wheel: int | None) -> str:
 
 
 def _effect_words(rp: RankedParameter) -> str:
-    if rp.min_elasticity > 0:
+    if rp.ranked_min > 0:
         return "raising it increases the output"
-    if rp.max_elasticity < 0:
+    if rp.ranked_max < 0:
         return "raising it decreases the output"
     return "the direction of its effect changes across the band"
+
+
+def format_effect(x: float, signed: bool = True) -> str:
+    """A scaled effect or elasticity for text: 2 decimals from 0.1 up, 1 decimal from 100 up,
+    2 significant digits below 0.1 (so a small effect never reads ``+0.00``)."""
+    if not np.isfinite(x):
+        return "nan"
+    sign = "+" if signed else ""
+    ax = abs(x)
+    if ax >= 100:
+        return f"{x:{sign}.1f}"
+    if ax >= 0.1 or ax == 0:
+        return f"{x:{sign}.2f}"
+    return f"{x:{sign}.2g}"
+
+
+def ranked_number(rp: RankedParameter) -> str:
+    """The ranked statistic of ``rp`` as shown in every ranked line: ``rp.key`` (mean abs(scaled
+    effect), or mean abs(elasticity), over the band) with the sign of the effect when it keeps one
+    sign over the band (``"-0.97"``), and ``"±0.97"`` when the sign changes within the band."""
+    if rp.ranked_min < 0 < rp.ranked_max:
+        return "±" + format_effect(rp.key, signed=False)
+    return format_effect(rp.signed_key)
 
 
 def _band_head(name, lo, hi) -> str:
@@ -66,15 +89,107 @@ def parameter_count_words(result: Sensitivities) -> str:
             f"{terrain} terrain)")
 
 
+def wheel_ranges(wheels) -> str:
+    """Wheel numbers as ranges: ``[2, 3, 4, 6]`` -> ``"wheels 2-4, 6"``, ``[5]`` -> ``"wheel 5"``."""
+    w = sorted(set(int(x) for x in wheels))
+    if len(w) == 1:
+        return f"wheel {w[0]}"
+    parts, start = [], w[0]
+    for a, b in zip(w, w[1:] + [None]):
+        if b != a + 1:
+            parts.append(f"{start}" if start == a else f"{start}-{a}")
+            start = b
+    return "wheels " + ", ".join(parts)
+
+
+def _join(items) -> str:
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _short_phrase(field: str) -> str:
+    return _PHRASES.get(field, field).removeprefix("the ")
+
+
+SUMMARY_GROUPS_PER_BAND = 4
+"""At most this many grouped sentences per band in :func:`summary_sentences`; the outputs of any further
+groups share one more sentence, and outputs without any effect one more (so a band never has more than
+SUMMARY_GROUPS_PER_BAND + 2)."""
+
+
+def scale_sentence(result: Sensitivities, include_terrain: bool = False, include_geometry: bool = False):
+    """The sentence stating the reference scale of every ranked parameter at 0 (None when there is none):
+    ``"c_s at wheels 3-5 is 0: its step is 1 % of 22520 N s/m (the mean |c_s| of the entries that are not
+    0) ..."``."""
+    scale, rules = result.scales()
+    groups = {}
+    for j, (field, wheel, p) in enumerate(zip(result.parameter_fields, result.parameter_wheels,
+                                              result.parameter_values)):
+        if p != 0.0 or (field in result.terrain_parameters and not include_terrain) or (
+                field in GEOMETRY_FIELDS and not include_geometry):
+            continue
+        groups.setdefault((field, float(scale[j]), rules[j]), []).append(wheel)
+    if not groups:
+        return None
+    parts = []
+    for (field, s, rule), wheels in groups.items():
+        unit = result.parameter_units[result.parameter_fields.index(field)]
+        where = f" at {wheel_ranges(wheels)}" if wheels[0] is not None else ""
+        parts.append(f"{field}{where} is 0, so its step is 1 % of {s:.6g} {unit} ({rule})")
+    return ("Parameters at 0 have elasticity 0, so they are stepped from a reference scale: " + "; ".join(parts)
+            + "; their effects are slopes at 0: they rank the levers, but predict only small steps (an effect "
+              "beyond -100 says that the output falls steeply with the first step, not that 1 % removes it).")
+
+
+def _entry_words(sub, members, band, top: RankedParameter, include_terrain: bool, name_top: bool = True) -> str:
+    """Words for one output (or a set of per-wheel outputs with the same top parameter) in a group."""
+    (o0, label0), n = members[0], len(members)
+    wheel = sub.output_wheels[o0]
+    if n > 1:
+        desc = sub.output_descriptions[o0].removesuffix(f" at wheel {wheel}")
+        desc += f" at {wheel_ranges(sub.output_wheels[o] for o, _ in members)}"
+    else:
+        desc = sub.output_descriptions[o0]
+    what = f"{top.field} at wheel {top.wheel}" if top.wheel is not None else _short_phrase(top.field)
+    if n > 1:
+        keys = sorted(rank_parameters(sub, label, band[0], 1, include_terrain)[0].signed_key for _, label in members)
+        number = f"{format_effect(keys[0])} to {format_effect(keys[-1])}"
+    else:
+        number = ranked_number(top)
+    text = f"{desc} ({what} {number}" if name_top else f"{desc} ({number}"
+    if n == 1 and top.wheel is not None:
+        field_rank = rank_parameters(sub, label0, band[0], sub.n_wheels, include_terrain, (top.field,))
+        near = [r for r in field_rank if r.key >= 0.5 * top.key]
+        if len(near) > 1:
+            keys = sorted(r.signed_key for r in near)
+            text += (f"; {top.field} at {wheel_ranges(r.wheel for r in near)} within half of that: "
+                     f"{format_effect(keys[0])} to {format_effect(keys[-1])}")
+    if n == 1 and top.field not in _SUSPENSION_FIELDS:
+        susp = rank_parameters(sub, label0, band[0], 1, False, _SUSPENSION_FIELDS)
+        if susp and np.isfinite(susp[0].key) and susp[0].key > 0:
+            s = susp[0]
+            text += f"; of the suspension settings, {s.field} at wheel {s.wheel} {ranked_number(s)}"
+    return text + ")"
+
+
 def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool = False) -> list:
     """A short plain-language summary generated from the numbers, one sentence per item.
 
-    A first sentence says what was computed; then, for every output and every band with
-    computed speeds, the parameter with the largest mean abs(elasticity) over the band (ranked
-    as :func:`rank_parameters`), its signed mean elasticity and the direction of its effect
-    (from the sign of the elasticity at every speed of the band); when that parameter is not a
-    suspension setting, the most influential per-wheel ``k_s`` or ``c_s`` as well (which wheel
-    to tune). Bands that contain none of the speeds are named in a closing sentence.
+    Parameters are ranked as :func:`rank_parameters` (by the mean abs(scaled effect) over the
+    band: the % change of the output per step of 1 % of the parameter's scale, which is the
+    elasticity for a parameter that is not 0 and is defined for one at 0, such as the damping of
+    an undamped wheel). Sentences:
+
+    1. what was computed, and what the numbers are;
+    2. when ranked parameters are 0: the reference scale each is stepped from (:func:`scale_sentence`);
+    3. per band with computed speeds, the outputs grouped by the field of their strongest parameter
+       (one sentence per field, at most :data:`SUMMARY_GROUPS_PER_BAND`, the rest in one more):
+       for each output the strongest parameter with its ranked number (mean abs(effect) over the
+       band, signed when the effect keeps its sign, ``±`` when it changes), the other wheels of
+       that field within half of it, and the strongest ``k_s``/``c_s`` when the strongest
+       parameter is not a suspension setting. Per-wheel outputs with the same strongest
+       parameter share one entry (their range of numbers);
+    4. bands that contain none of the speeds, in a closing sentence.
 
     Returns:
         list of sentences (str), each ending with a full stop.
@@ -83,29 +198,43 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
     sub = result._replace(bands=table)
     lo, hi = float(np.min(result.speeds)), float(np.max(result.speeds))
     sentences = [f"Sensitivities of {len(result.outputs)} output(s) at {len(result.speeds)} speed(s) "
-                 f"({lo:g}-{hi:g} m/s) to {parameter_count_words(result)} (wheel 1 = leading wheel); an "
-                 f"elasticity is the % change of the output per 1 % increase of the parameter, averaged over "
-                 f"the speed band."]
-    for o, label in enumerate(result.outputs):
-        desc = result.output_descriptions[o]
-        for band in used:
+                 f"({lo:g}-{hi:g} m/s) to {parameter_count_words(result)} (wheel 1 = leading wheel). Each "
+                 f"number is a scaled effect, the % change of the output for a step of 1 % of the parameter's "
+                 f"scale (linearised), as its mean |value| over the speed band, signed when it keeps one sign "
+                 f"(negative: raising the parameter lowers the output); the scale is the parameter's own value, "
+                 f"which makes the effect its elasticity."]
+    scale_text = scale_sentence(result, include_terrain)
+    if scale_text:
+        sentences.append(scale_text)
+    for band in used:
+        groups, silent = {}, []
+        for o, label in enumerate(result.outputs):
             best = rank_parameters(sub, label, band[0], 1, include_terrain)
-            if not best or not np.isfinite(best[0].mean_abs_elasticity):
-                sentences.append(f"{_band_title(band)}, {desc} has no finite elasticity.")
+            if not best or not np.isfinite(best[0].key) or best[0].key == 0.0:
+                silent.append(result.output_descriptions[o])
                 continue
             b = best[0]
-            if b.mean_abs_elasticity == 0.0:
-                sentences.append(f"{_band_title(band)}, {desc} does not depend on any ranked parameter.")
-                continue
-            text = (f"{_band_title(band)}, {desc} is most sensitive to {parameter_phrase(b.field, b.wheel)} "
-                    f"(elasticity {b.mean_elasticity:+.2f}: {_effect_words(b)})")
-            if b.field not in _SUSPENSION_FIELDS:
-                susp = rank_parameters(sub, label, band[0], 1, False, _SUSPENSION_FIELDS)
-                if susp and np.isfinite(susp[0].mean_abs_elasticity) and susp[0].mean_abs_elasticity > 0:
-                    s = susp[0]
-                    text += (f"; of the suspension settings, {parameter_phrase(s.field, s.wheel)} matters most "
-                             f"(elasticity {s.mean_elasticity:+.2f}: {_effect_words(s)})")
-            sentences.append(text + ".")
+            name = result.output_names[o] if result.output_wheels[o] is not None else label
+            entries = groups.setdefault(b.field, {})
+            entries.setdefault((name, b.parameter), (b, []))[1].append((o, label))
+        ordered = sorted(groups.items(), key=lambda kv: -sum(len(m) for _, m in kv[1].values()))
+        head = ordered[:SUMMARY_GROUPS_PER_BAND]
+        for field, entries in head:
+            tops = {top.parameter: top for top, _ in entries.values()}
+            one = len(tops) == 1  # every output of the group has the same strongest parameter: name it once
+            words = [_entry_words(sub, members, band, top, include_terrain, not one) for top, members in entries.values()]
+            lever = parameter_phrase(field, next(iter(tops.values())).wheel) if one else _PHRASES.get(field, field)
+            sentences.append(f"{_band_title(band)}, {lever} is the strongest lever for {_join(words)}.")
+        rest = ordered[SUMMARY_GROUPS_PER_BAND:]
+        if rest:
+            words = [_entry_words(sub, members, band, top, include_terrain)
+                     for _, entries in rest for top, members in entries.values()]
+            sentences.append(f"{_band_title(band)}, the strongest levers of the other outputs are: "
+                             f"{_join(words)}.")
+        if silent:
+            sentences.append(f"{_band_title(band)}, {_join(silent)} "
+                             f"{'does' if len(silent) == 1 else 'do'} not depend on any ranked parameter "
+                             f"(or has no finite effect).")
     empty = [b for b in table if b not in used]
     if empty:
         sentences.append("No speeds were computed in " + ", ".join(
@@ -116,16 +245,27 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
 def _cell(rp: RankedParameter | None) -> str:
     if rp is None:
         return ""
-    return f"{rp.parameter} ({rp.mean_elasticity:+.3f})"
+    return f"{rp.parameter} {ranked_number(rp)} ({format_effect(rp.ranked_min)} to {format_effect(rp.ranked_max)})"
+
+
+SCALE_RULE_WORDS = ("Scaled effect = (dy/dp) s / y: the % change of the output for a step of 1 % of the parameter's "
+                    "scale s, linearised (exact derivative). The scale s is the parameter's own value when it is not 0 "
+                    "(then the effect is exactly the elasticity d ln y / d ln p); for a parameter at 0 (whose elasticity "
+                    "is 0 by definition, such as the damping of an undamped wheel) it is the mean |value| of the non-zero "
+                    "entries of the same field on the same vehicle; when the whole field is 0, c_s gets the damper of "
+                    "damping ratio 0.3 for one wheel's share of the hull mass on the mean k_s, k_tt gets the mean k_s, "
+                    "anything else 1 of its unit.")
+"""The scale rule in words (report.md, the CLI help): see :func:`~trackride_jax.analysis._sensitivity.parameter_scales`."""
 
 
 def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
                                 include_terrain: bool = False, provenance=(), include_geometry: bool = False) -> str:
     """The sensitivity report as Markdown text.
 
-    Sections: setup, summary (:func:`summary_sentences`), output values per band, and per
-    output a table of the ``top`` parameters in each band (mean elasticity over the band in
-    brackets), then the terrain elasticities. The full Jacobian belongs in a CSV
+    Sections: setup (with the scale rule of the scaled effects and the scale of every parameter
+    at 0), summary (:func:`summary_sentences`), output values per band, and per output a table
+    of the ``top`` parameters in each band by mean abs(scaled effect) (each cell: the ranked
+    number and the effect's range over the band), then the terrain effects. The full Jacobian belongs in a CSV
     (:func:`jacobian_rows`). ``provenance``: lines ("key: value") quoted at the top (the CLI
     gives the package version, command, vehicle file and hash, terrain, station, solver).
     """
@@ -152,7 +292,16 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
     w("- Bands (closed intervals): " + "; ".join(_band_head(n, lo, hi) for n, lo, hi in table) + ".")
     w("- Elasticity = d ln y / d ln p = (dy/dp) p / y: the % change of the output per % change of the "
       "parameter (0 for a parameter at 0). Derivatives are exact (reverse-mode through the stationary "
-      "covariance). Parameters are ranked by the mean |elasticity| over each band.\n")
+      "covariance).")
+    w(f"- {SCALE_RULE_WORDS} Parameters are ranked by the mean |scaled effect| over each band, and every ranked "
+      "number shown is that mean (signed when the effect keeps one sign over the band).")
+    scale, rules = result.scales()
+    zero = [j for j, v in enumerate(result.parameter_values) if v == 0.0 or rules[j] == "given"]
+    if zero:
+        w("- Parameters at 0 (or with a given scale) and their scales: " + "; ".join(
+            f"{result.parameters[j]} = {result.parameter_values[j]:g}: s = {scale[j]:.6g} "
+            f"{result.parameter_units[j]} ({rules[j]})" for j in zero) + ".")
+    w("")
     w("## Summary\n")
     for s in summary_sentences(result, bands=table, include_terrain=include_terrain):
         w(f"- {s}")
@@ -171,7 +320,10 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
             continue
         ranks = {b[0]: rank_parameters(sub, label, b[0], top, include_terrain, include_geometry=include_geometry)
                  for b in used}
-        w(f"Top {top} parameters by mean |elasticity| (signed mean elasticity in brackets).\n")
+        w(f"Top {top} parameters by the mean |scaled effect| over each band [% of the output per 1 % step of the "
+          f"parameter's scale]. Each cell: the parameter, the ranked number (that mean, with the sign of the effect; "
+          f"± where the sign changes inside the band), and in brackets the lowest to highest effect over the band's "
+          f"speeds.\n")
         w("| rank | " + " | ".join(_band_head(n, lo, hi) for n, lo, hi in used) + " |")
         w("|---|" + "---|" * len(used))
         for r in range(top):
@@ -179,11 +331,12 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
             w(f"| {r + 1} | " + " | ".join(cells) + " |")
         if not include_terrain:
             terr = [rank_parameters(sub, label, b[0], 2, True, result.terrain_parameters) for b in used]
-            cells = [", ".join(f"{rp.parameter} {rp.mean_elasticity:+.3f}" for rp in t) for t in terr]
+            cells = [", ".join(f"{rp.parameter} {ranked_number(rp)}" for rp in t) for t in terr]
             w("| terrain | " + " | ".join(cells) + " |")
         w("")
     w("## Files\n")
-    w("- `jacobian.csv`: every output x speed x parameter with value, derivative and elasticity "
-      f"(columns: {', '.join(JACOBIAN_HEADER)}).")
-    w("- `heatmap_<output>.png`: elasticity of each output w.r.t. k_s and c_s, wheel x speed.")
+    w("- `jacobian.csv`: every output x speed x parameter with value, derivative, elasticity, scale and scaled "
+      f"effect (columns: {', '.join(JACOBIAN_HEADER)}).")
+    w("- `heatmap_<output>.png`: scaled effect of each output w.r.t. k_s and c_s, wheel x speed (the elasticity "
+      "where the parameter is not 0; cells marked * are parameters at 0, stepped from their reference scale).")
     return "\n".join(out) + "\n"
