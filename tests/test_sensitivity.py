@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 
 import trackride_jax as tr
 from trackride_jax.analysis import _sensitivity as S
+from trackride_jax.report import _sensitivity as R
 from trackride_jax import io as tio
 from trackride_jax.cli._sensitivity import add_parser, heatmap_file_name
 from trackride_jax.plotting._sensitivity import plot_elasticity_heatmap, plot_elasticity_heatmaps
@@ -197,7 +198,7 @@ def test_labels_and_units(results):
 # -- ranking and summary -----------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_ranking_is_mean_abs_elasticity_over_the_band(results, name):
+def test_ranking_by_elasticity_is_mean_abs_elasticity_over_the_band(results, name):
     _, res = results[name]
     # geometry (wheel positions, lags) is ranked only on request: it is not a tuning knob
     design = [j for j, f in enumerate(res.parameter_fields)
@@ -208,14 +209,15 @@ def test_ranking_is_mean_abs_elasticity_over_the_band(results, name):
         for band, lo, hi in res.bands:
             mask = (res.speeds >= lo) & (res.speeds <= hi)
             key = np.mean(np.abs(res.elasticities[o][mask][:, design]), axis=0)
-            ranked = res.rank(output, band, top=4)
+            ranked = res.rank(output, band, top=4, by="elasticity")
             assert [r.rank for r in ranked] == [1, 2, 3, 4]
             assert [r.parameter for r in ranked] == [res.parameters[design[k]] for k in np.argsort(-key)[:4]]
             key_g = np.mean(np.abs(res.elasticities[o][mask][:, with_geometry]), axis=0)
-            assert [r.parameter for r in res.rank(output, band, top=4, include_geometry=True)] == [
+            assert [r.parameter for r in res.rank(output, band, top=4, include_geometry=True, by="elasticity")] == [
                 res.parameters[with_geometry[k]] for k in np.argsort(-key_g)[:4]]
             top = ranked[0]
             np.testing.assert_allclose(top.mean_abs_elasticity, key.max(), rtol=1e-14)
+            assert top.key == top.mean_abs_elasticity and top.ranked_by == "elasticity"
             e = res.elasticity(output, top.parameter)[mask]
             assert (top.mean_elasticity, top.min_elasticity, top.max_elasticity) == pytest.approx(
                 (e.mean(), e.min(), e.max()), rel=1e-14)
@@ -245,48 +247,209 @@ def test_top_parameters_and_default_bands(results):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_summary_sentences_follow_the_numbers(results, name):
+    """Every output's strongest parameter in every band appears, with its ranked number, in one of the
+    band's grouped sentences; the number of sentences is bounded whatever the number of outputs."""
     _, res = results[name]
     sentences = S.summary_sentences(res)
-    assert len(sentences) == 1 + len(res.outputs) * len(res.bands)
     assert all(s.endswith(".") for s in sentences)
-    k = 1
-    for o, output in enumerate(res.outputs):
-        for band, lo, hi in res.bands:
-            s = sentences[k]
-            k += 1
+    assert "scaled effect" in sentences[0] and "elasticity" in sentences[0]
+    for band, lo, hi in res.bands:
+        title = f"In the {lo:g}-{hi:g} m/s ({band}) band, "
+        own = [s for s in sentences if s.startswith(title)]
+        assert 1 <= len(own) <= R.SUMMARY_GROUPS_PER_BAND + 2
+        for o, output in enumerate(res.outputs):
             top = res.rank(output, band, top=1)[0]
-            assert s.startswith(f"In the {lo:g}-{hi:g} m/s ({band}) band, {res.output_descriptions[o]} is most "
-                                f"sensitive to {S.parameter_phrase(top.field, top.wheel)} "
-                                f"(elasticity {top.mean_elasticity:+.2f}: ")
-            if top.min_elasticity > 0:
-                assert "raising it increases the output" in s.split(";")[0]
-            elif top.max_elasticity < 0:
-                assert "raising it decreases the output" in s.split(";")[0]
-            if top.field not in ("k_s", "c_s"):
-                susp = res.rank(output, band, top=1, fields=("k_s", "c_s"))[0]
-                assert (f"of the suspension settings, {S.parameter_phrase(susp.field, susp.wheel)} matters most "
-                        f"(elasticity {susp.mean_elasticity:+.2f}") in s
-            else:
-                assert ";" not in s
+            desc = res.output_descriptions[o]
+            if res.output_wheels[o] is not None:  # per-wheel outputs may share an entry ("... at wheels 1-3")
+                desc = desc.rsplit(" at wheel ", 1)[0]
+            hits = [s for s in own if desc in s and S.parameter_phrase(top.field, None) in s]
+            assert hits, (output, band)
+            if res.output_wheels[o] is None:
+                assert any(f"{desc} (" in s and R.ranked_number(top) in s.split(f"{desc} (", 1)[1].split(")")[0]
+                           for s in hits), (output, band, hits)
 
 
 def test_summary_of_a_constructed_result(results):
-    """A result whose only sensitivity is k_s at wheel 7 in the high band reads as such."""
+    """A result whose only effects are k_s at wheel 7 (high band) and the hull mass (mid band) reads as such;
+    the numbers are built as derivatives (the effect is dy/dp * s / y with s = p here)."""
     _, res = results["paper"]
-    e = np.zeros_like(res.elasticities)
-    e[1, 2, res.parameter_index("k_s[7]")] = 0.41  # pitch, 15 m/s (high band)
-    e[1, 2, res.parameter_index("c_s[2]")] = -0.2
-    e[1, 1, res.parameter_index("hull_mass")] = -0.7  # pitch, 9 m/s (mid band)
-    s = S.summary_sentences(res._replace(elasticities=e))
-    assert s[6] == ("In the 12-18 m/s (high) band, rms hull pitch acceleration is most sensitive to the "
-                    "suspension stiffness k_s at wheel 7 (elasticity +0.41: raising it increases the output).")
-    assert s[5] == ("In the 6-12 m/s (mid) band, rms hull pitch acceleration is most sensitive to the "
-                    "hull mass (elasticity -0.70: raising it decreases the output).")  # no suspension effect
-    assert s[1] == "In the 1-6 m/s (low) band, rms hull bounce acceleration at the C.G. does not depend on any " \
-                   "ranked parameter."
-    s = S.summary_sentences(res._replace(elasticities=e), bands=[("top", 14.0, 20.0), ("crawl", 0.1, 0.5)])
-    assert "suspension stiffness k_s at wheel 7" in s[2]
+    d = np.zeros_like(res.derivatives)
+
+    def put(o, s_, label, effect):
+        j = res.parameter_index(label)
+        d[o, s_, j] = effect * res.values[o, s_] / res.parameter_values[j]
+
+    put(1, 2, "k_s[7]", 0.41)  # pitch, 15 m/s (high band)
+    put(1, 2, "c_s[2]", -0.2)
+    put(1, 1, "hull_mass", -0.7)  # pitch, 9 m/s (mid band)
+    fake = res._replace(derivatives=d)
+    s = S.summary_sentences(fake)
+    high = [x for x in s if x.startswith("In the 12-18 m/s (high) band")]
+    assert high[0] == ("In the 12-18 m/s (high) band, the suspension stiffness k_s at wheel 7 is the strongest lever "
+                       "for rms hull pitch acceleration (+0.41).")
+    assert [x for x in s if x.startswith("In the 6-12 m/s (mid) band")][0] == (
+        "In the 6-12 m/s (mid) band, the hull mass is the strongest lever for rms hull pitch acceleration (-0.70).")
+    assert "In the 1-6 m/s (low) band, rms hull bounce acceleration at the C.G. and rms hull pitch acceleration do " \
+           "not depend on any ranked parameter" in " ".join(s)
+    s = S.summary_sentences(fake, bands=[("top", 14.0, 20.0), ("crawl", 0.1, 0.5)])
+    assert "suspension stiffness k_s at wheel 7" in " ".join(s)
     assert s[-1] == "No speeds were computed in the 0.1-0.5 m/s (crawl) band."
+
+
+# -- scaled effects: defined at 0, ranked, shown as ranked ------------------------------------
+
+def test_scaled_effect_is_the_elasticity_where_the_parameter_is_not_zero(results):
+    for name in CASES:
+        _, res = results[name]
+        scale, rules = res.scales()
+        p = res.parameter_values
+        nonzero = p != 0
+        # the identity: with s = p the scaled effect d * p / y is the elasticity, bit for bit
+        np.testing.assert_array_equal(scale[nonzero], p[nonzero])
+        assert all(rules[j] == "value" for j in np.flatnonzero(nonzero))
+        np.testing.assert_array_equal(res.effects[:, :, nonzero], res.elasticities[:, :, nonzero])
+        np.testing.assert_allclose(res.effects, res.derivatives * scale / res.values[:, :, None], rtol=1e-15)
+    # the paper vehicle's one parameter at 0 (lags[1] of the leading wheel) gets the mean of the other lags
+    _, res = results["paper"]
+    lags = np.asarray(tr.paper_vehicle().lags)
+    assert res.scales()[0][res.parameter_index("lags[1]")] == pytest.approx(np.mean(lags[1:]), rel=1e-15)
+
+
+def test_undamped_wheel_effect_against_finite_differences(results):
+    """The 3-wheel vehicle's undamped middle wheel (c_s[2] = 0): elasticity 0, but a scaled effect that is
+    the derivative times the stated scale - the mean damper of the damped wheels, (12000 + 9000) / 2 N s/m -
+    and the relative change of the public rms values for a small step of that scale (forward differences,
+    Richardson-extrapolated: the response bends strongly near c_s = 0)."""
+    vehicle, res = results["n3"]
+    j = res.parameter_index("c_s[2]")
+    scale = 0.5 * (12000.0 + 9000.0)
+    assert res.parameter_values[j] == 0.0 and np.all(res.elasticities[:, :, j] == 0.0)
+    assert res.scales()[0][j] == scale and "mean |c_s|" in res.scales()[1][j]
+    effect = res.effects[:, :, j]
+    np.testing.assert_allclose(effect, res.derivatives[:, :, j] * scale / res.values, rtol=1e-15)
+
+    def hull(c2):
+        r = tr.rms_hull_accelerations(vehicle.replace(c_s=[12000.0, c2, 9000.0]), TERRAIN, SPEEDS, solver="modal")
+        return np.array([r.bounce, r.pitch])
+
+    y0, h = hull(0.0), 1e-6
+
+    def slope(step):
+        return (hull(step * scale) - y0) / (step * y0)
+
+    fd = 2 * slope(h) - slope(2 * h)
+    got = effect[[res.output_index("bounce"), res.output_index("pitch")]]
+    np.testing.assert_allclose(got, fd, rtol=1e-5)
+    assert np.all(np.abs(got[0]) > 10)  # a strong lever (bounce falls by tens of % per 1 % step at first)
+
+
+def test_ranking_puts_the_zero_valued_lever_on_top(results):
+    """c_s[2] = 0 is the strongest lever of the 3-wheel vehicle's hull bounce in every band: ranked first by
+    the scaled effect (mean |effect| over the band computed here from derivative x scale / value), while a
+    ranking by elasticity (0 for it) puts it last."""
+    _, res = results["n3"]
+    j = res.parameter_index("c_s[2]")
+    o = res.output_index("bounce")
+    design = [k for k, f in enumerate(res.parameter_fields) if f not in S.TERRAIN_PARAMETERS and f != "wheel_x"]
+    scale = np.array([0.5 * (12000.0 + 9000.0) if k == j else res.parameter_values[k] for k in range(len(design) + 5)])
+    for band, lo, hi in res.bands:
+        mask = (res.speeds >= lo) & (res.speeds <= hi)
+        effect = res.derivatives[o][mask][:, design] * scale[design] / res.values[o][mask][:, None]
+        key = np.mean(np.abs(effect), axis=0)
+        ranked = res.rank("bounce", band, top=len(design))
+        assert ranked[0].parameter == "c_s[2]" and key.argmax() == design.index(j)
+        assert [r.parameter for r in ranked] == [res.parameters[design[k]] for k in np.argsort(-key, kind="stable")]
+        np.testing.assert_allclose([r.key for r in ranked], np.sort(key)[::-1], rtol=1e-12)
+        assert ranked[0].key > 10 * ranked[1].key
+        assert ranked[0].scale == 10500.0 and ranked[0].mean_abs_elasticity == 0.0
+        assert res.rank("bounce", band, top=len(design), by="elasticity")[-1].parameter == "c_s[2]"
+
+
+def _cells(md, output):
+    section = md.split(f"## {output}:")[1].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if re.match(r"\| \d+ \|", line)]
+    return [[c.strip() for c in row.strip("|").split("|")][1:] for row in rows]
+
+
+def test_displayed_number_is_the_ranked_statistic(results):
+    """Every ranked line of report.md shows the ranked number itself: the mean |scaled effect| over the band
+    (signed), recomputed here from the derivatives, and it falls down each column (rank 1 shows the largest)."""
+    _, res = results["n3"]
+    md = S.sensitivity_report_markdown(res, top=4)
+    scale = res.parameter_values.copy()
+    scale[res.parameter_index("c_s[2]")] = 10500.0
+    for output in ("bounce", "pitch", "max_deflection"):
+        o = res.output_index(output)
+        cells = _cells(md, output)
+        assert len(cells) == 4
+        for b, (band, lo, hi) in enumerate(res.bands):
+            mask = (res.speeds >= lo) & (res.speeds <= hi)
+            shown = []
+            for r, row in enumerate(cells):
+                label, number, rng = re.fullmatch(r"(\S+) ([+-]\S+) \((\S+) to (\S+)\)", row[b]).groups()[:3]
+                e = res.derivatives[o][mask][:, res.parameter_index(label)] * scale[res.parameter_index(label)] \
+                    / res.values[o][mask]
+                expected = np.mean(np.abs(e)) * (-1 if e.max() < 0 else 1)
+                assert float(number) == pytest.approx(expected, rel=5e-3, abs=5e-3), (output, band, row[b])
+                assert float(rng) == pytest.approx(e.min(), rel=5e-3, abs=5e-3)
+                rp = res.rank(output, band, top=4)[r]
+                assert (label, number) == (rp.parameter, R.ranked_number(rp))
+                shown.append(abs(float(number)))
+            assert shown == sorted(shown, reverse=True)
+    rp = S.RankedParameter(1, "k_s[1]", "k_s", 1, "N/m", 0.5, 0.1, -0.3, 0.9, 0.0, 0.5, 0.1, -0.3, 0.9, 90000.0,
+                           "value", 0.5, "effect")
+    assert R.ranked_number(rp) == "±0.50"
+    assert R.format_effect(-0.0043) == "-0.0043" and R.format_effect(-134.72) == "-134.7"
+
+
+def test_rank_one_never_shows_a_smaller_number_than_rank_two(results):
+    """An effect whose sign changes inside the band: the ranked mean |effect| is shown (with ±), not the smaller
+    signed mean (derivatives and elasticities built consistently, scale = value)."""
+    _, res = results["paper"]
+    o = res.output_index("pitch")
+    e = np.zeros_like(res.elasticities)
+    for label, row in (("k_s[1]", [1.0, -0.44, 0.72]), ("c_s[3]", [-0.5] * 3), ("hull_mass", [-0.3] * 3)):
+        e[o, :, res.parameter_index(label)] = row
+    p = np.where(res.parameter_values == 0, 1.0, res.parameter_values)  # e is 0 there (lags[1])
+    fake = res._replace(elasticities=e, derivatives=e * res.values[:, :, None] / p)
+    cells = [row[0] for row in _cells(S.sensitivity_report_markdown(fake, top=3, bands=[("all", 1.0, 20.0)]), "pitch")]
+    parsed = [re.match(r"(\S+) \(?([±+-][\d.]+)", c).groups() for c in cells]
+    assert [p[0] for p in parsed] == ["k_s[1]", "c_s[3]", "hull_mass"]
+    assert [p[1] for p in parsed] == ["±0.72", "-0.50", "-0.30"]
+
+
+def test_summary_is_grouped_and_bounded(results):
+    """20 outputs x 3 bands gave 61 near-identical bullets; grouped by the field of the strongest lever, each
+    band has a handful, and the zero-valued parameter's reference scale is stated."""
+    _, res = results["n3"]
+    sentences = S.summary_sentences(res)
+    assert len(res.outputs) * len(res.bands) >= 60
+    assert len(sentences) <= 10
+    assert len(sentences) <= 2 + len(res.bands) * (R.SUMMARY_GROUPS_PER_BAND + 2) + 1
+    assert any("c_s at wheel 2 is 0, so its step is 1 % of 10500 N s/m" in s for s in sentences)
+    mid = [s for s in sentences if s.startswith("In the 6-12 m/s (mid) band")]
+    assert mid[0].startswith("In the 6-12 m/s (mid) band, the suspension damping c_s at wheel 2 is the strongest "
+                             "lever for rms hull bounce acceleration at the C.G. (")
+    assert "rms suspension deflection at wheels 1-3 (" in mid[0]  # the per-wheel outputs share one entry
+    assert R.wheel_ranges([2, 3, 4, 6]) == "wheels 2-4, 6" and R.wheel_ranges([5]) == "wheel 5"
+
+
+def test_parameter_scales_rules():
+    labels = ("hull_mass", "k_s[1]", "k_s[2]", "c_s[1]", "c_s[2]", "k_tt", "k_w[1]", "k_w[2]")
+    fields = ("hull_mass", "k_s", "k_s", "c_s", "c_s", "k_tt", "k_w", "k_w")
+    units = ("kg", "N/m", "N/m", "N s/m", "N s/m", "N/m", "N/m", "N/m")
+    values = (20000.0, 100000.0, 60000.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    scale, rules = S.parameter_scales(labels, fields, units, values, 2)
+    # no wheel damped: the damper of damping ratio 0.3 for m_h / N on the mean k_s, 2 * 0.3 * sqrt(k m)
+    c_ref = 2 * 0.3 * np.sqrt(80000.0 * 20000.0 / 2)
+    np.testing.assert_allclose(scale, [20000.0, 100000.0, 60000.0, c_ref, c_ref, 80000.0, 1.0, 1.0], rtol=1e-15)
+    assert rules[5] == "mean k_s" and rules[6].startswith("1 N/m (no reference")
+    scale, rules = S.parameter_scales(labels, fields, units, values, 2, {"c_s": 5000, "c_s[2]": 7000.0, "k_s[1]": 1})
+    assert list(scale[1:5]) == [1.0, 60000.0, 5000.0, 7000.0] and rules[3] == rules[4] == "given"
+    for bad, pattern in [({"c_x": 1.0}, "scales: unknown parameter or field 'c_x'"), ({"c_s": 0.0}, "finite and > 0"),
+                         ({"c_s": "a"}, "must be a number"), ([1.0], "scales must be a mapping")]:
+        with pytest.raises(ValueError, match=pattern):
+            S.parameter_scales(labels, fields, units, values, 2, bad)
 
 
 # -- report, CSV and figures -------------------------------------------------------------------
@@ -299,7 +462,7 @@ def test_jacobian_rows_and_markdown(results):
     o, s, j = 7, 2, res.parameter_index("c_s[3]")
     row = rows[(o * SPEEDS.size + s) * len(res.parameters) + j]
     assert row == [res.outputs[o], "m", 15.0, "c_s[3]", "N s/m", res.values[o, s], res.parameter_values[j],
-                   res.derivatives[o, s, j], "m per N s/m", res.elasticities[o, s, j]]
+                   res.derivatives[o, s, j], "m per N s/m", res.elasticities[o, s, j], 9000.0, res.effects[o, s, j]]
 
     md = S.sensitivity_report_markdown(res, top=3)
     for o, output in enumerate(res.outputs):
@@ -308,21 +471,34 @@ def test_jacobian_rows_and_markdown(results):
     section = md.split("## pitch:")[1].split("\n## ")[0]
     first = [line for line in section.splitlines() if line.startswith("| 1 |")][0]
     cells = [c.strip() for c in first.strip("|").split("|")][1:]
-    assert cells == [f"{r.parameter} ({r.mean_elasticity:+.3f})" for r in
-                     (res.rank("pitch", b, top=1)[0] for b, _, _ in res.bands)]
+    assert cells == [f"{r.parameter} {R.ranked_number(r)} ({R.format_effect(r.min_effect)} to "
+                     f"{R.format_effect(r.max_effect)})" for r in (res.rank("pitch", b, top=1)[0] for b, _, _ in res.bands)]
+    assert "c_s[2] = 0: s = 10500 N s/m (mean |c_s| of the entries that are not 0)" in md
     for sentence in S.summary_sentences(res):
         assert f"- {sentence}" in md
 
 
 def test_heatmaps(results):
     _, res = results["paper"]
-    fig = plot_elasticity_heatmaps(res, "pitch")
-    assert isinstance(fig, Figure)
-    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"][:2]
-    for ax, field in zip(panels, ("k_s", "c_s")):
-        mesh = ax.collections[0]
-        np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(7, 3),
-                                      res.field_elasticities("pitch", field))
+    for quantity, grid in (("effect", res.field_effects), ("elasticity", res.field_elasticities)):
+        fig = plot_elasticity_heatmaps(res, "pitch", quantity=quantity)
+        assert isinstance(fig, Figure)
+        panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"][:2]
+        for ax, field in zip(panels, ("k_s", "c_s")):
+            mesh = ax.collections[0]
+            np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(7, 3), grid("pitch", field))
+    # the undamped middle wheel of the 3-wheel vehicle: its c_s cells show the scaled effect, not +0.00
+    _, res3 = results["n3"]
+    fig = plot_elasticity_heatmaps(res3, "bounce")
+    ax = [a for a in fig.axes if a.get_label() != "<colorbar>"][1]
+    cells = np.asarray(ax.collections[0].get_array()).reshape(3, 3)
+    np.testing.assert_array_equal(cells[1], res3.effect("bounce", "c_s[2]"))
+    assert np.all(np.abs(cells[1]) > 1)
+    texts = [t.get_text() for t in ax.texts]
+    assert texts[3:6] == [R.format_effect(x) + "*" for x in res3.effect("bounce", "c_s[2]")]
+    assert "scaled effect" in [a for a in fig.axes if a.get_label() == "<colorbar>"][0].get_ylabel()
+    with pytest.raises(ValueError, match="quantity must be one of"):
+        plot_elasticity_heatmaps(res3, "bounce", quantity="slope")
     assert isinstance(plot_elasticity_heatmap(res, "bounce", "lags"), Figure)
     with pytest.raises(ValueError, match="per-wheel"):
         plot_elasticity_heatmaps(res, "pitch", ("k_tt",))
@@ -385,14 +561,17 @@ def test_sensitivity_command_writes_files(results, tmp_path, capsys):
     tio.save_vehicle(toml, vehicle, name="paper")
     out = tmp_path / "report"
     args = _parser().parse_args(["sensitivity", "--vehicle", str(toml), "--speeds", "3:15:6", "--outputs",
-                                 "bounce,pitch", "--out", str(out)])
+                                 "bounce,pitch", "--scales", "c_s[4]=20000", "--out", str(out)])
     assert args.func(args) == 0
     printed = capsys.readouterr().out
     names = sorted(p.name for p in out.iterdir())
     assert names == ["heatmap_bounce.png", "heatmap_pitch.png", "jacobian.csv", "report.md"]
     for name in names:
         assert str(out / name) in printed
-    assert S.summary_sentences(res)[1] in printed
+    assert "ranked by the scaled effect" in printed
+    # the given scale of c_s[4] changes its scaled effect only: the ranking key of the report and summary
+    given = res._replace(parameter_scales=np.where(np.array(res.parameters) == "c_s[4]", 20000.0, res.scales()[0]))
+    assert R.summary_sentences(given)[1] in printed
     from helpers import csv_lines, provenance_of
 
     rows = list(csv.reader(csv_lines(out / "jacobian.csv")))
@@ -402,6 +581,13 @@ def test_sensitivity_command_writes_files(results, tmp_path, capsys):
     assert len(rows) - 1 == 2 * 3 * len(res.parameters)
     data = np.array([float(r[7]) for r in rows[1:]]).reshape(2, 3, len(res.parameters))
     np.testing.assert_allclose(data, res.derivatives, rtol=1e-12)
+    col = {name: i for i, name in enumerate(rows[0])}
+    for r in rows[1:]:  # scaled effect = derivative x scale / value, from the file's own columns
+        value, scale = float(r[col["parameter_value"]]), float(r[col["parameter_scale"]])
+        if r[3] == "c_s[4]" or value != 0:
+            assert scale == (20000.0 if r[3] == "c_s[4]" else value)
+        assert float(r[col["scaled_effect"]]) == pytest.approx(
+            float(r[col["derivative"]]) * float(r[col["parameter_scale"]]) / float(r[col["output_value"]]), rel=1e-12)
     report = (out / "report.md").read_text()
     assert report.startswith("# Ride sensitivity report\n\n> - trackride_jax: ")
     assert f"> - vehicle: {prov['vehicle']}" in report
@@ -416,6 +602,11 @@ def test_sensitivity_command_writes_files(results, tmp_path, capsys):
     bad = _parser().parse_args(["sensitivity", "--station", "roof", "--out", str(tmp_path / "x")])
     with pytest.raises(ValueError, match="--station"):
         bad.func(bad)
+    for text, pattern in (("c_x=1", r"--scales: unknown parameter or field 'c_x'"), ("c_s=-1", r"--scales: the scale"),
+                          ("c_s", r"--scales must be a comma list")):
+        bad = _parser().parse_args(["sensitivity", "--scales", text, "--out", str(tmp_path / "x")])
+        with pytest.raises(ValueError, match=pattern):
+            bad.func(bad)
     assert not (tmp_path / "x").exists()
 
 
