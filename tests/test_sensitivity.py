@@ -434,6 +434,18 @@ def test_summary_is_grouped_and_bounded(results):
     assert R.wheel_ranges([2, 3, 4, 6]) == "wheels 2-4, 6" and R.wheel_ranges([5]) == "wheel 5"
 
 
+def test_summary_groups_beyond_the_cap_share_one_sentence(results, monkeypatch):
+    _, res = results["paper"]  # bounce and pitch have strongest levers of different fields in every band
+    monkeypatch.setattr(R, "SUMMARY_GROUPS_PER_BAND", 1)
+    sentences = R.summary_sentences(res)
+    for band, lo, hi in res.bands:
+        own = [s for s in sentences if s.startswith(f"In the {lo:g}-{hi:g} m/s ({band}) band, ")]
+        top = res.rank("pitch", band, top=1)[0]
+        assert len(own) == 2 and own[1].startswith(
+            f"In the {lo:g}-{hi:g} m/s ({band}) band, the strongest levers of the other outputs are "
+            f"{R.parameter_phrase(top.field, top.wheel)} for rms hull pitch acceleration ({R.ranked_number(top)}")
+
+
 def test_parameter_scales_rules():
     labels = ("hull_mass", "k_s[1]", "k_s[2]", "c_s[1]", "c_s[2]", "k_tt", "k_w[1]", "k_w[2]")
     fields = ("hull_mass", "k_s", "k_s", "c_s", "c_s", "k_tt", "k_w", "k_w")

@@ -141,35 +141,52 @@ def scale_sentence(result: Sensitivities, include_terrain: bool = False, include
               "beyond -100 says that the output falls steeply with the first step, not that 1 % removes it).")
 
 
-def _entry_words(sub, members, band, top: RankedParameter, include_terrain: bool, name_top: bool = True) -> str:
-    """Words for one output (or a set of per-wheel outputs with the same top parameter) in a group."""
+def _entry_words(sub, members, band, top: RankedParameter, include_terrain: bool) -> tuple:
+    """Words for one output (or a set of per-wheel outputs with the same top parameter) in a group:
+    ``"rms hull pitch acceleration (-55.01)"``, and the wheels of the top parameter's field whose
+    effect is at least half of the top one."""
     (o0, label0), n = members[0], len(members)
     wheel = sub.output_wheels[o0]
     if n > 1:
         desc = sub.output_descriptions[o0].removesuffix(f" at wheel {wheel}")
         desc += f" at {wheel_ranges(sub.output_wheels[o] for o, _ in members)}"
-    else:
-        desc = sub.output_descriptions[o0]
-    what = f"{top.field} at wheel {top.wheel}" if top.wheel is not None else _short_phrase(top.field)
-    if n > 1:
         keys = sorted(rank_parameters(sub, label, band[0], 1, include_terrain)[0].signed_key for _, label in members)
         number = f"{format_effect(keys[0])} to {format_effect(keys[-1])}"
     else:
-        number = ranked_number(top)
-    text = f"{desc} ({what} {number}" if name_top else f"{desc} ({number}"
-    if n == 1 and top.wheel is not None:
-        field_rank = rank_parameters(sub, label0, band[0], sub.n_wheels, include_terrain, (top.field,))
-        near = [r for r in field_rank if r.key >= 0.5 * top.key]
-        if len(near) > 1:
-            keys = sorted(r.signed_key for r in near)
-            text += (f"; {top.field} at {wheel_ranges(r.wheel for r in near)} within half of that: "
-                     f"{format_effect(keys[0])} to {format_effect(keys[-1])}")
+        desc, number = sub.output_descriptions[o0], ranked_number(top)
+    near = set()
+    if top.wheel is not None:
+        for _, label in members:
+            best = rank_parameters(sub, label, band[0], 1, include_terrain)[0]
+            field_rank = rank_parameters(sub, label, band[0], sub.n_wheels, include_terrain, (top.field,))
+            near |= {r.wheel for r in field_rank if r.key >= 0.5 * best.key}
+    text = f"{desc} ({number}"
     if n == 1 and top.field not in _SUSPENSION_FIELDS:
         susp = rank_parameters(sub, label0, band[0], 1, False, _SUSPENSION_FIELDS)
         if susp and np.isfinite(susp[0].key) and susp[0].key > 0:
             s = susp[0]
             text += f"; of the suspension settings, {s.field} at wheel {s.wheel} {ranked_number(s)}"
-    return text + ")"
+    return text + ")", near
+
+
+def _group_sentence(sub, band, field, entries, include_terrain) -> str:
+    """One sentence for the outputs of ``band`` whose strongest parameter is of ``field``."""
+    by_top = {}
+    for top, members in entries.values():
+        by_top.setdefault(top.parameter, (top, []))[1].append(_entry_words(sub, members, band, top, include_terrain))
+    near = set().union(*(n for _, words in by_top.values() for _, n in words))
+    tops = [top for top, _ in by_top.values()]
+    if len(by_top) == 1:
+        text = (f"{_band_title(band)}, {parameter_phrase(field, tops[0].wheel)} is the strongest lever for "
+                + _join([w for _, words in by_top.values() for w, _ in words]))
+    else:
+        text = f"{_band_title(band)}, {_PHRASES.get(field, field)} is the strongest lever " + "; ".join(
+            f"at wheel {top.wheel} for " + _join([w for w, _ in words]) for top, words in by_top.values())
+    n_out = sum(len(m) for _, m in entries.values())
+    if len(near) > len(tops):
+        text += (f"; {field} at {wheel_ranges(near)} comes within half of the strongest"
+                 + (" for at least one of these outputs" if n_out > 1 else ""))
+    return text + "."
 
 
 def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool = False) -> list:
@@ -220,17 +237,13 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
         ordered = sorted(groups.items(), key=lambda kv: -sum(len(m) for _, m in kv[1].values()))
         head = ordered[:SUMMARY_GROUPS_PER_BAND]
         for field, entries in head:
-            tops = {top.parameter: top for top, _ in entries.values()}
-            one = len(tops) == 1  # every output of the group has the same strongest parameter: name it once
-            words = [_entry_words(sub, members, band, top, include_terrain, not one) for top, members in entries.values()]
-            lever = parameter_phrase(field, next(iter(tops.values())).wheel) if one else _PHRASES.get(field, field)
-            sentences.append(f"{_band_title(band)}, {lever} is the strongest lever for {_join(words)}.")
+            sentences.append(_group_sentence(sub, band, field, entries, include_terrain))
         rest = ordered[SUMMARY_GROUPS_PER_BAND:]
         if rest:
-            words = [_entry_words(sub, members, band, top, include_terrain)
+            words = [f"{parameter_phrase(top.field, top.wheel)} for "
+                     f"{_entry_words(sub, members, band, top, include_terrain)[0]}"
                      for _, entries in rest for top, members in entries.values()]
-            sentences.append(f"{_band_title(band)}, the strongest levers of the other outputs are: "
-                             f"{_join(words)}.")
+            sentences.append(f"{_band_title(band)}, the strongest levers of the other outputs are {_join(words)}.")
         if silent:
             sentences.append(f"{_band_title(band)}, {_join(silent)} "
                              f"{'does' if len(silent) == 1 else 'do'} not depend on any ranked parameter "
