@@ -485,7 +485,7 @@ def test_jacobian_rows_and_markdown(results):
     cells = [c.strip() for c in first.strip("|").split("|")][1:]
     assert cells == [f"{r.parameter} {R.ranked_number(r)} ({R.format_effect(r.min_effect)} to "
                      f"{R.format_effect(r.max_effect)})" for r in (res.rank("pitch", b, top=1)[0] for b, _, _ in res.bands)]
-    assert "c_s[2] = 0: s = 10500 N s/m (mean |c_s| of the entries that are not 0)" in md
+    assert "c_s at wheel 2 = 0: s = 10500 N s/m (mean |c_s| of the entries that are not 0)" in md
     for sentence in S.summary_sentences(res):
         assert f"- {sentence}" in md
 

@@ -309,11 +309,19 @@ def sensitivity_report_markdown(result: Sensitivities, top: int = 5, bands=None,
     w(f"- {SCALE_RULE_WORDS} Parameters are ranked by the mean |scaled effect| over each band, and every ranked "
       "number shown is that mean (signed when the effect keeps one sign over the band).")
     scale, rules = result.scales()
-    zero = [j for j, v in enumerate(result.parameter_values) if v == 0.0 or rules[j] == "given"]
-    if zero:
-        w("- Parameters at 0 (or with a given scale) and their scales: " + "; ".join(
-            f"{result.parameters[j]} = {result.parameter_values[j]:g}: s = {scale[j]:.6g} "
-            f"{result.parameter_units[j]} ({rules[j]})" for j in zero) + ".")
+    stated = {}  # (field, value, scale, rule) -> wheels: parameters at 0 or with a given scale
+    for j, v in enumerate(result.parameter_values):
+        if v == 0.0 or rules[j] == "given":
+            key = (result.parameter_fields[j], float(v), float(scale[j]), rules[j])
+            stated.setdefault(key, []).append(result.parameter_wheels[j] or result.parameters[j])
+    if stated:
+        parts = []
+        for (field, v, s_, rule), who in stated.items():
+            name = f"{field} at {wheel_ranges(who)}" if isinstance(who[0], int) else ", ".join(who)
+            unit = result.parameter_units[result.parameter_fields.index(field)]
+            tail = ", geometry: not ranked" if field in GEOMETRY_FIELDS and not include_geometry else ""
+            parts.append(f"{name} = {v:g}: s = {s_:.6g} {unit} ({rule}{tail})")
+        w("- Parameters at 0 (or with a given scale) and their scales: " + "; ".join(parts) + ".")
     w("")
     w("## Summary\n")
     for s in summary_sentences(result, bands=table, include_terrain=include_terrain):
