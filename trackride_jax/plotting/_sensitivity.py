@@ -51,8 +51,8 @@ def _check_fields(result, fields):
 
 _QUANTITIES = {
     "effect": ("scaled effect (dy/dp) s / y [% per 1 % step of s]",
-               "Scaled effect of {desc}\n(the elasticity where the parameter is not 0; * parameter at 0, "
-               "stepped from its reference scale s)"),
+               "Scaled effect (the elasticity where the parameter is not 0; * parameter at 0, stepped from its "
+               "reference scale s)\nof {desc}"),
     "elasticity": ("elasticity d ln y / d ln p [-]", "Elasticity (dimensionless) of {desc}"),
 }
 
