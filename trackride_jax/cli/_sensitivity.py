@@ -210,7 +210,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "sensitivity", help="exact gradient sensitivities: which wheel, which parameter, at which speed",
         description="Derivatives and elasticities of ride outputs w.r.t. every vehicle and terrain parameter "
                     "at each speed; writes report.md, jacobian.csv and heat maps. Parameters are ranked by the "
-                    "scaled effect (dy/dp) s / y, the %% change of the output for a step of 1 %% of the parameter's "
+                    "scaled effect (dy/dp) s / y, the % change of the output for a step of 1 % of the parameter's "
                     "scale s: its value when it is not 0 (the effect is then the elasticity), else the mean of the "
                     "non-zero entries of its field (an undamped wheel's c_s: the mean c_s of the damped wheels); "
                     "when the whole field is 0, c_s: the damper of damping ratio 0.3 for one wheel's share of the "
