@@ -14,10 +14,10 @@ a station in the wrong unit) that the value checks of :class:`~trackride_jax.Veh
 see, since every such value is physical in itself. Its rules are plausibility bounds of this
 package, not design limits:
 
-* natural frequencies outside :data:`FREQUENCY_RANGE_HZ` (0.3-30 Hz): hull modes of tracked
+* natural frequencies outside ``FREQUENCY_RANGE_HZ`` (0.3-30 Hz): hull modes of tracked
   vehicles lie near 1 Hz and wheel-hop modes near 10 Hz (the paper's vehicle: 0.50-8.5 Hz);
   a factor of 30 to 1000 off either is a scaled stiffness or mass;
-* a static hull sag or spring compression above :data:`STATIC_SAG_LIMIT` (1 m), an absolute
+* a static hull sag or spring compression above ``STATIC_SAG_LIMIT`` (1 m), an absolute
   rule because a vehicle carries no wheel radius or travel: it passes the paper's vehicle
   (0.43 m at the C.G., springs compressed up to 0.53 m, without preload) and its soft
   85.7 kN/m variant (0.56 m, up to 0.71 m); with the
@@ -25,7 +25,7 @@ package, not design limits:
   the rebound stop by a preload larger than the wheel's share of the weight, where the linear
   statics do not hold);
 * a station outside the wheelbase [min wheel_x, max wheel_x] widened on each side by
-  :data:`STATION_MARGIN` (a quarter) of the wheelbase, room for the hull's overhang.
+  ``STATION_MARGIN`` (a quarter) of the wheelbase, room for the hull's overhang.
 """
 
 from __future__ import annotations
@@ -81,10 +81,10 @@ def plausibility_warnings(vehicle, station=None, total_travel=None) -> list[str]
     """One-sentence warnings where the inputs look like a unit slip or leave the model's range.
 
     The rules (see the module docstring, all bounds stated there): natural frequencies outside
-    :data:`FREQUENCY_RANGE_HZ` [Hz], naming the mode; static hull sag at the C.G. or a static
-    spring compression above :data:`STATIC_SAG_LIMIT` [m]; a spring compression below 0 (the
+    ``FREQUENCY_RANGE_HZ`` [Hz], naming the mode; static hull sag at the C.G. or a static
+    spring compression above ``STATIC_SAG_LIMIT`` [m]; a spring compression below 0 (the
     preload holds the wheel on its rebound stop) or, with ``total_travel``, above it (the wheel
-    rests on its bump stop); a station outside the wheelbase widened by :data:`STATION_MARGIN`
+    rests on its bump stop); a station outside the wheelbase widened by ``STATION_MARGIN``
     of it on each side. Never raises for what it flags; the results are computed as given.
 
     Args:

@@ -22,7 +22,7 @@ Because an elasticity is 0 for every parameter at 0, it hides the damping of an 
 often the strongest lever. Parameters are therefore ranked by the *scaled effect*
 dy/dp * s / y (dimensionless; the % change of the output for a step of 1 % of the scale s,
 linearised), defined at 0 too. The scale s is stated per parameter (``parameter_scales``, with
-its rule in ``scale_rules``; see :func:`parameter_scales`):
+its rule in ``scale_rules``; see ``parameter_scales``):
 
 1. a parameter that is not 0: its own value, s = p (signed) - then the scaled effect *is* the
    elasticity;
@@ -187,7 +187,7 @@ class RankedParameter(NamedTuple):
 
     @property
     def signed_key(self) -> float:
-        """The ranked statistic with the sign of the effect: ``-key`` when the ranked quantity is
+        """The ranked statistic with the sign of the effect; ``-key`` when the ranked quantity is
         negative at every speed of the band, ``+key`` otherwise (check ``ranked_min`` and
         ``ranked_max`` for a sign change)."""
         return -self.key if self.ranked_max < 0 else self.key
@@ -223,7 +223,7 @@ class Sensitivities(NamedTuple):
             first-order terrain); their parameters are ranked only with ``include_terrain``.
         terrain_units: their units.
         parameter_scales: the scale s of each parameter's scaled effect, shape (P,) [their units]
-            (see :func:`parameter_scales`; None for a result built without it: the default rules
+            (see ``parameter_scales``; None for a result built without it: the default rules
             are then applied to ``parameter_values``).
         scale_rules: words for how each scale was chosen, length P.
 
@@ -265,7 +265,7 @@ class Sensitivities(NamedTuple):
 
     @property
     def effects(self) -> np.ndarray:
-        """Scaled effects dy/dp * s / y, shape (O, S, P), dimensionless: the % change of the output per
+        """Scaled effects dy/dp * s / y, shape (O, S, P), dimensionless; the % change of the output per
         step of 1 % of the parameter's scale s (``scales()``), linearised. Equal to the elasticity where
         s = p (every non-zero parameter under the default rules); defined, unlike it, for p = 0; NaN
         where y = 0."""
@@ -599,7 +599,7 @@ def sensitivities(vehicle: Vehicle, terrain: TerrainModel, speeds, outputs=DEFAU
             (``"auto"``, the default, ``"modal"``, ``"bartels-stewart"`` or ``"kronecker"``).
         scales: optional mapping parameter label (``"c_s[3]"``) or field (``"c_s"``) -> the scale s
             [parameter unit, > 0] of its scaled effect dy/dp * s / y, in place of the default
-            rules (:func:`parameter_scales`: the value itself, or for a parameter at 0 the mean of
+            rules (``parameter_scales``: the value itself, or for a parameter at 0 the mean of
             the field's non-zero entries). Changes no derivative or elasticity.
 
     Returns:

@@ -248,7 +248,7 @@ def static_wheel_loads(vehicle: Vehicle, g: float = GRAVITY) -> jax.Array:
     """Static vertical load on each road wheel [N], shape (N,): the model's equilibrium under gravity.
 
     Solves K q_s = -[m_h g, 0, m_w g] + T^T P (y positive up, P the suspension preload, see
-    :func:`static_displacements`) and returns the contact force -k_wi y_i,s, so the loads add up
+    ``static_displacements``) and returns the contact force -k_wi y_i,s, so the loads add up
     to the total weight (m_h + sum m_wi) g (the preload is internal: it only moves load between
     wheels, where the hull rests on more than two of them). A vehicle with no
     static equilibrium (a singular K: every k_s or every k_w zero) is refused, or NaN when traced.

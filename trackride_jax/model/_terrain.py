@@ -309,8 +309,8 @@ class Terrain(TerrainModel):
     def spatial_psd(self, n):
         """One-sided spatial PSD G_d(n) [m^3] at spatial frequency n [cycles/m] (concrete values, numpy).
 
-        The Fourier transform of sigma2 exp(-alpha |ds|), folded onto n >= 0 (ISO 8608's
-        G_d): G_d(n) = 2 int R(ds) e^{-2 pi i n ds} d(ds) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2),
+        The Fourier transform of ``sigma2 exp(-alpha abs(ds))``, folded onto n >= 0 (ISO 8608's
+        G_d): ``G_d(n) = 2 int R(ds) exp(-2 pi i n ds) d(ds) = 4 sigma2 alpha / (alpha^2 + (2 pi n)^2)``,
         so that int_0^inf G_d(n) dn = sigma2. Flat (4 sigma2 / alpha) below n = alpha / (2 pi),
         n^-2 above it.
         """

@@ -149,7 +149,7 @@ class Vehicle:
 
     @property
     def preload_forces(self) -> jax.Array:
-        """Suspension preload per wheel [N], shape (N,): ``preload``, or zeros when it is None."""
+        """Suspension preload per wheel [N], shape (N,); ``preload``, or zeros when it is None."""
         if self.preload is None:
             return jnp.zeros_like(self.wheel_x)
         return self.preload

@@ -198,9 +198,9 @@ def summary_sentences(result: Sensitivities, bands=None, include_terrain: bool =
     an undamped wheel). Sentences:
 
     1. what was computed, and what the numbers are;
-    2. when ranked parameters are 0: the reference scale each is stepped from (:func:`scale_sentence`);
+    2. when ranked parameters are 0: the reference scale each is stepped from (``scale_sentence``);
     3. per band with computed speeds, the outputs grouped by the field of their strongest parameter
-       (one sentence per field, at most :data:`SUMMARY_GROUPS_PER_BAND`, the rest in one more):
+       (one sentence per field, at most ``SUMMARY_GROUPS_PER_BAND``, the rest in one more):
        for each output the strongest parameter with its ranked number (mean abs(effect) over the
        band, signed when the effect keeps its sign, ``±`` when it changes), the other wheels of
        that field within half of it, and the strongest ``k_s``/``c_s`` when the strongest
