@@ -95,6 +95,11 @@ def _xla_accepts_test_flags() -> bool:
     return proc.returncode == 0
 
 
+# The ``trackride`` processes the tests start keep no persistent compilation cache (the command's
+# default is one in the user's cache folder, trackride_jax/cli/_cache.py): nothing is written into
+# the home folder, and each test sees a first run. The cache's own tests set a folder of tmp_path.
+os.environ["TRACKRIDE_NO_CACHE"] = "1"
+
 PRODUCTION_SETTINGS = os.environ.get("TRACKRIDE_TEST_OPTIMIZED") == "1"
 if not PRODUCTION_SETTINGS:
     if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "") and _xla_accepts_test_flags():

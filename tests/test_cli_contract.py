@@ -168,11 +168,11 @@ def test_console_entry_ends_an_interrupted_run_without_interpreter_shutdown(monk
         raise Exited(code)
 
     monkeypatch.setattr(os, "_exit", fake_exit)
-    monkeypatch.setattr(cli_main, "main", lambda: 130)
+    monkeypatch.setattr(cli_main, "main", lambda **kwargs: 130)
     with pytest.raises(Exited) as hard:
         cli_main.console_main()
     assert hard.value.args == (130,)
-    monkeypatch.setattr(cli_main, "main", lambda: 2)
+    monkeypatch.setattr(cli_main, "main", lambda **kwargs: 2)
     with pytest.raises(SystemExit) as soft:
         cli_main.console_main()
     assert soft.value.code == 2

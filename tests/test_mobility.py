@@ -85,6 +85,24 @@ def test_speed_gradient_matches_finite_differences():
         assert abs(d[0, i] - fd) <= 1e-5 * abs(fd), (field, d[0, i], fd)
 
 
+def test_speed_gradient_program_is_reused_across_calls():
+    """Another roughness list or another design reuses the compiled gradient program (it was rebuilt
+    and compiled on every call: a closure over the design, one shape per count of crossings); the
+    padding to a fixed size changes no gradient. Runs after the test above, whose program it reuses."""
+    from trackride_jax.analysis import _mobility
+
+    shape = tr.Terrain(1.0, 0.8)
+    one = tr.mobility_curve(FIVE, shape, np.array([0.1]), gradient=True)
+    compiled = _mobility._crossing_gradients._cache_size()
+    two = tr.mobility_curve(FIVE, shape, np.array([0.08, 0.1]), gradient=True)
+    other = tr.mobility_curve(FIVE.replace(c_s=np.asarray(FIVE.c_s) * 1.2), shape, np.array([0.1]), gradient=True)
+    assert _mobility._crossing_gradients._cache_size() == compiled
+    np.testing.assert_allclose(two.d_speed_d_k_s[1], one.d_speed_d_k_s[0], rtol=1e-13)
+    np.testing.assert_allclose(two.d_speed_d_c_s[1], one.d_speed_d_c_s[0], rtol=1e-13)
+    assert np.all(np.isfinite(two.d_speed_d_k_s)) and np.all(np.isfinite(other.d_speed_d_c_s))
+    assert not np.allclose(other.d_speed_d_c_s, one.d_speed_d_c_s, rtol=1e-3)  # another design's gradient
+
+
 def test_terrain_roughness_against_quadrature():
     terrain = tr.Terrain(0.004, 0.7)
     assert tr.terrain_roughness(terrain) == pytest.approx(np.sqrt(0.004), rel=1e-14)

@@ -6,8 +6,10 @@ parameter and the offending value, so callers can catch one type.
 
 from __future__ import annotations
 
-import jax
 import numpy as np
+
+# jax is imported inside the functions that need it: the exception classes load without it (the
+# ``trackride`` command's --help and its argument checks run before JAX is imported)
 
 
 class InvalidParameterError(ValueError):
@@ -40,6 +42,8 @@ def require_x64() -> None:
     ``import trackride_jax`` switches it on; this check catches a user who switched it off
     again afterwards, so that no result is ever silently computed in float32.
     """
+    import jax
+
     if not jax.config.jax_enable_x64:
         raise Float64Required(
             "trackride_jax computes in float64 only, but jax_enable_x64 is False. "
@@ -50,6 +54,8 @@ def require_x64() -> None:
 
 def is_concrete(*trees) -> bool:
     """True when no leaf of the given PyTrees is a JAX tracer (so its value can be checked)."""
+    import jax
+
     for tree in trees:
         for leaf in jax.tree_util.tree_leaves(tree):
             if isinstance(leaf, jax.core.Tracer):

@@ -35,6 +35,7 @@ pinned (derivative 0) and where the limit is not reached it is NaN.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -513,25 +514,39 @@ def _speed_gradients(vehicle, terrain, output, station, formulation, solver, spe
     if not np.any(mask):
         return dk, dc
     spec = get_output(output)
-    v_star = jnp.asarray(speed[mask])
-
-    def q(k_s, c_s, v):
-        design = vehicle.replace(k_s=k_s, c_s=c_s)
-        value = ride_metric(design, terrain, v, output, station, formulation, solver)[..., 0]
-        return value if spec.mean_square else value**2
-
-    def one(v):
-        return jax.grad(q, argnums=(0, 1, 2))(vehicle.k_s, vehicle.c_s, v)
-
+    station = station if isinstance(station, str) else float(station)  # a static (hashable) argument
+    v_star = speed[mask]
+    # padded to a bucket size (one compiled program per bucket, as the sweeps): the count of
+    # crossings changes from call to call; the padding repeats a crossing and is dropped below
+    padded = jnp.asarray(np.concatenate([v_star, np.full(_bucket(v_star.size) - v_star.size, v_star[0])]))
     # 'auto' is decided before tracing, as the sensitivities do: the modal form first (a smaller
     # program than the traced choice), block elimination where it refuses the design (NaN)
     tries = ("modal", "bartels-stewart") if solver == "auto" and formulation == "exact" else (solver,)
     for choice in tries:
-        solver = choice
-        gk, gc, gv = (np.asarray(g) for g in jax.jit(jax.vmap(one))(v_star))
+        gk, gc, gv = (np.asarray(g)[:v_star.size]
+                      for g in _crossing_gradients(vehicle, terrain, padded, spec, station, formulation, choice))
         if np.all(np.isfinite(gk)) and np.all(np.isfinite(gc)) and np.all(np.isfinite(gv)):
             break
     ok = gv > 0  # an upward crossing; a tangent one (a peak exactly at the level) has no derivative
     dk[mask] = np.where(ok[:, None], -gk / np.where(ok, gv, 1.0)[:, None], np.nan)
     dc[mask] = np.where(ok[:, None], -gc / np.where(ok, gv, 1.0)[:, None], np.nan)
     return dk, dc
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "station", "formulation", "solver"))
+def _crossing_gradients(vehicle, terrain, v_star, spec, station, formulation, solver):
+    """(dQ_0/dk_s, dQ_0/dc_s, dQ_0/dV) at each speed of ``v_star``: (S, N), (S, N), (S,).
+
+    Compiled once per output, station, formulation, solver and vehicle/terrain structure (its
+    arguments' shapes): the vehicle and terrain are arguments, not constants of the program, so
+    another design, terrain or roughness list reuses it (one program per size of ``v_star``).
+    """
+    def q(k_s, c_s, v):
+        design = vehicle.replace(k_s=k_s, c_s=c_s)
+        value = ride_metric(design, terrain, v, spec, station, formulation, solver)[..., 0]
+        return value if spec.mean_square else value**2
+
+    def one(v):
+        return jax.grad(q, argnums=(0, 1, 2))(vehicle.k_s, vehicle.c_s, v)
+
+    return jax.vmap(one)(v_star)

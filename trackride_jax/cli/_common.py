@@ -7,9 +7,10 @@ import contextlib
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
-from ..model._vehicle import paper_vehicle
+
+# The library (and with it JAX) is imported inside the functions that use it: building the parser
+# and answering --help imports neither.
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -49,6 +50,9 @@ def _check_speed_values(speeds, text):
 
 def vehicle_from_args(args):
     """The vehicle of ``--vehicle`` (default: the paper's), with ``--k-s`` / ``--c-s`` applied to every wheel."""
+    from .. import io as tio
+    from ..model._vehicle import paper_vehicle
+
     if args.vehicle:
         vehicle = tio.load_vehicle(args.vehicle)
     else:
@@ -63,6 +67,7 @@ def vehicle_from_args(args):
 
 def terrain_from_args(args):
     """The terrain of ``--terrain FILE`` (TOML, see ``trackride_jax.io``), else ``Terrain(--sigma2, --alpha)``."""
+    from .. import io as tio
     from ..model._terrain import Terrain
 
     if getattr(args, "terrain", None):

@@ -10,15 +10,21 @@
     trackride modes [--vehicle FILE] [--out DIR]
     trackride sensitivity [--vehicle FILE] [--speeds ...] [--outputs bounce,pitch,...] [--out DIR]
     trackride tune [--vehicle FILE] [--measure hull|iso|absorbed_power] [--steps N] [--out DIR] [--resume]
+
+Building the parser imports neither the library nor JAX (``--help``, ``--version`` and argument
+errors answer in a fraction of a second); the library is imported once a command runs. The
+command process keeps its compiled programs in a persistent cache (:mod:`._cache`:
+``TRACKRIDE_CACHE_DIR``, ``TRACKRIDE_NO_CACHE=1``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from .._errors import InvalidParameterError
-from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
+from . import _cache, _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
 from ._common import CommandParser, interrupt_outside_gc_callbacks
 from ._common import parse_speeds  # noqa: F401  (public: trackride_jax.cli.parse_speeds)
 from ._reproduce import run_reproduce  # noqa: F401  (public: trackride_jax.cli.run_reproduce)
@@ -128,15 +134,28 @@ def _negative_values(argv):
     return out
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, as_command: bool = False) -> int:
+    """Run one ``trackride`` command line (default ``sys.argv[1:]``); returns its exit status.
+
+    ``as_command`` (set by :func:`console_main`, the ``trackride`` process): use the persistent
+    compilation cache (:func:`._cache.enable_compilation_cache`) and print one "computing ..."
+    line on standard error when the command is still at work after 2 s. Called in-process (the
+    default), neither: the caller's JAX settings and standard error are left as they are.
+    """
     parser = build_parser()
     argv = _negative_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = tuple(argv)  # the command line, for the provenance header of every file written
     created = _folders_out_creates(args)
     try:
-        _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
-        with interrupt_outside_gc_callbacks():
+        from .. import _api  # noqa: F401  (the library as `import trackride_jax` gives it: float64 first)
+
+        _check_out(args)  # before any work: an unwritable --out fails in seconds, not after the run
+
+        notice = contextlib.nullcontext()
+        if as_command:
+            notice = _cache.SlowNotice(args.command, _cache.enable_compilation_cache())
+        with interrupt_outside_gc_callbacks(), notice:
             code = args.func(args)
         if code:
             _remove_empty(created)
@@ -182,7 +201,7 @@ def console_main() -> None:
     """
     import os
 
-    code = main()
+    code = main(as_command=True)
     if code == 130:
         for stream in (sys.stdout, sys.stderr):
             try:

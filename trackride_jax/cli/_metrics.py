@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
-from .._validate import check_positive
 from ._common import (add_common, parse_speeds, parse_station, provenance, vehicle_from_args, terrain_from_args,
                       terrain_words, uninterrupted)
 
@@ -20,6 +18,8 @@ def cmd_metrics(args) -> int:
     """Run ``trackride metrics``: every output of :data:`COLUMNS` in one call, the ride-limiting speed."""
     from pathlib import Path
 
+    from .. import io as tio
+    from .._validate import check_positive
     from ..outputs import _metrics as m
     from ..outputs._registry import get_output
     from ..plotting._figures import plot_metric_vs_speed

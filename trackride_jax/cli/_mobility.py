@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
-from ..model._terrain import Terrain
 from ._common import add_common, parse_station, provenance, uninterrupted, vehicle_from_args
 
 
@@ -24,7 +22,9 @@ def cmd_mobility(args) -> int:
     """Run ``trackride mobility``: one exact level set per design, one CSV, one plot."""
     from pathlib import Path
 
+    from .. import io as tio
     from ..analysis._mobility import INCH, mobility_curve
+    from ..model._terrain import Terrain
     from ..plotting._figures import plot_mobility_curves
 
     designs = [("design" if args.vehicle else "paper vehicle", vehicle_from_args(args))]

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
 from ._common import provenance, uninterrupted, vehicle_from_args
 
 
 def cmd_modes(args) -> int:
     from pathlib import Path
 
+    from .. import io as tio
     from ..outputs import _metrics as m
     from ..plotting._figures import plot_mode_shapes
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 from ._common import add_common, parse_station, provenance, terrain_from_args, uninterrupted, vehicle_from_args
 
@@ -12,6 +11,7 @@ from ._common import add_common, parse_station, provenance, terrain_from_args, u
 def cmd_psd(args) -> int:
     from pathlib import Path
 
+    from .. import io as tio
     from ..outputs import _metrics as m
     from ..plotting._figures import plot_psd
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 
 
@@ -23,9 +22,10 @@ def run_reproduce(out_dir="paper_study", quick: bool = False, seed: int = 0, pro
     """
     from pathlib import Path
 
+    from .. import io as tio
     from ..analysis._paper_study import QUANTITIES, QUICK_SETTINGS, UNITS, paper_study
-    from ..report._paper_study import paper_study_report
     from ..plotting._figures import plot_paper_figure, plot_time_history
+    from ..report._paper_study import paper_study_report
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

@@ -4,13 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
-from ..outputs._response import rms_hull_accelerations
 from ._common import (add_common, parse_speeds, provenance, terrain_from_args, terrain_words, uninterrupted,
                       vehicle_from_args)
 
 
+def rms_hull_accelerations(*args, **kwargs):
+    """:func:`trackride_jax.rms_hull_accelerations`, imported at the first call (not with the parser)."""
+    from ..outputs._response import rms_hull_accelerations
+
+    return rms_hull_accelerations(*args, **kwargs)
+
+
 def cmd_rms(args) -> int:
+    from .. import io as tio
+
     vehicle = vehicle_from_args(args)
     terrain = terrain_from_args(args)
     speeds = parse_speeds(args.speeds)

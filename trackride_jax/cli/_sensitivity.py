@@ -20,14 +20,10 @@ import argparse
 import re
 from pathlib import Path
 
-from .. import io as tio
 from .._errors import InvalidParameterError
-from ..analysis._sensitivity import JACOBIAN_HEADER, OUTPUTS, jacobian_rows, parse_bands, sensitivities
-from ..outputs._registry import STATION_NAMES
-from ..report._sensitivity import sensitivity_report_markdown, summary_sentences
-from ..model._terrain import Terrain
-from ..model._vehicle import paper_vehicle
 from ._common import add_common, uninterrupted
+
+# The library (and with it JAX) is imported inside the functions that use it, not with the parser.
 
 DEFAULT_CLI_OUTPUTS = ("bounce", "pitch", "wk_vertical", "we_pitch", "absorbed_power", "max_deflection",
                        "max_wheel_load_ratio")
@@ -39,7 +35,10 @@ def heatmap_file_name(output: str) -> str:
 
 
 def parse_station(text: str):
-    """A station from the command line: a number [m] or one of :data:`STATION_NAMES`."""
+    """A station from the command line: a number [m] or one of
+    :data:`~trackride_jax.outputs._registry.STATION_NAMES`."""
+    from ..outputs._registry import STATION_NAMES
+
     text = str(text).strip()
     if text in STATION_NAMES:
         return text
@@ -54,6 +53,8 @@ def parse_outputs(text: str) -> tuple:
     """Output names from ``"bounce,pitch,..."`` (validated by :func:`sensitivities`)."""
     names = tuple(p.strip() for p in str(text).split(",") if p.strip())
     if not names:
+        from ..outputs._registry import OUTPUTS
+
         raise InvalidParameterError(f"--outputs must be a comma list of outputs from {list(OUTPUTS)}, got {text!r}")
     return names
 
@@ -61,6 +62,8 @@ def parse_outputs(text: str) -> tuple:
 def parse_band_list(text: str) -> tuple:
     """Speed bands from ``"1-6,6-12,12-18"`` or ``"slow=1-6,fast=12-18"`` [m/s]: (name, lo, hi) each
     (unnamed bands are named by their range)."""
+    from ..analysis._sensitivity import parse_bands
+
     bands = []
     for part in (p.strip() for p in str(text).split(",") if p.strip()):
         name, _, span = part.rpartition("=")
@@ -100,7 +103,12 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
     """
     import numpy as np
 
+    from .. import io as tio
+    from ..analysis._sensitivity import JACOBIAN_HEADER, jacobian_rows, sensitivities
+    from ..model._terrain import Terrain
+    from ..model._vehicle import paper_vehicle
     from ..plotting._sensitivity import plot_elasticity_heatmaps
+    from ..report._sensitivity import sensitivity_report_markdown
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -125,6 +133,7 @@ def run_sensitivity(out_dir="sensitivity", vehicle=None, terrain=None, speeds=No
 
 def cmd_sensitivity(args) -> int:
     """Run the ``sensitivity`` subcommand from parsed ``args``; prints the summary and paths."""
+    from ..report._sensitivity import summary_sentences
     from ._common import parse_speeds, provenance, terrain_from_args, terrain_words, vehicle_from_args
 
     import numpy as np
@@ -161,6 +170,17 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+class _OutputNames:
+    """The names of the output registry (``trackride_jax.OUTPUTS``), as text: argparse formats the
+    ``--outputs`` help with it only when ``trackride sensitivity --help`` is asked for, so that
+    building the parser does not import the registry (and JAX)."""
+
+    def __str__(self):
+        from ..outputs._registry import OUTPUTS
+
+        return ", ".join(OUTPUTS)
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``sensitivity`` subcommand on an argparse ``subparsers`` object.
 
@@ -176,8 +196,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "at each speed; writes report.md, jacobian.csv and heat maps.")
     add_common(p)
     p.add_argument("--speeds", default="1:18:1", help="'start:stop:step' or 'v1,v2,...' [m/s] (default 1:18:1)")
-    p.add_argument("--outputs", default=",".join(DEFAULT_CLI_OUTPUTS),
-                   help=f"comma list from {', '.join(OUTPUTS)} (default: {','.join(DEFAULT_CLI_OUTPUTS)})")
+    outputs = p.add_argument("--outputs", default=",".join(DEFAULT_CLI_OUTPUTS),
+                             help=f"comma list from %(output_names)s (default: {','.join(DEFAULT_CLI_OUTPUTS)})")
+    outputs.output_names = _OutputNames()  # the registry's names, looked up when the help is shown
     p.add_argument("--station", default="0.0",
                    help="station of station_acceleration, wk_vertical, absorbed_power: x [m from the C.G., "
                         "rearwards +] or cg, leading_wheel, trailing_wheel (default 0.0)")

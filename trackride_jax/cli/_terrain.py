@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "ft": 0.3048}
@@ -20,6 +19,7 @@ def cmd_terrain(args) -> int:
     """Run ``trackride terrain fit``: read, fit, write the terrain file and the plot."""
     from pathlib import Path
 
+    from .. import io as tio
     from ..model._profile_fit import fit_profile
 
     distance, elevation = tio.load_profile(args.profile, distance_unit=UNITS[args.distance_unit],

@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 from ._common import CommandParser, parse_speeds, provenance, uninterrupted, vehicle_from_args
 
@@ -193,6 +192,7 @@ def _first_order_terrains(args):
 
 def problem_from_args(args):
     """A :class:`~trackride_jax.TuningProblem` from parsed arguments (validated)."""
+    from .. import io as tio
     from ..analysis.tuning import DEFAULT_C_BOUNDS, DEFAULT_K_BOUNDS, MissionProfile, TuningProblem
 
     vehicle = vehicle_from_args(args)
@@ -293,6 +293,8 @@ def _baseline_dict(vehicle):
 
 def write_checkpoint(out: Path, problem, position, step, best_step, best_cost) -> None:
     """Checkpoint: the best design as TOML and a small JSON (position, step, settings), atomically."""
+    from .. import io as tio
+
     position = np.asarray(position, dtype=float)
     vehicle = _concrete_vehicle(problem, position)
     tio.save_vehicle(out / "checkpoint_vehicle.toml", vehicle, name=f"tuning checkpoint, step {int(step)}")
@@ -430,6 +432,7 @@ def write_outputs(out: Path, problem, result, previous=None, provenance=()) -> d
 
     ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt.
     """
+    from .. import io as tio
     from ..plotting._tuning import plot_cost_history, plot_rms_before_after, plot_wheel_parameters
 
     paths = {name: out / name for name in FILES}
@@ -475,6 +478,7 @@ def _provenance(args, problem):
 
 def cmd_pareto(args) -> int:
     """``tune --pareto travel|load``: one batched tuning over a range of limits; CSV, plot, table."""
+    from .. import io as tio
     from ..analysis.tuning import pareto_curve
 
     out = Path(args.out)
