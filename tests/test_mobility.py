@@ -92,13 +92,15 @@ def test_speed_gradient_program_is_reused_across_calls():
     from trackride_jax.analysis import _mobility
 
     shape = tr.Terrain(1.0, 0.8)
-    one = tr.mobility_curve(FIVE, shape, np.array([0.1]), gradient=True)
+    one = tr.mobility_curve(FIVE, shape, np.array([0.1]), gradient=True, xtol=1e-12)
     compiled = _mobility._crossing_gradients._cache_size()
-    two = tr.mobility_curve(FIVE, shape, np.array([0.08, 0.1]), gradient=True)
+    two = tr.mobility_curve(FIVE, shape, np.array([0.08, 0.1]), gradient=True, xtol=1e-12)
     other = tr.mobility_curve(FIVE.replace(c_s=np.asarray(FIVE.c_s) * 1.2), shape, np.array([0.1]), gradient=True)
     assert _mobility._crossing_gradients._cache_size() == compiled
-    np.testing.assert_allclose(two.d_speed_d_k_s[1], one.d_speed_d_k_s[0], rtol=1e-13)
-    np.testing.assert_allclose(two.d_speed_d_c_s[1], one.d_speed_d_c_s[0], rtol=1e-13)
+    # the same crossing (to xtol: the searches of one and two roughness values stop apart by ~1e-12 m/s)
+    assert abs(two.speed[1] - one.speed[0]) < 1e-11
+    np.testing.assert_allclose(two.d_speed_d_k_s[1], one.d_speed_d_k_s[0], rtol=1e-10)
+    np.testing.assert_allclose(two.d_speed_d_c_s[1], one.d_speed_d_c_s[0], rtol=1e-10)
     assert np.all(np.isfinite(two.d_speed_d_k_s)) and np.all(np.isfinite(other.d_speed_d_c_s))
     assert not np.allclose(other.d_speed_d_c_s, one.d_speed_d_c_s, rtol=1e-3)  # another design's gradient
 

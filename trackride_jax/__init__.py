@@ -20,7 +20,7 @@ def _starting_command() -> bool:
     """True while the ``trackride`` command starts: ``sys.argv[0]`` is its console script, or the
     interpreter was started as ``python -m trackride_jax.cli``."""
     argv = getattr(_sys, "argv", None) or [""]
-    if _os.path.splitext(_os.path.basename(str(argv[0])))[0] == "trackride":
+    if _os.path.basename(str(argv[0])) in ("trackride", "trackride.exe", "trackride-script.py"):
         return True
     orig = list(getattr(_sys, "orig_argv", ()))
     return argv[0] == "-m" and any(a == "-m" and b == "trackride_jax.cli" for a, b in zip(orig, orig[1:]))

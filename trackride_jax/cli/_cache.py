@@ -6,7 +6,7 @@ command (the process started as ``trackride`` or ``python -m trackride_jax.cli``
 :func:`trackride_jax.cli.main` called in-process and not ``import trackride_jax``) therefore keeps
 them in JAX's persistent compilation cache (``jax_compilation_cache_dir``), every program however
 small or quickly compiled, so that a repeated command loads them instead of compiling them again.
-The cache holds compiled programs only, keyed by JAX of the program, the jax/jaxlib version, the
+The cache holds compiled programs only, keyed (by JAX) on the program, the jax/jaxlib version, the
 compiler options and the XLA flags: a cached program gives the same numbers as a compiled one.
 
 Where:
@@ -28,6 +28,7 @@ from pathlib import Path
 
 CACHE_DIR_ENV = "TRACKRIDE_CACHE_DIR"
 NO_CACHE_ENV = "TRACKRIDE_NO_CACHE"
+CACHE_DIR_WORDS = "~/.cache/trackride_jax/jax, or $XDG_CACHE_HOME/trackride_jax/jax where that is set"
 NOTICE_AFTER_S = 2.0
 """A command still computing this long after it started prints one "computing ..." line [s]."""
 

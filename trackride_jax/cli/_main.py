@@ -37,7 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``trackride`` argument parser with every command of :data:`COMMANDS`."""
     from .. import __version__
 
-    parser = CommandParser(prog="trackride", description="Stationary ride response of tracked vehicles.")
+    parser = CommandParser(
+        prog="trackride", description="Stationary ride response of tracked vehicles.",
+        epilog=f"Compiled programs are kept between runs in {_cache.CACHE_DIR_WORDS}; {_cache.CACHE_DIR_ENV} moves "
+               f"the folder, {_cache.NO_CACHE_ENV}=1 runs without it, deleting it is always safe.")
     parser.add_argument("--version", action="version", version=f"trackride_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
