@@ -57,14 +57,10 @@ def _writable(folder: Path) -> str | None:
     return None
 
 
-def enable_compilation_cache(environ=None, stream=None) -> Path | None:
-    """Point JAX's persistent compilation cache at :func:`cache_folder` for this process.
-
-    Every program is cached (``jax_persistent_cache_min_compile_time_secs`` 0,
-    ``jax_persistent_cache_min_entry_size_bytes`` -1: no size limit). Returns the folder, or
-    None where the cache is off or cannot be written (one note on ``stream``, default standard
-    error). Never raises for the folder; a later write error is a warning of JAX's, not a failure.
-    """
+def writable_cache_folder(environ=None, stream=None) -> Path | None:
+    """:func:`cache_folder`, created where missing, or None where the cache is off or the folder
+    cannot be written (then one note on ``stream``, default standard error). Never raises for the
+    folder. Imports no JAX."""
     folder = cache_folder(environ)
     if folder is None:
         return None
@@ -73,11 +69,27 @@ def enable_compilation_cache(environ=None, stream=None) -> Path | None:
         print(f"trackride: note: compilation cache off for this run: cannot write {folder} ({why}); "
               f"set {CACHE_DIR_ENV} to another folder or {NO_CACHE_ENV}=1", file=stream or sys.stderr)
         return None
+    return folder
+
+
+def use_compilation_cache(folder: Path) -> None:
+    """Point JAX's persistent compilation cache at ``folder`` for this process, every program
+    cached (``jax_persistent_cache_min_compile_time_secs`` 0,
+    ``jax_persistent_cache_min_entry_size_bytes`` -1: no size limit). A later read or write
+    error is a warning of JAX's (``jax_raise_persistent_cache_errors`` is off), not a failure."""
     import jax
 
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def enable_compilation_cache(environ=None, stream=None) -> Path | None:
+    """:func:`writable_cache_folder`, then :func:`use_compilation_cache` on it; returns the folder
+    or None (cache off or not writable)."""
+    folder = writable_cache_folder(environ, stream)
+    if folder is not None:
+        use_compilation_cache(folder)
     return folder
 
 

@@ -142,7 +142,7 @@ def main(argv=None, *, as_command: bool = False) -> int:
 
     ``as_command`` (set by :func:`console_main`, the ``trackride`` process): use the persistent
     compilation cache (:func:`._cache.enable_compilation_cache`) and print one "computing ..."
-    line on standard error when the command is still at work after 2 s. Called in-process (the
+    line on standard error when the command is still at work 2 s after its arguments were parsed. Called in-process (the
     default), neither: the caller's JAX settings and standard error are left as they are.
     """
     parser = build_parser()
@@ -151,15 +151,18 @@ def main(argv=None, *, as_command: bool = False) -> int:
     args.argv = tuple(argv)  # the command line, for the provenance header of every file written
     created = _folders_out_creates(args)
     try:
-        from .. import _api  # noqa: F401  (the library as `import trackride_jax` gives it: float64 first)
+        notice, folder = contextlib.nullcontext(), None
+        if as_command:  # the notice's clock starts before the library's import (1.5-5 s of the wait)
+            folder = _cache.writable_cache_folder()
+            notice = _cache.SlowNotice(args.command, folder)
+        with notice:
+            from .. import _api  # noqa: F401  (the library as `import trackride_jax` gives it: float64 first)
 
-        _check_out(args)  # before any work: an unwritable --out fails in seconds, not after the run
-
-        notice = contextlib.nullcontext()
-        if as_command:
-            notice = _cache.SlowNotice(args.command, _cache.enable_compilation_cache())
-        with interrupt_outside_gc_callbacks(), notice:
-            code = args.func(args)
+            _check_out(args)  # before any work: an unwritable --out fails in seconds, not after the run
+            if folder is not None:
+                _cache.use_compilation_cache(folder)
+            with interrupt_outside_gc_callbacks():
+                code = args.func(args)
         if code:
             _remove_empty(created)
         return code
