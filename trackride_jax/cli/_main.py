@@ -141,9 +141,10 @@ def main(argv=None, *, as_command: bool = False) -> int:
     """Run one ``trackride`` command line (default ``sys.argv[1:]``); returns its exit status.
 
     ``as_command`` (set by :func:`console_main`, the ``trackride`` process): use the persistent
-    compilation cache (:func:`._cache.enable_compilation_cache`) and print one "computing ..."
-    line on standard error when the command is still at work 2 s after its arguments were parsed. Called in-process (the
-    default), neither: the caller's JAX settings and standard error are left as they are.
+    compilation cache (:func:`._cache.use_compilation_cache`) and print one "computing ..." line
+    on standard error when the command is still at work 2 s after its arguments were parsed.
+    Called in-process (the default), neither: the caller's JAX settings and standard error are
+    left as they are.
     """
     parser = build_parser()
     argv = _negative_values(sys.argv[1:] if argv is None else argv)
