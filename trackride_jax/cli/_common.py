@@ -8,9 +8,10 @@ import math
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
-from ..model._vehicle import paper_vehicle
+
+# The library (and with it JAX) is imported inside the functions that use it: building the parser
+# and answering --help imports neither.
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -50,6 +51,9 @@ def _check_speed_values(speeds, text):
 
 def vehicle_from_args(args):
     """The vehicle of ``--vehicle`` (default: the paper's), with ``--k-s`` / ``--c-s`` applied to every wheel."""
+    from .. import io as tio
+    from ..model._vehicle import paper_vehicle
+
     if args.vehicle:
         vehicle = tio.load_vehicle(args.vehicle)
     else:
@@ -106,6 +110,7 @@ def terrain_from_args(args):
     The default terrain (sigma2 = 0.01 m^2, alpha = 1.5 rad/m) is described where the command
     names its terrain (:func:`terrain_words`, :func:`provenance`; :func:`default_terrain_note`).
     """
+    from .. import io as tio
     from ..model._terrain import Terrain
 
     if getattr(args, "terrain", None):

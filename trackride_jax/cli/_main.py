@@ -10,15 +10,21 @@
     trackride modes [--vehicle FILE] [--out DIR]
     trackride sensitivity [--vehicle FILE] [--speeds ...] [--outputs bounce,pitch,...] [--out DIR]
     trackride tune [--vehicle FILE] [--measure hull|iso|absorbed_power] [--steps N] [--out DIR] [--resume]
+
+Building the parser imports neither the library nor JAX (``--help``, ``--version`` and argument
+errors answer in a fraction of a second); the library is imported once a command runs. The
+command process keeps its compiled programs in a persistent cache (:mod:`._cache`:
+``TRACKRIDE_CACHE_DIR``, ``TRACKRIDE_NO_CACHE=1``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from .._errors import InvalidParameterError
-from . import _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
+from . import _cache, _metrics, _mobility, _modes, _psd, _reproduce, _rms, _sensitivity, _terrain, _tune
 from ._common import CommandParser, interrupt_outside_gc_callbacks
 from ._common import parse_speeds  # noqa: F401  (public: trackride_jax.cli.parse_speeds)
 from ._reproduce import run_reproduce  # noqa: F401  (public: trackride_jax.cli.run_reproduce)
@@ -31,7 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``trackride`` argument parser with every command of :data:`COMMANDS`."""
     from .. import __version__
 
-    parser = CommandParser(prog="trackride", description="Stationary ride response of tracked vehicles.")
+    parser = CommandParser(
+        prog="trackride", description="Stationary ride response of tracked vehicles.",
+        epilog=f"Compiled programs are kept between runs in {_cache.CACHE_DIR_WORDS}; {_cache.CACHE_DIR_ENV} moves "
+               f"the folder, {_cache.NO_CACHE_ENV}=1 runs without it, deleting it is always safe.")
     parser.add_argument("--version", action="version", version=f"trackride_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
@@ -128,16 +137,33 @@ def _negative_values(argv):
     return out
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, as_command: bool = False) -> int:
+    """Run one ``trackride`` command line (default ``sys.argv[1:]``); returns its exit status.
+
+    ``as_command`` (set by :func:`console_main`, the ``trackride`` process): use the persistent
+    compilation cache (:func:`._cache.use_compilation_cache`) and print one "computing ..." line
+    on standard error when the command is still at work 2 s after its arguments were parsed.
+    Called in-process (the default), neither: the caller's JAX settings and standard error are
+    left as they are.
+    """
     parser = build_parser()
     argv = _negative_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = tuple(argv)  # the command line, for the provenance header of every file written
     created = _folders_out_creates(args)
     try:
-        _check_out(args)  # before any work: an unwritable --out fails in a second, not after the run
-        with interrupt_outside_gc_callbacks():
-            code = args.func(args)
+        notice, folder = contextlib.nullcontext(), None
+        if as_command:  # the notice's clock starts before the library's import (1.5-5 s of the wait)
+            folder = _cache.writable_cache_folder()
+            notice = _cache.SlowNotice(args.command, folder)
+        with notice:
+            from .. import _api  # noqa: F401  (the library as `import trackride_jax` gives it: float64 first)
+
+            _check_out(args)  # before any work: an unwritable --out fails in seconds, not after the run
+            if folder is not None:
+                _cache.use_compilation_cache(folder)
+            with interrupt_outside_gc_callbacks():
+                code = args.func(args)
         if code:
             _remove_empty(created)
         return code
@@ -182,7 +208,7 @@ def console_main() -> None:
     """
     import os
 
-    code = main()
+    code = main(as_command=True)
     if code == 130:
         for stream in (sys.stdout, sys.stderr):
             try:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
-from ..model._terrain import Terrain
 from ._common import add_common, parse_station, provenance, uninterrupted, vehicle_from_args, warn_implausible
 
 
@@ -41,8 +39,10 @@ def cmd_mobility(args) -> int:
     import warnings
     from pathlib import Path
 
+    from .. import io as tio
     from .._errors import AllWavelengthRoughnessWarning
     from ..analysis._mobility import INCH, all_wavelength_words, mobility_curve
+    from ..model._terrain import Terrain
     from ..plotting._figures import plot_mobility_curves, station_label
 
     # (CSV key, legend label, vehicle): the CSV keys are as they always were; the labels are the

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 from ._common import (
     add_common,
@@ -36,6 +35,7 @@ def psd_title(metric: str, speed: float, station) -> str:
 def cmd_psd(args) -> int:
     from pathlib import Path
 
+    from .. import io as tio
     from ..outputs import _metrics as m
     from ..plotting._figures import plot_psd
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import re
 
-from .. import io as tio
 from .._errors import InvalidParameterError
 
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "ft": 0.3048}
@@ -45,6 +44,7 @@ def cmd_terrain(args) -> int:
     import sys
     from pathlib import Path
 
+    from .. import io as tio
     from ..model._profile_fit import fit_profile
 
     distance, elevation = tio.load_profile(args.profile, distance_unit=UNITS[args.distance_unit],
