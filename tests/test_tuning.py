@@ -240,6 +240,54 @@ def test_keyboard_interrupt_keeps_best_and_resume_continues(problem):
     assert early.stopped_by == "callback" and early.steps == 3
 
 
+def test_a_baseline_on_its_bounds_starts_there_exactly():
+    # c_s on both default c_bounds: exp(log 2000.0) = 1999.9999999999998 and exp(log 1e5) = 100000.00000000001
+    # lie outside them, so a projection through the logarithm alone refused this baseline
+    lo, hi = tu.DEFAULT_C_BOUNDS
+    v = damped_n3().replace(c_s=[lo, 8000.0, hi])
+    p = tu.TuningProblem(v, TERRAIN, tu.MissionProfile(SPEEDS), travel_limit=TRAVEL)
+    np.testing.assert_array_equal(p.initial_values, np.concatenate([v.k_s, v.c_s]))  # the values as given, bitwise
+    u = p.initial_position()
+    assert np.all(np.isfinite(u)) and u[3] < -27 and u[5] > 27
+    res = tu.tune(p, "adam", max_steps=0)
+    np.testing.assert_array_equal(res.values[[3, 5]], [lo, hi])  # the bounds bitwise, the rest to rounding
+    np.testing.assert_allclose(res.values, p.initial_values, rtol=1e-15)
+    np.testing.assert_array_equal(np.asarray(res.vehicle.c_s)[[0, 2]], [lo, hi])
+    # a few rounding units past a bound is on it (snapped); further out is refused, naming the parameter
+    eps = np.finfo(float).eps
+    near = tu.TuningProblem(v.replace(c_s=[lo * (1 - 2 * eps), 8000.0, hi * (1 + 2 * eps)]), TERRAIN,
+                            tu.MissionProfile(SPEEDS), travel_limit=TRAVEL)
+    np.testing.assert_array_equal(near.initial_values[3:], [lo, 8000.0, hi])
+    with pytest.raises(ValueError, match=r"c_s\[1\] = .* lies outside c_bounds"):
+        tu.TuningProblem(v.replace(c_s=[lo * (1 - 1e-9), 8000.0, hi]), TERRAIN, tu.MissionProfile(SPEEDS))
+
+
+def test_a_result_on_its_bounds_restarts_and_round_trips_exactly(problem, tmp_path):
+    # c_s[1] far below its lower bound and c_s[3] far above its upper one in the box map: exp(log lo + span
+    # sigmoid(u)) rounds one unit past each bound there, as an optimiser pressing on a bound ends
+    u = problem.initial_position().copy()
+    u[3], u[5] = -60.0, 60.0
+    raw = np.asarray(problem.values_from_position(u))
+    assert raw[3] < problem.lower[3] and raw[5] > problem.upper[5]  # the rounding this guards against
+    res = tu.tune(problem, "adam", max_steps=0, start=u)
+    np.testing.assert_array_equal(res.values[[3, 5]], [problem.lower[3], problem.upper[5]])
+    np.testing.assert_array_equal(np.asarray(res.vehicle.c_s)[[0, 2]], [problem.lower[3], problem.upper[5]])
+    assert np.all((res.values >= problem.lower) & (res.values <= problem.upper))
+    path = tmp_path / "tuned.toml"
+    tio.save_vehicle(path, res.vehicle)
+    back = tio.load_vehicle(path)
+    for field in ("k_s", "c_s"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(res.vehicle, field))
+    for start in (res.vehicle, back, res.position):
+        again = tu.tune(problem, "adam", max_steps=0, start=start)
+        np.testing.assert_array_equal(again.values[[3, 5]], res.values[[3, 5]])  # on the bounds, bitwise
+        np.testing.assert_allclose(again.values, res.values, rtol=1e-14)
+    # the metrics are those of the design on its bounds (the core API on the file's vehicle)
+    acc = tr.rms_hull_accelerations(back, TERRAIN, np.asarray(SPEEDS))
+    np.testing.assert_allclose(again.metrics.bounce[0], acc.bounce, rtol=1e-10)
+    assert again.constraints.at_bounds == ("c_s[1]", "c_s[3]")
+
+
 BAD_PROBLEMS = [
     ("weights", lambda: tu.MissionProfile([1.0, 2.0], weights=[-1.0, 2.0])),
     ("weights", lambda: tu.MissionProfile([1.0, 2.0], weights=[0.0, 0.0])),
@@ -334,6 +382,33 @@ def test_cli_tune_writes_files_that_read_back(tmp_path, capsys):
     assert header[-1] == "terrain_model" and {r[-1] for r in rows} == {repr(TERRAIN)}
 
 
+def test_cli_retunes_its_own_tuned_vehicle_with_parameters_on_their_bounds(tmp_path, capsys, monkeypatch):
+    # the baseline's c_s on both default bounds: the tuned file of a run of no steps holds them, and a
+    # run from that file keeps them over its steps (the cost presses on both bounds). The first run is
+    # of no steps so that both runs have the baseline's structure (the compiled step of the tests
+    # above); a travel limit the few steps meet (a violated one ends the command with status 3).
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr(tio, "save_figure", lambda fig, path, dpi=120: plt.close(fig))  # PNGs: tested above
+    lo, hi = tu.DEFAULT_C_BOUNDS
+    vfile = tmp_path / "three.toml"
+    tio.save_vehicle(vfile, damped_n3().replace(c_s=[lo, 8000.0, hi]))
+    common = ["--speeds", "3,8,14", "--travel-limit", "0.6", "--min-hull-frequency", "0", "--quiet"]
+    assert _run(["tune", "--vehicle", str(vfile), "--out", str(tmp_path / "a"), "--steps", "0", *common]) == 0
+    first = tio.load_vehicle(tmp_path / "a" / "tuned_vehicle.toml")
+    np.testing.assert_array_equal(np.asarray(first.c_s)[[0, 2]], [lo, hi])
+    ckpt = tio.load_vehicle(tmp_path / "a" / "checkpoint_vehicle.toml")  # the same design, the same bits
+    np.testing.assert_array_equal(np.asarray(ckpt.c_s), np.asarray(first.c_s))
+    np.testing.assert_array_equal(json.loads((tmp_path / "a" / "checkpoint.json").read_text())["values"][3:],
+                                  np.asarray(first.c_s))
+    assert _run(["tune", "--vehicle", str(tmp_path / "a" / "tuned_vehicle.toml"), "--out", str(tmp_path / "b"),
+                 "--steps", "3", *common]) == 0
+    assert "cost:    baseline" in capsys.readouterr().out
+    second = tio.load_vehicle(tmp_path / "b" / "tuned_vehicle.toml")
+    np.testing.assert_array_equal(np.asarray(second.c_s)[[0, 2]], [lo, hi])
+    assert np.all(np.asarray(second.k_s) != np.asarray(first.k_s))  # the steps moved the free parameters
+
+
 def test_cli_interrupt_writes_checkpoint_and_resume_continues(tmp_path, monkeypatch, capsys):
     vfile = tmp_path / "three.toml"
     tio.save_vehicle(vfile, damped_n3())
@@ -426,7 +501,7 @@ def test_default_optimiser_converges_to_scipy_lbfgsb_on_a_constrained_two_terrai
     assert res.cost == pytest.approx(ref.fun, rel=1e-9)
     assert np.all((res.values >= p.lower) & (res.values <= p.upper))
     assert np.any(np.isclose(res.values, p.lower, rtol=1e-9))  # the optimum holds k_s[1] on its bound
-    again = tu.tune(p, start=res.vehicle, max_steps=5)  # a result on a bound restarts (1e-12 inside it)
+    again = tu.tune(p, start=res.vehicle, max_steps=5)  # a result on a bound restarts from it
     assert again.cost == pytest.approx(res.cost, rel=1e-9)
 
 

@@ -298,7 +298,7 @@ def write_checkpoint(out: Path, problem, position, step, best_step, best_cost) -
     tio.save_vehicle(out / "checkpoint_vehicle.toml", vehicle, name=f"tuning checkpoint, step {int(step)}")
     payload = dict(format=CHECKPOINT_FORMAT, version=CHECKPOINT_VERSION, step=int(step), best_step=int(best_step),
                    best_cost=float(best_cost), position=[float(x) for x in position],
-                   values=[float(x) for x in np.asarray(problem.values_from_position(position))],
+                   values=[float(x) for x in problem.values_in_bounds(position)],
                    settings=problem.settings(), baseline=_baseline_dict(problem.vehicle))
     tio.atomic_write_text(out / "checkpoint.json", json.dumps(payload, indent=1) + "\n")
 
@@ -333,7 +333,7 @@ def read_checkpoint(out: Path, problem) -> dict:
 
 
 def _concrete_vehicle(problem, position):
-    values = np.asarray(problem.values_from_position(position))
+    values = problem.values_in_bounds(position)  # the bound itself for a parameter on it (restarts)
     vehicle = problem.vehicle_from_values(values)
     return problem.vehicle.replace(k_s=np.asarray(vehicle.k_s), c_s=np.asarray(vehicle.c_s))
 

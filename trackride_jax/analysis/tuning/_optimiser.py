@@ -298,7 +298,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
                             np.asarray(columns[7], dtype=float).reshape(-1, problem.n_params))
     position = np.asarray(best[2])
     # exactly inside the bounds: exp(log lo + span sigmoid(u)) can round one unit past a bound
-    values = np.clip(np.asarray(problem.values_from_position(position)), problem.lower, problem.upper)
+    values = problem.values_in_bounds(position)
     vehicle = jax.device_get(problem.vehicle_from_values(values))
     vehicle = problem.vehicle.replace(k_s=np.asarray(vehicle.k_s), c_s=np.asarray(vehicle.c_s))
     metrics = problem.evaluate(vehicle)

@@ -148,7 +148,7 @@ def pareto_curve(problem: TuningProblem, kind: str, limits, *, max_steps: int = 
 
 def _metrics(problem, kind, u):
     """Exact metrics of each optimum, eagerly (the limit does not enter them)."""
-    values = np.clip(np.asarray(jax.vmap(problem.values_from_position)(jnp.asarray(u))), problem.lower, problem.upper)
+    values = problem.values_in_bounds(u)
     p = values.shape[0]
     comfort_cost, mission, worst = (np.empty(p) for _ in range(3))
     for j in range(p):

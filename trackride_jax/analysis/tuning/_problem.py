@@ -98,6 +98,15 @@ class ConstraintStatus(NamedTuple):
 
 
 _EDGE = 1e-12  # closest approach of a restart position to a bound, as a fraction of the log box
+_ON_BOUND_ULPS = 8  # a value this many float64 rounding units (relative) past a bound is on it: a mean's rounding
+
+
+def _snap_to_bounds(values, lower, upper):
+    """``values`` with those on a bound or within ``_ON_BOUND_ULPS`` rounding units past it set to the
+    bound itself (values further out are kept, for the caller to refuse)."""
+    tol = _ON_BOUND_ULPS * np.finfo(np.float64).eps
+    values = np.where((values < lower) & (values >= lower * (1 - tol)), lower, values)
+    return np.where((values > upper) & (values <= upper * (1 + tol)), upper, values)
 
 
 BINDING_MARGIN = 0.02  # a met constraint with less relative room than this is reported as binding
@@ -449,7 +458,8 @@ class TuningProblem:
         return f"{field}[{','.join(str(i + 1) for i in group)}]"  # labels: wheel 1 = leading wheel
 
     def _project(self, vehicle):
-        """Values of the parameters that represent ``vehicle`` (geometric mean over each group)."""
+        """Values of the parameters that represent ``vehicle`` (geometric mean over each group; a group
+        of equal values is that value exactly, so a design's values, bounds included, round-trip)."""
         k = np.asarray(vehicle.k_s, dtype=float)
         c = np.asarray(vehicle.c_s, dtype=float)
         values = []
@@ -460,10 +470,11 @@ class TuningProblem:
                     raise InvalidParameterError(
                         f"{field} of wheel(s) {list(g)} must be positive to start from, got {format_value(vals)}"
                         + (" (give undamped_wheels for wheels without a damper)" if field == "c_s" else ""))
-                values.append(float(np.exp(np.mean(np.log(vals)))))
-        values = np.array(values)
+                # exp(log p) is not p to the last bit (exp(log 2000.0) = 1999.9999999999998)
+                values.append(float(vals[0]) if np.all(vals == vals[0]) else float(np.exp(np.mean(np.log(vals)))))
+        values = _snap_to_bounds(np.array(values), self.lower, self.upper)
         for i, name in enumerate(self.parameter_names):
-            if not self.lower[i] < values[i] < self.upper[i]:
+            if not self.lower[i] <= values[i] <= self.upper[i]:
                 bname = "k_bounds" if name.startswith("k") else "c_bounds"
                 raise InvalidParameterError(
                     f"{name} = {values[i]!r} [{self.parameter_units[i]}] of the starting design lies outside "
@@ -535,6 +546,24 @@ class TuningProblem:
     def values_from_position(self, u):
         """Parameter values [N/m for k_s, N s/m for c_s] at position u (jittable)."""
         return _position_to_values(self._data, jnp.asarray(u, dtype=jnp.float64))
+
+    def values_in_bounds(self, u) -> np.ndarray:
+        """Parameter values [N/m, N s/m] at concrete position(s) u, shape (..., n_params), inside the
+        bounds exactly (numpy): those of :meth:`values_from_position` (which can round one unit past
+        a bound), clipped to the bounds, and the bound itself where u is at or beyond the position a
+        value on that bound starts from (x <= 2e-12 of the log box from its end, see
+        :meth:`position_from_values`). So a result on a bound is the bound's value, and a design
+        saved, read back and restarted from keeps it exactly."""
+        from scipy.special import expit
+
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape[-1:] != (self.n_params,):
+            raise InvalidParameterError(f"u must have {self.n_params} entries {list(self.parameter_names)} in its "
+                                        f"last axis, got shape {u.shape}")
+        values = np.asarray(self.values_from_position(u))  # elementwise: any leading axes
+        values = np.clip(values, self.lower, self.upper)
+        values = np.where(expit(u) <= 2 * _EDGE, self.lower, values)
+        return np.where(expit(-u) <= 2 * _EDGE, self.upper, values)
 
     def vehicle_from_values(self, values) -> Vehicle:
         """The design with these parameter values (k_s, c_s per the parametrisation; jittable)."""
