@@ -75,6 +75,32 @@ def test_bad_field_value_in_file_names_file_and_field(tmp_path, capsys):
     assert cli.main(["rms", "--speeds", "0,5"]) == 2
 
 
+def _position_of(text, char):
+    """(byte offset in the Latin-1 bytes, line, column) of the first ``char`` in ``text``, counted on the text."""
+    i = text.index(char)
+    return len(text[:i].encode("latin-1")), text.count("\n", 0, i) + 1, i - text.rfind("\n", 0, i)
+
+
+def test_vehicle_file_not_utf8_names_file_and_position(tmp_path, capsys):
+    # a file saved as Latin-1 (an accented name): its first non-UTF-8 byte is named with its position
+    text = tio.vehicle_to_toml(VEHICLES["n3"]()).replace("k_w =", "# ressort de pneu, d\u00e9j\u00e0 mesur\u00e9\nk_w =")
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(text.encode("latin-1"))
+    offset, line, column = _position_of(text, "\u00e9")
+    with pytest.raises(tio.VehicleFileError) as info:
+        tio.load_vehicle(path)
+    assert str(info.value) == (f"vehicle file {path}: not UTF-8 text: byte 0xe9 at byte offset {offset} (line {line}, "
+                               f"column {column}: invalid continuation byte); save the file as UTF-8")
+    assert cli.main(["rms", "--vehicle", str(path), "--speeds", "4"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"trackride: error: {info.value}\n"  # the one-line error, status 2
+    # the same text as UTF-8 reads, and so do Windows line ends (CRLF)
+    path.write_bytes(text.replace("\n", "\r\n").encode("utf-8"))
+    back = tio.load_vehicle(path)
+    for field, value in VEHICLES["n3"]().to_dict().items():
+        np.testing.assert_array_equal(getattr(back, field), value)
+
+
 def test_atomic_write_keeps_previous_file_on_failure(tmp_path, monkeypatch):
     path = tmp_path / "out.csv"
     tio.write_csv(path, ["a"], [[1.0]])

@@ -133,3 +133,10 @@ def test_bad_profile_file_names_the_line(tmp_path):
     assert main(["terrain", "fit", str(path), "--out", str(tmp_path / "o")]) == 2
     with pytest.raises(tr.InvalidParameterError, match="line 3"):
         tr.io.load_profile(path)
+    # a byte that is not UTF-8 (a Latin-1 degree sign in a comment): named by offset, line and column
+    path.write_bytes(b"distance,elevation\n# temp 20\xb0C\n0.0,0.1\n")
+    with pytest.raises(tr.InvalidParameterError) as info:
+        tr.io.load_profile(path)
+    assert str(info.value) == (f"profile file {path}: not UTF-8 text: byte 0xb0 at byte offset 28 (line 2, column 10: "
+                               "invalid start byte); save the file as UTF-8")
+    assert main(["terrain", "fit", str(path), "--out", str(tmp_path / "o")]) == 2

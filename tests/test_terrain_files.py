@@ -51,6 +51,22 @@ def test_bad_terrain_files_name_file_and_field(tmp_path, text, match):
     assert str(path) in str(info.value)
 
 
+def test_terrain_file_not_utf8_names_file_and_position(tmp_path, capsys):
+    text = 'name = "piste d\u2019essai"\nmodel = "first_order"  # \u00ab gravier \u00bb\nsigma2 = 0.01\nalpha = 1.5\n'
+    path = tmp_path / "cp1252.toml"
+    path.write_bytes(text.encode("cp1252"))  # Windows-1252: the quote is 0x92, the guillemet 0xab
+    with pytest.raises(tr.InvalidParameterError) as info:
+        tr.load_terrain(path)
+    # counted on the text above: 'name = "piste d' is 15 characters (and bytes) before the quote
+    assert str(info.value) == (f"terrain file {path}: not UTF-8 text: byte 0x92 at byte offset 15 (line 1, column 16: "
+                               "invalid start byte); save the file as UTF-8")
+    assert main(["rms", "--terrain", str(path), "--speeds", "5"]) == 2
+    assert capsys.readouterr().err == f"trackride: error: {info.value}\n"
+    path.write_text(text, encoding="utf-8")
+    back = tr.load_terrain(path)
+    assert (float(back.sigma2), float(back.alpha)) == (0.01, 1.5)
+
+
 def test_cli_terrain_option_equals_the_api(tmp_path, capsys):
     path = tmp_path / "iso.toml"
     path.write_text('model = "iso8608"\nclass = "E"\nwaviness = 1.8\nband = [0.05, 3.0]\n')

@@ -56,12 +56,29 @@ def _all_numbers(value) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-def _read_toml(path: Path, what: str, error) -> dict:
-    """The TOML table of a vehicle or terrain file, its optional ``name`` dropped; errors name the file."""
+def _read_text(path: Path, what: str, error) -> str:
+    """The text of a UTF-8 input file, newlines made ``\\n``; errors name the file and, for bytes that
+    are not UTF-8 (a file saved as Latin-1 or Windows-1252), the first one's offset, line and column."""
     try:
-        data = tomllib.loads(path.read_text())
+        raw = path.read_bytes()
     except OSError as exc:
         raise error(f"{what} {path}: cannot be read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        start = raw.rfind(b"\n", 0, exc.start) + 1  # the bytes before exc.start are valid UTF-8
+        line = raw.count(b"\n", 0, exc.start) + 1
+        column = len(raw[start:exc.start].decode("utf-8")) + 1
+        raise error(f"{what} {path}: not UTF-8 text: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} "
+                    f"(line {line}, column {column}: {exc.reason}); save the file as UTF-8") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")  # as Path.read_text's universal newlines
+
+
+def _read_toml(path: Path, what: str, error) -> dict:
+    """The TOML table of a vehicle or terrain file, its optional ``name`` dropped; errors name the file."""
+    text = _read_text(path, what, error)
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {path}: not valid TOML ({exc})") from None
     data.pop("name", None)
@@ -88,8 +105,8 @@ def load_terrain(path):
     """Read a terrain model from a TOML file (format in the module docstring).
 
     Raises:
-        TerrainFileError: unreadable or malformed file, unknown model or field, missing field,
-            or an invalid value; the message names the file and the field.
+        TerrainFileError: unreadable, not UTF-8 or malformed file, unknown model or field, missing
+            field, or an invalid value; the message names the file and the field (or the position).
     """
     from .model._exponential import ExponentialTerrain
     from .model._iso8608 import ISO8608Terrain
@@ -137,14 +154,11 @@ def load_profile(path, distance_unit=1.0, elevation_unit=1.0):
     (distance, elevation) in the units given as metres per unit (e.g. 1e-3 for mm).
 
     Raises:
-        TerrainFileError: unreadable file, wrong column count, non-numeric or missing values
-            (the message names the file and the line).
+        TerrainFileError: unreadable or not UTF-8 file, wrong column count, non-numeric or missing
+            values (the message names the file and the line).
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise TerrainFileError(f"profile file {path}: cannot be read ({exc.strerror})") from None
+    lines = _read_text(path, "profile file", TerrainFileError).splitlines()
     rows = []
     for k, line in enumerate(lines[1:], start=2):
         if not line.strip() or line.lstrip().startswith("#"):
@@ -200,8 +214,8 @@ def load_vehicle(path) -> Vehicle:
     """Read a vehicle from a TOML file (format in the module docstring).
 
     Raises:
-        VehicleFileError: unreadable or malformed file, unknown or missing field, or a field
-            with an invalid value; the message names the file and the field.
+        VehicleFileError: unreadable, not UTF-8 or malformed file, unknown or missing field, or a
+            field with an invalid value; the message names the file and the field (or the position).
     """
     path = Path(path)
     data = _read_toml(path, "vehicle file", VehicleFileError)
