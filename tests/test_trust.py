@@ -503,8 +503,9 @@ def test_invalid_traced_speeds_and_terrains_give_nan_not_a_number_that_looks_val
 
     good = np.asarray(f(0.01, 1.5, SPEEDS))
     assert good[1, 0] == pytest.approx(_scipy_hull(v, [8.0])[0, 0], rel=1e-9)
-    bad_speed = np.asarray(f(0.01, 1.5, jnp.array([1.5, -8.0, 20.0])))
-    assert np.all(np.isnan(bad_speed[1])) and np.array_equal(bad_speed[[0, 2]], good[[0, 2]])
+    for bad in (-8.0, 0.0, np.nan, np.inf):  # only that speed's results: the others bitwise as without it
+        bad_speed = np.asarray(f(0.01, 1.5, SPEEDS.at[1].set(bad)))
+        assert np.all(np.isnan(bad_speed[1])) and np.array_equal(bad_speed[[0, 2]], good[[0, 2]]), bad
     assert np.all(np.isnan(np.asarray(f(0.01, 1.5, jnp.array([1.5, 0.0, jnp.nan])))[1:]))
     for s2, alpha in ((-0.01, 1.5), (0.01, 0.0), (0.01, -1.5), (jnp.inf, 1.5)):
         assert np.all(np.isnan(np.asarray(f(s2, alpha, SPEEDS)))), (s2, alpha)
@@ -514,6 +515,41 @@ def test_invalid_traced_speeds_and_terrains_give_nan_not_a_number_that_looks_val
             tr.Terrain(**kwargs)
     with pytest.raises(tr.InvalidParameterError, match="speeds"):
         tr.rms_hull_accelerations(v, TERRAIN, [-8.0])
+
+
+def test_a_bad_or_too_slow_traced_speed_leaves_the_other_speeds_values_and_gradients_alone():
+    """A traced speed <= 0 or not finite, or one too slow for the static squarings of block
+    elimination's forcing exponentials (1e-4 m/s on the paper vehicle: lag steps of hours), is NaN
+    alone: the other speeds' values and the gradient of their sum are those of the same call with a
+    valid speed there (bitwise; the values to rounding those of a call without it, another compiled
+    shape), on the modal path and on block elimination, whose Lyapunov factors all speeds share."""
+    v = tr.paper_vehicle()
+    keep = jnp.array([True, False, True])
+
+    def bounce(k_s, speeds, solver):
+        return tr.rms_hull_accelerations(v.replace(k_s=k_s), TERRAIN, speeds, solver=solver).bounce
+
+    for solver, bads in (("auto", (0.0, -8.0, np.nan, np.inf)), ("bartels-stewart", (0.0, np.nan, 1e-4))):
+        def kept_sum(k, s):
+            out = bounce(k, s, solver)
+            return jnp.sum(jnp.where(keep, out, 0.0)), out
+
+        value_and_grad = jax.jit(jax.value_and_grad(kept_sum, has_aux=True))
+        (total, good), good_grad = jax.device_get(value_and_grad(v.k_s, SPEEDS))
+        np.testing.assert_allclose(good[[0, 2]], np.asarray(bounce(v.k_s, SPEEDS[jnp.array([0, 2])], solver)),
+                                   rtol=1e-14)  # a call without it, to rounding (another compiled shape)
+        for bad in bads:
+            (total_bad, out), grad = jax.device_get(value_and_grad(v.k_s, SPEEDS.at[1].set(bad)))
+            assert np.isnan(out[1]) and np.array_equal(out[[0, 2]], good[[0, 2]]), (solver, bad)
+            assert total_bad == total and np.all(np.isfinite(grad)) and np.array_equal(grad, good_grad), (solver, bad)
+    # a design the modal form refuses (identical wheels, no track tension): the default's fallback
+    same = tr.Vehicle(hull_mass=12000.0, hull_pitch_inertia=30000.0, wheel_mass=300.0,
+                      wheel_x=[-1.5, -0.5, 0.5, 1.5], k_s=1e5, c_s=1.5e4, k_w=8e5, k_tt=0.0)
+    jitted = jax.jit(lambda s: tr.rms_hull_accelerations(same, TERRAIN, s).bounce)
+    eager = np.asarray(tr.rms_hull_accelerations(same, TERRAIN, SPEEDS).bounce)
+    for bad in (0.0, 1e-4):
+        out = np.asarray(jitted(SPEEDS.at[1].set(bad)))
+        assert np.isnan(out[1]) and np.allclose(out[[0, 2]], eager[[0, 2]], rtol=1e-13, atol=0), bad
 
 
 def test_shapes_and_values_of_secondary_arguments_are_checked():

@@ -25,7 +25,8 @@ from .._validate import check_formulation, check_speeds  # noqa: F401  (re-expor
 from ._diagnose import ill_conditioned_message, inaccurate_message, not_stationary_message
 from .._errors import (InvalidParameterError, ModalIllConditionedError, NotStationaryError, SolveInaccurateError,
                       is_concrete, require_x64)
-from ._forcing import DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, squarings_needed
+from ._forcing import (DEFAULT_MAX_SQUARINGS, assemble_forcing, forcing_blocks, forcing_within_reach,
+                       squarings_needed)
 from ._auto import (MIN_RELATIVE_GAP, MODAL_ILL_CONDITIONED, NOT_STATIONARY, OK, SOLVE_INACCURATE,
                     attach_decomposition, design_cond, design_map, mode_diagnostics, on_cpu)
 from ._lyapunov import Auto, BartelsStewart, Kronecker, Modal, _solve_stack, get_solver, is_stable, stationary_by_lyapunov
@@ -174,9 +175,10 @@ def component_variances(fx, dx, lags, wavenumbers, speeds, rows, formulation, so
                                                               balance, default_squarings))(wavenumbers)
         status = jnp.max(status, axis=0)  # a design's own status, or SOLVE_INACCURATE where any component was
     # a traced speed that is not positive and finite cannot raise: its results are NaN, never a number
-    # that looks valid (a negative speed runs the terrain backwards through the same formulas)
+    # that looks valid (``variance_with_status`` already made them so; a select, not a product with
+    # NaN, so that the gradient of the other speeds' results stays finite)
     valid = jnp.isfinite(speeds) & (speeds > 0)
-    return out * jnp.where(valid, 1.0, jnp.nan).reshape((1, -1) + (1,) * (out.ndim - 2)), status
+    return jnp.where(valid.reshape((1, -1) + (1,) * (out.ndim - 2)), out, jnp.nan), status
 
 
 def conjugate_pairs(wavenumbers):
@@ -419,7 +421,10 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     by output filters. ``status`` (int scalar, see ``_auto``) is OK, NOT_STATIONARY or
     MODAL_ILL_CONDITIONED (an explicit modal solver on a design it cannot solve exactly); the
     result is NaN (values and gradients) unless it is OK, so a traced call never returns a
-    number that looks valid. Eager callers raise from ``status``.
+    number that looks valid. Eager callers raise from ``status``. A speed [m/s] that is not
+    positive and finite, or (block elimination) too slow for the static ``max_squarings`` of the
+    forcing exponentials, is NaN at that speed alone: the other speeds' values and gradients are
+    those of a call without it.
 
     Methods (the solver object decides): :class:`~trackride_jax.Auto` takes, per design, the
     modal closed form where ``_auto.mode_diagnostics`` finds it exact and block elimination
@@ -429,12 +434,28 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     ``default_squarings`` configure the forcing's matrix exponentials (``_forcing._propagate``).
     """
     want_z = rows is None
+    # One speed's trouble stays that speed's: a traced speed that is not positive and finite, and
+    # for block elimination one too slow for the static squarings of the forcing exponentials
+    # (``_forcing.expm_fixed``), is replaced before any arithmetic by a speed that is neither, and
+    # its result is NaN at the end. So no inf or NaN of it reaches what all speeds share, forward or
+    # backward: the Lyapunov factors (whose gradient sums every speed's residuals, a NaN times a zero
+    # cotangent included) and the design's finiteness test below; the other speeds' results and the
+    # gradients of them are those of a call without it, and an eager call (which refuses such speeds
+    # and sizes its squarings) computes exactly what it did.
+    speed_ok = jax.lax.stop_gradient(jnp.isfinite(speeds) & (speeds > 0))
+    speeds = jnp.where(speed_ok, speeds, _stand_in(speeds, speed_ok))
+    squarings = forcing_squarings(solver, default_squarings)
+
+    def within_reach():  # (per speed: the forcing is finite, the speeds block elimination takes)
+        reach = jax.vmap(lambda v: forcing_within_reach(formulation, fx, dx, alpha * v, lags / v, squarings,
+                                                        balance))(speeds)
+        return reach, jnp.where(reach, speeds, _stand_in(speeds, reach))
 
     # every traced value a branch uses travels in ``ops`` (a branch's pullback must not close over
     # a tracer of the trace it was built in); closures hold static settings only
     def elimination_with(lyap):
         def run(ops):
-            fx_, dx_, lags_, alpha_, speeds_, rows_, balance_ = ops[:7]
+            fx_, dx_, lags_, alpha_, _, rows_, balance_, speeds_ = ops[:8]
             z = _elimination(fx_, dx_, lags_, alpha_, speeds_, formulation, lyap, balance_, default_squarings)
             return z if want_z else _contract(z, rows_)
         return run
@@ -448,7 +469,7 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
     oscillatory = jnp.iscomplexobj(alpha)
 
     def modal(ops):
-        fx_, dx_, lags_, alpha_, speeds_, rows_, _, lam, v, w = ops
+        fx_, dx_, lags_, alpha_, speeds_, rows_, _, _, lam, v, w = ops
         dec = attach_decomposition(fx_, lam, v, w)
         if want_z or oscillatory:
             z = modal_covariance_unit(fx_, dx_, lags_, alpha_, speeds_, decomposition=dec)
@@ -463,32 +484,54 @@ def variance_with_status(fx, dx, lags, alpha, speeds, rows, formulation, solver,
                 f"solver={solver.name!r} runs on the CPU only (JAX has no eig/schur on {jax.default_backend()!r}); "
                 "use solver='auto' (the default: Kronecker there) or 'kronecker'")
         lyap = Kronecker(max_squarings=solver.max_squarings) if isinstance(solver, Auto) else solver
-        out = elimination_with(lyap)(ops)
+        reach, elim_speeds = within_reach()
+        out = elimination_with(lyap)(ops + (elim_speeds,))
+        too_slow = ~reach
         status = jnp.where(stationary_by_lyapunov(fx), OK, NOT_STATIONARY)
     else:
         lam, v, w, stationary, modal_ok = mode_diagnostics(fx)
         status = jnp.where(jnp.all(stationary), OK, NOT_STATIONARY)
         modal_form = formulation == "exact"  # the closed form is of the exact delayed covariance
+        too_slow = jnp.zeros(speeds.shape, dtype=bool)  # the modal closed form has no exponential to size
         if isinstance(solver, Auto):
             fallback = elimination_with(BartelsStewart(max_squarings=solver.max_squarings))
             if modal_form and solver.method is None:
-                out = design_cond(modal_ok, modal, fallback, ops + (lam, v, w))
+                reach, elim_speeds = within_reach()
+                out = design_cond(modal_ok, modal, fallback, ops + (elim_speeds, lam, v, w))
+                too_slow = ~reach & ~jax.lax.stop_gradient(modal_ok)
             elif modal_form and solver.method == "modal":  # an eager call's first pass (``resolve_auto``)
-                out = modal(ops + (lam, v, w))
+                out = modal(ops + (speeds, lam, v, w))
                 status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
             else:
-                out = design_map(fallback, ops)
+                reach, elim_speeds = within_reach()
+                out, too_slow = design_map(fallback, ops + (elim_speeds,)), ~reach
         elif isinstance(solver, Modal):
-            out = modal(ops + (lam, v, w)) if modal_form else elimination_with(solver)(ops)
+            if modal_form:
+                out = modal(ops + (speeds, lam, v, w))
+            else:
+                reach, elim_speeds = within_reach()
+                out, too_slow = elimination_with(solver)(ops + (elim_speeds,)), ~reach
             status = jnp.where(status != OK, status, jnp.where(modal_ok, OK, MODAL_ILL_CONDITIONED))
         else:
-            out = design_map(elimination_with(solver), ops)
+            reach, elim_speeds = within_reach()
+            out, too_slow = design_map(elimination_with(solver), ops + (elim_speeds,)), ~reach
+    keep = speed_ok & ~too_slow  # (S,): the speeds computed as themselves
     # a Lyapunov solve whose refinement did not converge is NaN (``_lyapunov.refined_solve``); a
-    # stationary design with a non-finite result is marked, so that an eager call raises
-    finite = jnp.all(jnp.isfinite(jax.lax.stop_gradient(out)))
+    # stationary design with a non-finite result at a speed it computed is marked, so that an eager
+    # call raises
+    flat = jnp.isfinite(jax.lax.stop_gradient(out)).reshape(out.shape[0], -1)
+    finite = jnp.all(jnp.all(flat, axis=1) | ~keep)
     status = jnp.where((status == OK) & ~finite, SOLVE_INACCURATE, status)
     status = jax.lax.stop_gradient(status)
-    return out * jnp.where(status == OK, 1.0, jnp.nan), status
+    keep = keep.reshape((-1,) + (1,) * (out.ndim - 1))
+    return jnp.where(keep, out * jnp.where(status == OK, 1.0, jnp.nan), jnp.nan), status
+
+
+def _stand_in(speeds, ok):
+    """The fastest of ``speeds`` [m/s] where ``ok``, or 1 m/s where none is (a scalar, no gradient): the
+    speed computed in place of the others, whose results are then discarded."""
+    fastest = jnp.max(jnp.where(ok, speeds, -jnp.inf), initial=-jnp.inf)
+    return jax.lax.stop_gradient(jnp.where(jnp.isfinite(fastest), fastest, 1.0))
 
 
 def output_variance_of_blocks(fx, dx, lags, alpha, speeds, rows, formulation, solver, balance=None,

@@ -62,8 +62,7 @@ def expm_fixed(a, max_squarings: int):
     e^A far beyond s would fill it with subnormal numbers, which are very slow on x86 CPUs.
     """
     b = _PADE13
-    norm = jax.lax.stop_gradient(jnp.max(jnp.sum(jnp.abs(a), axis=0)))
-    s = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / THETA13))
+    s = _squarings_of(a)
     s_used = jnp.clip(s, 0, max_squarings)
     a = a * jnp.exp2(-s_used)
     eye = jnp.eye(a.shape[0], dtype=a.dtype)
@@ -81,6 +80,12 @@ def expm_fixed(a, max_squarings: int):
 
     r = jax.lax.fori_loop(0, max_squarings, square, r)
     return jnp.where(s > max_squarings, jnp.nan, r)
+
+
+def _squarings_of(a):
+    """The squarings s = ceil(log2(||A||_1 / theta13)) :func:`expm_fixed` takes for ``a`` (float, no gradient)."""
+    norm = jax.lax.stop_gradient(jnp.max(jnp.sum(jnp.abs(a), axis=0)))
+    return jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / THETA13))
 
 
 def squarings_for(norm_delta: float) -> int:
@@ -118,14 +123,43 @@ def _propagate(fx, dx, beta, delta, h0, max_squarings, balance=None):
     computed as T e^{T^-1 M T} T^-1, exactly, from a matrix with a smaller norm (fewer squarings).
     """
     nx = fx.shape[0]
+    exponent, ratio = _exponent(fx, dx, beta, delta, h0, balance)
+    e = expm_fixed(exponent, max_squarings)
+    if ratio is not None:
+        e = e / ratio
+    return e[:nx, :nx], e[:nx, nx]
+
+
+def _exponent(fx, dx, beta, delta, h0, balance=None):
+    """(the matrix :func:`_propagate` exponentiates, the balancing ratio T_j / T_i or None)."""
+    nx = fx.shape[0]
     m = jnp.zeros((nx + 1, nx + 1), dtype=jnp.result_type(fx, beta, h0))  # complex for an oscillatory component
     m = m.at[:nx, :nx].set(fx).at[:nx, nx].set(dx @ h0).at[nx, nx].set(-beta)
     if balance is None:
-        e = expm_fixed(m * delta, max_squarings)
-    else:
-        ratio = balance[None, :] / balance[:, None]
-        e = expm_fixed(m * (ratio * delta), max_squarings) / ratio
-    return e[:nx, :nx], e[:nx, nx]
+        return m * delta, None
+    ratio = balance[None, :] / balance[:, None]
+    return m * (ratio * delta), ratio
+
+
+def _exponential_steps(formulation, beta, tau, dtype):
+    """(delta, h0) of each forcing exponential at one speed: the lag steps and terrain parts of
+    :func:`exact_forcing_blocks`, or the lags behind the leading wheel of :func:`paper_forcing_blocks`."""
+    if formulation == "exact":
+        return jnp.diff(tau), jnp.triu(jnp.exp(-beta * _lag_distance(tau)))[:, :-1].T
+    return tau[1:] - tau[0], jnp.eye(tau.shape[0], dtype=dtype)[:-1]
+
+
+def forcing_within_reach(formulation, fx, dx, beta, tau, max_squarings, balance=None):
+    """True when every matrix exponential of the forcing at one speed (beta = alpha V [rad/s], lags
+    tau [s]) needs at most ``max_squarings`` squarings, i.e. the forcing is finite (bool, no gradient).
+
+    The same matrices and the same squaring count as :func:`expm_fixed` takes in the forcing, so a
+    caller can replace a speed too slow for the static ``max_squarings`` before any arithmetic (its
+    result is NaN): no inf or NaN of it then reaches a quantity shared by every speed.
+    """
+    deltas, h0s = _exponential_steps(formulation, beta, tau, fx.dtype)
+    s = jax.vmap(lambda d, h0: _squarings_of(_exponent(fx, dx, beta, d, h0, balance)[0]))(deltas, h0s)
+    return jax.lax.stop_gradient(jnp.all(s <= max_squarings))
 
 
 def exact_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS, balance=None):
