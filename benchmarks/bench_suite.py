@@ -8,7 +8,7 @@ machine: a fixed pure-Python loop (about 10 ms of CPU) timed by its own CPU time
 (every 5 s, in a thread of this script: ~0.2 % of one core) and after the run. The loop does the
 same work every time, so its CPU time varies only with the machine (a shared host, its clock, the
 load of other guests), not with the test suite. Single probes are noisy (on the 2-core container
-used here 6-12 ms for the same loop, RESULTS.md stop 34); the median of those during a run (~45)
+used here 6-12 ms for the same loop, benchmarks/RESULTS.md); the median of those during a run (~45)
 is steadier, and with the run's CPU time it tells a slow machine from a slower suite: the same
 code took 423-554 s of CPU here. Measurement only: it writes nothing and changes no setting.
 """

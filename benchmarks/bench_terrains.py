@@ -1,4 +1,4 @@
-"""Cost of one evaluation per terrain model (issue 14: terrain models).
+"""Cost of one evaluation per terrain model.
 
     python benchmarks/bench_terrains.py
 

@@ -7,9 +7,8 @@ Independent parametrisation (7 k_s + 7 c_s), mission 1-18 m/s (uniform), the pap
 construction: validation and the compiled baseline evaluation), the compile time of the step
 function, and the wall time of the optimisation after compilation (best of ``--repeats``), per
 step taken (no tolerance stops the run: gtol = ftol = 0; ``--optimizer lbfgs`` for tune's default,
-whose steps include line-search trials). Until 2026-12-21 the script ran tune's default (L-BFGS,
-stopping on ftol) while it said Adam, and divided by ``--steps`` whatever the steps taken.
-Floor: 500 steps in under 10 s on a 2-core CPU (measure "hull"). A plain script, not a test.
+whose steps include line-search trials); it divides by the steps actually taken. Target: 500
+steps in under 10 s on a 2-core CPU (measure "hull"). A plain script, not a test.
 
 ``--solver kronecker`` on a CPU whose cores are shared: jax's LU of the 324 x 324 Kronecker
 operator runs through scipy's multi-threaded OpenBLAS and can be several times slower; run it

@@ -1,6 +1,6 @@
 """A pytest plugin that says where the test suite's time goes: JAX tracing, lowering, XLA compilation.
 
-The suite's wall time is mostly compilation of distinct programs (issue 12), so a timing per
+The suite's wall time is mostly compilation of distinct programs, so a timing per
 test is not enough to see what to change: this plugin records, per test and per module, the
 seconds JAX spends tracing to a jaxpr, lowering to MLIR and compiling with XLA (from
 ``jax.monitoring`` duration events), the number of XLA compilations, and which jitted functions

@@ -1,5 +1,5 @@
 """The CLI's contract at its edges: --out targets checked before any work, '-' and special files,
-Ctrl-C, single-speed metrics (issue 15 items 1, 3, 4, 5)."""
+Ctrl-C, single-speed metrics."""
 
 import os
 

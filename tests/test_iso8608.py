@@ -171,7 +171,7 @@ def _filter_psd(terrain, n):
 @pytest.mark.parametrize("w", TWO_SLOPES)
 def test_two_slope_spectrum_within_one_percent_including_the_kink(w):
     t = tr.ISO8608Terrain("C", w)
-    assert t.waviness == w and t.fit_error <= 8e-3  # default tolerance 0.8 %, below the 1 % floor
+    assert t.waviness == w and t.fit_error <= 8e-3  # default tolerance 0.8 %
     c, a = (np.asarray(x) for x in t.exponential_components())
     assert np.iscomplexobj(a) and np.all(a.real > 0) and t.noise_intensity() is None
     # the ISO target on a grid of its own (denser at the kink, and the kink itself), through the

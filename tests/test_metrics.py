@@ -146,8 +146,8 @@ def _fd(fn, x, rel=1e-4):
     return (-fn(x + 2 * h) + 8 * fn(x + h) - 8 * fn(x - h) + fn(x - 2 * h)) / (12 * h)
 
 
-# each metric on its own: an error in one cannot hide behind another's in a sum (until stop 31 one
-# test checked the gradient of their sum; the four programs take the same time, 14.5 s against 14.7 s)
+# each metric on its own: an error in one cannot hide behind another's in a sum (a gradient of
+# their sum would check less in the same time)
 _GRADIENT_METRICS = {
     "iso": lambda veh, s: (lambda iso: iso.vertical.sum() + iso.pitch.sum())(
         tr.iso_weighted_rms(veh, TERRAIN, s, station=-1.0)),

@@ -1,4 +1,4 @@
-"""The paper study (issue 7): `trackride reproduce --quick` end to end, its numbers against the
+"""The paper study: `trackride reproduce --quick` end to end, its numbers against the
 library, the Monte-Carlo check, and the consistency of the claims data."""
 
 import contextlib

@@ -1,5 +1,5 @@
 """Static equilibrium and modal properties against independent computations, and the modal
-tuning constraints (issue 13 item 1, modal part)."""
+tuning constraints."""
 
 import jax
 import numpy as np
@@ -28,7 +28,7 @@ def test_static_equilibrium_balances_forces_and_moments():
     chain = np.diag(np.r_[1, 2 * np.ones(5), 1]) - np.eye(7, k=1) - np.eye(7, k=-1)
     np.testing.assert_allclose(np.asarray(st.wheel_loads), spring + np.asarray(v.wheel_mass) * G + k_tt * chain @ y,
                                rtol=1e-10)
-    # the paper vehicle's figures quoted in issue 13: 0.43 m at the C.G., 99 mrad
+    # the paper vehicle at rest: 0.43 m sag at the C.G., 99 mrad trim (a hand computation of its statics)
     assert float(st.hull_sag) == pytest.approx(0.4265, abs=5e-4)
     assert float(st.pitch_trim) == pytest.approx(0.0993, abs=5e-4)
     # compression from the geometry: sag + x trim - wheel sag (all positive down)

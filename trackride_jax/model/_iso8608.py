@@ -7,7 +7,7 @@ a profile by its one-sided displacement PSD in spatial frequency n [cycles/m],
 
 with waviness w = 2 for the classification and classes A-H by G_d(n0): geometric means
 16, 64, 256, ... 262144 x 1e-6 m^3 (a factor 4 per class), class limits at half and double
-the mean (ISO 8608, as summarised in ../shared/notes/terrain.md; pinned by tests). Measured
+the mean (ISO 8608, its classification of road profiles by G_d(n0); pinned by tests). Measured
 profiles have w between about 1.5 and 3.5, and the standard also reports two-slope spectra
 (w1 below n0, w2 above it).
 
@@ -29,7 +29,7 @@ decades below the band to half a decade above it, the atom weights are found by 
 least squares on the relative error at log-spaced n in the band (scipy.optimize.nnls), and the
 density of the a_k is raised until the largest relative PSD error over the band, checked on a
 4x finer grid (and at n0) from the signed c_k the covariance methods use, is at most ``tolerance``
-(default 0.5 %; the issue's floor is 1 %). The model reports it (``fit_error``). Every
+(default 0.5 %). The model reports it (``fit_error``). Every
 covariance method, sweep, gradient, tuning mission, sensitivity, the Monte-Carlo simulator and
 the frequency-domain check then handle it exactly, as any terrain model (the response is
 linear in the components).
