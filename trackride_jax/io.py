@@ -37,6 +37,7 @@ optional ``name``)::
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import csv
 import io
 import os
@@ -427,11 +428,66 @@ def atomic_write_bytes(path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        staged = _FILE_SET.get()
+        if staged is None:
+            os.replace(tmp, path)
+        else:  # inside file_set(): renamed with the rest of the set
+            earlier = staged.pop(path, None)
+            if earlier is not None:  # the same file twice in one set: the last write wins
+                with contextlib.suppress(OSError):
+                    os.unlink(earlier)
+            staged[path] = tmp
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+_FILE_SET: contextvars.ContextVar = contextvars.ContextVar("trackride_file_set", default=None)
+"""The open :func:`file_set`'s staged files (final path -> temporary), or None outside one."""
+
+
+@contextlib.contextmanager
+def file_set():
+    """Write a set of output files all or nothing.
+
+    Inside the block every atomic write of this module (:func:`atomic_write_bytes`,
+    :func:`atomic_write_text`, :func:`write_csv`, :func:`save_figure`, :func:`save_vehicle`,
+    :func:`save_terrain`) goes to a temporary file next to its target and stays there; when the
+    block ends normally the temporaries are renamed into place, one rename per file; when it
+    raises (an error while computing or writing a later file, a full disk, Ctrl-C) every
+    temporary is removed and the targets are untouched. So a failure leaves the previous set of
+    files (or none), never part of a new set. Standard output and special files (FIFOs, devices)
+    are written at once, as outside a set. A set inside another joins the outer one. A file
+    written in the block reads back its previous content until the block ends.
+    """
+    if _FILE_SET.get() is not None:  # nested: the outer set commits
+        yield
+        return
+    staged: dict = {}
+    token = _FILE_SET.set(staged)
+    try:
+        yield
+    except BaseException:
+        _FILE_SET.reset(token)
+        _discard(staged.values())
+        raise
+    _FILE_SET.reset(token)
+    items = list(staged.items())
+    for k, (path, tmp) in enumerate(items):
+        try:
+            os.replace(tmp, path)
+        except BaseException as exc:
+            _discard(t for _, t in items[k:])
+            if isinstance(exc, OSError):
+                raise OutputPathError(f"cannot write {path} ({exc.strerror})") from None
+            raise
+
+
+def _discard(temporaries) -> None:
+    for tmp in temporaries:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def _umask() -> int:

@@ -223,23 +223,29 @@ def interrupt_outside_gc_callbacks():
 
 @contextlib.contextmanager
 def uninterrupted():
-    """Defer Ctrl-C (SIGINT) while a command writes its output files, then raise it.
+    """Write a command's output files as one set (:func:`trackride_jax.io.file_set`), deferring
+    Ctrl-C (SIGINT) until the set is in place, then raise it.
 
-    The files of a run are then all written or (interrupted before this block) none of them:
-    never a partial set. Each file is still written atomically. Outside the main thread (where
-    signal handlers cannot be set) the block runs as is; a process that ignores SIGINT (e.g. a
-    background job of a non-interactive shell) keeps ignoring it.
+    The files of a run are then all written or none of them, never a partial set: an error in the
+    middle (a full disk, a figure that fails) removes the new files' temporaries and leaves the
+    previous files as they were. Outside the main thread (where signal handlers cannot be set)
+    only Ctrl-C is not deferred; a process that ignores SIGINT (e.g. a background job of a
+    non-interactive shell) keeps ignoring it.
     """
     import signal
     import threading
 
+    from ..io import file_set
+
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-        yield
+        with file_set():
+            yield
         return
     caught = []
     previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
     try:
-        yield
+        with file_set():
+            yield
     finally:
         signal.signal(signal.SIGINT, previous)
     if caught:

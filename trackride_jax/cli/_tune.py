@@ -1,7 +1,7 @@
 """The ``trackride tune`` subcommand: suspension tuning from the command line.
 
     trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]] [--terrain FILE ...]
-                   [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
+                   [--measure hull|iso|absorbed_power|OUTPUT] [--parametrisation independent|shared|grouped]
                    [--groups "1,2;3,4,5;6,7"] [--steps 500] [--optimizer lbfgs|adam]
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
@@ -374,9 +374,11 @@ def _history_rows(problem, history):
 
 
 def _metrics_rows(problem, result):
+    from ..analysis.tuning import measure_unit
     from ..model._terrain import Terrain
+    from ..outputs._registry import _unit_suffix
 
-    unit = "W" if problem.measure == "absorbed_power" else "m_per_s2"
+    unit = _unit_suffix(measure_unit(problem.measure))  # the registry's column rule: m/s^2 -> m_per_s2
     header = ["terrain", "sigma2_m2", "alpha_rad_per_m", "speed_m_per_s", "time_share",
               f"baseline_{problem.measure}_{unit}", f"tuned_{problem.measure}_{unit}",
               "baseline_rms_bounce_m_per_s2", "tuned_rms_bounce_m_per_s2",
@@ -398,11 +400,10 @@ def _metrics_rows(problem, result):
 
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
-    from ..analysis.tuning import measure_unit
+    from ..analysis.tuning import measure_description, measure_unit
 
     unit = measure_unit(problem.measure)
-    what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
-            "absorbed_power": "absorbed power"}[problem.measure]
+    what = measure_description(problem.measure, n_stations=len(problem.settings()["stations"]))
     b, m = result.baseline_metrics, result.metrics
     lines = [f"# suspension tuning: measure {problem.measure}, parametrisation {problem.parametrisation}, "
              f"{problem.n_params} parameters, optimizer {result.optimizer}",

@@ -19,6 +19,20 @@ _MEASURE_LABELS = {
 }
 
 
+def _measure_label(measure: str) -> str:
+    """Axis label of a tuning measure: the words of :data:`_MEASURE_LABELS`, else the registry
+    output's ``label [unit]`` with its powers as mathtext (m/s^2 -> m/s$^2$)."""
+    import re
+
+    from ..outputs._registry import get_output
+
+    if measure in _MEASURE_LABELS:
+        return _MEASURE_LABELS[measure]
+    spec = get_output(measure)
+    unit = re.sub(r"\^([0-9.]+)", r"$^{\1}$", spec.unit)
+    return f"{spec.label} [{unit}]"
+
+
 def plot_cost_history(history) -> Figure:
     """Convergence of a tuning run.
 
@@ -64,7 +78,7 @@ def plot_cost_history(history) -> Figure:
 def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terrain_labels=None) -> Figure:
     """Ride before and after tuning against speed, one colour per terrain.
 
-    Panels: the tuning measure (rms [m/s^2] or absorbed power [W]), rms hull bounce
+    Panels: the tuning measure (rms [m/s^2], absorbed power [W], or a registry output in its unit), rms hull bounce
     acceleration [m/s^2] and rms hull pitch acceleration [rad/s^2] at the C.G., against speed V
     [m/s]; dashed = baseline, solid = tuned. One legend below the panels: a colour per terrain,
     then the two line styles. A long label is wrapped to its legend column, so the panels keep
@@ -73,7 +87,7 @@ def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terr
     Args:
         baseline_metrics, metrics: :class:`~trackride_jax.TuningMetrics` of the two
             designs (arrays shaped (terrain, speed)).
-        measure: ``"hull"``, ``"iso"`` or ``"absorbed_power"`` (axis label).
+        measure: ``"hull"``, ``"iso"``, ``"absorbed_power"`` or a registry output name (axis label).
         terrain_labels: one short label per terrain (default "terrain 1", "terrain 2", ...).
     """
     from matplotlib.lines import Line2D
@@ -85,7 +99,7 @@ def plot_rms_before_after(baseline_metrics, metrics, measure: str = "hull", terr
     labels = list(terrain_labels) if terrain_labels else [f"terrain {t + 1}" for t in range(n_t)]
     fig = Figure(figsize=(12.0, 4.5), layout="constrained")
     axes = fig.subplots(1, 3)
-    panels = (("comfort", _MEASURE_LABELS.get(measure, measure)),
+    panels = (("comfort", _measure_label(measure)),
               ("bounce", "rms hull bounce acceleration [m/s$^2$]"),
               ("pitch", "rms hull pitch acceleration [rad/s$^2$]"))
     for ax, (field, ylabel) in zip(axes, panels):

@@ -97,4 +97,5 @@ from ._spec import OPTIMIZERS as OPTIMIZERS
 from ._spec import PARAMETRISATIONS as PARAMETRISATIONS
 from ._spec import STOP_REASONS as STOP_REASONS
 from ._spec import MissionProfile as MissionProfile
+from ._spec import measure_description as measure_description
 from ._spec import measure_unit as measure_unit

@@ -32,6 +32,24 @@ def measure_unit(measure: str) -> str:
     return MEASURE_UNITS[measure] if measure in MEASURE_UNITS else get_output(measure).unit
 
 
+MEASURE_DESCRIPTIONS = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
+                        "absorbed_power": "absorbed power"}
+
+
+def measure_description(measure: str, n_stations: int = 1) -> str:
+    """What a comfort measure's reported value is, in words: one of :data:`MEASURES`, or a registry
+    output (its ``description``, and how its rows combine: the root mean square over the wheels or
+    the ``n_stations`` stations, the mean for a mean-square output; a ``reduce="max"`` output is
+    its largest row). The unit is :func:`measure_unit`'s."""
+    if measure in MEASURE_DESCRIPTIONS:
+        return MEASURE_DESCRIPTIONS[measure]
+    spec = get_output(measure)
+    if spec.reduce is not None or spec.per == "one" or (spec.per == "station" and n_stations == 1):
+        return spec.description
+    over = "wheels" if spec.per == "wheel" else f"{n_stations} stations"
+    return f"{spec.description} ({'mean' if spec.mean_square else 'root mean square'} over the {over})"
+
+
 def _measure_spec(measure):
     """None for the combined measures (:data:`MEASURES`), else the registry output named ``measure``."""
     if measure in MEASURES:
