@@ -116,6 +116,27 @@ def test_atomic_write_keeps_previous_file_on_failure(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary left behind
 
 
+def test_file_set_writes_all_files_or_none(tmp_path):
+    from trackride_jax.cli._common import uninterrupted
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.txt"
+    tio.write_csv(a, ["x"], [[1.0]])
+    before = a.read_text()
+    for block in (tio.file_set, uninterrupted):  # uninterrupted(), the commands' block, is a file set
+        with pytest.raises(OSError, match="disk full"):
+            with block():
+                tio.write_csv(a, ["x"], [[2.0]])
+                assert a.read_text() == before  # staged: the new file is not in place yet
+                raise OSError(28, "disk full")  # what the next write would raise
+        assert a.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]
+    with tio.file_set():
+        tio.write_csv(a, ["x"], [[2.0]])
+        tio.atomic_write_text(b, "one")
+        tio.atomic_write_text(b, "two")  # twice in one set: the last write wins
+    assert a.read_text() == "x\n2.0\n" and b.read_text() == "two"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.txt"]
+
+
 def test_metrics_psd_modes_commands(tmp_path, capsys, monkeypatch):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

@@ -409,6 +409,94 @@ def test_cli_retunes_its_own_tuned_vehicle_with_parameters_on_their_bounds(tmp_p
     assert np.all(np.asarray(second.k_s) != np.asarray(first.k_s))  # the steps moved the free parameters
 
 
+def test_cli_tune_takes_a_registry_measure(tmp_path, capsys, monkeypatch):
+    # a registry output is a measure through the same path as hull/iso/absorbed_power: the full set
+    # of files, the column and the summary in the registry's unit, the values those of the public
+    # metric function (rms bounce at the C.G.)
+    import matplotlib.pyplot as plt
+    from helpers import csv_lines
+
+    monkeypatch.setattr(tio, "save_figure", lambda fig, path, dpi=120: (plt.close(fig),
+                                                                         tio.atomic_write_bytes(path, b"png")))
+    vfile = tmp_path / "three.toml"
+    tio.save_vehicle(vfile, damped_n3())
+    out = tmp_path / "run"
+    assert _run(["tune", "--vehicle", str(vfile), "--measure", "bounce", "--speeds", "3,8,14",
+                 "--min-hull-frequency", "0", "--steps", "0", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == sorted(ct.FILES)
+    expected = np.asarray(tr.rms_hull_accelerations(damped_n3(), TERRAIN, np.asarray(SPEEDS)).bounce)
+    header, *rows = list(csv.reader(csv_lines(out / "metrics.csv")))
+    assert "baseline_bounce_m_per_s2" in header and "tuned_bounce_m_per_s2" in header
+    np.testing.assert_allclose([float(r[header.index("baseline_bounce_m_per_s2")]) for r in rows], expected,
+                               rtol=1e-10)
+    line = next(ln for ln in text.splitlines() if ln.startswith("mission "))
+    assert line.startswith("mission rms hull bounce acceleration at the C.G.: baseline ")
+    assert line.count(" m/s^2 ") == 2
+    mission = np.sqrt(np.mean(expected**2))  # uniform time shares
+    assert float(line.split("baseline ")[1].split()[0]) == pytest.approx(mission, rel=1e-5)  # printed to 6 digits
+    assert line + "\n" in (out / "summary.txt").read_text()
+
+
+@pytest.mark.parametrize("measure, column, words", [
+    ("pitch", "pitch_rad_per_s2", "rms hull pitch acceleration [rad/s^2]"),
+    ("deflection", "deflection_m", "rms suspension deflection (root mean square over the wheels) [m]"),
+    ("max_wheel_load_ratio", "max_wheel_load_ratio_ratio", "largest rms dynamic / static wheel load over the "
+                                                            "wheels [1]"),
+    ("hull", "hull_m_per_s2", "rms hull acceleration sqrt(bounce^2 + (r pitch)^2) [m/s^2]"),
+    ("absorbed_power", "absorbed_power_W", "absorbed power [W]"),
+])
+def test_registry_measures_are_named_in_their_registry_words_and_unit(measure, column, words):
+    # the words, the unit and the metrics.csv column of every measure from one place (the registry
+    # for its outputs), the old names of hull/iso/absorbed_power kept; no compiled problem needed
+    from types import SimpleNamespace
+
+    from trackride_jax.plotting._tuning import _measure_label
+
+    assert f"{tu.measure_description(measure)} [{tu.measure_unit(measure)}]" == words
+    problem = SimpleNamespace(measure=measure, terrains=[TERRAIN], mission=tu.MissionProfile([3.0]))
+    m = SimpleNamespace(comfort=np.ones((1, 1)), bounce=np.ones((1, 1)), pitch=np.ones((1, 1)),
+                        deflection=np.ones((1, 1, 3)), load_ratio=np.ones((1, 1, 3)))
+    header, _ = ct._metrics_rows(problem, SimpleNamespace(baseline_metrics=m, metrics=m))
+    assert header[5:7] == [f"baseline_{column}", f"tuned_{column}"]
+    if measure not in tu.MEASURES:
+        assert _measure_label(measure).startswith(tr.OUTPUTS[measure].label)
+    assert "2 stations" in tu.measure_description("wk_vertical", n_stations=2)
+
+
+def test_cli_tune_failure_in_the_middle_of_its_files_leaves_the_previous_set(tmp_path, capsys, monkeypatch):
+    # a write that fails after some files of the set are written (a full disk at the first figure)
+    # leaves every file of the previous run as it was and no temporary; the problem of
+    # test_cli_retunes_its_own_tuned_vehicle_with_parameters_on_their_bounds (its compiled step)
+    import errno
+
+    import matplotlib.pyplot as plt
+
+    def fake_png(fig, path, dpi=120):
+        plt.close(fig)
+        tio.atomic_write_bytes(path, b"png")
+
+    monkeypatch.setattr(tio, "save_figure", fake_png)
+    vfile = tmp_path / "three.toml"
+    tio.save_vehicle(vfile, damped_n3())
+    out = tmp_path / "run"
+    argv = ["tune", "--vehicle", str(vfile), "--speeds", "3,8,14", "--travel-limit", "0.6", "--min-hull-frequency",
+            "0", "--steps", "0", "--out", str(out), "--quiet"]
+    assert _run(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == sorted(ct.FILES)
+
+    def full_disk(fig, path, dpi=120):
+        plt.close(fig)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tio, "save_figure", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        _run(argv + ["--k-s", "90000", "--overwrite"])  # another design: other files
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    capsys.readouterr()
+
+
 def test_cli_interrupt_writes_checkpoint_and_resume_continues(tmp_path, monkeypatch, capsys):
     vfile = tmp_path / "three.toml"
     tio.save_vehicle(vfile, damped_n3())
