@@ -6,11 +6,11 @@
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
 Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
-baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), each file
-atomically: ``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`),
-``history.csv``, ``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``,
-``wheel_parameters.png`` and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml``
-(the best design so far; written every ``--checkpoint-every`` steps, at the end, and on
+baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), as one set
+(all renamed into place once all are written: a failure in the middle leaves the previous set):
+``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`), ``history.csv``,
+``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``, ``wheel_parameters.png``
+and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the best design so far; written every ``--checkpoint-every`` steps, at the end, and on
 Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
 ``--steps`` counts all steps, those before the checkpoint included.
 
@@ -444,7 +444,9 @@ def terrain_labels(args, problem) -> list[str]:
 
 
 def write_outputs(out: Path, problem, result, previous=None, provenance=(), terrain_labels=None) -> dict:
-    """Write every output file of a run (each atomically); returns name -> path.
+    """Write every output file of a run; returns name -> path. Inside :func:`trackride_jax.io.file_set`
+    (``cmd_tune`` writes through ``uninterrupted()``, which is one) the files are renamed into place
+    together once all are written; outside one each file is still written atomically.
 
     ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt;
     ``terrain_labels``: the legend label of each terrain in rms_vs_speed.png (default "terrain 1", ...).
