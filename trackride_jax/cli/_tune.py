@@ -10,8 +10,8 @@ baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning`
 (all renamed into place once all are written: a failure in the middle leaves the previous set):
 ``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`), ``history.csv``,
 ``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``, ``wheel_parameters.png``
-and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the best design so far; written every ``--checkpoint-every`` steps, at the end, and on
-Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
+and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the best design so far;
+written every ``--checkpoint-every`` steps, at the end, and on Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
 ``--steps`` counts all steps, those before the checkpoint included.
 
 Exit status: 0 done, 130 interrupted (Ctrl-C; the best result so far is written).
