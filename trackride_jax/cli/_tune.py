@@ -6,13 +6,14 @@
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
 Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
-baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), as one set
-(all renamed into place once all are written: a failure in the middle leaves the previous set):
+baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), as one set (all
+renamed into place once all are written: a failure in the middle leaves the previous set):
 ``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`), ``history.csv``,
-``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``, ``wheel_parameters.png``
-and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the best design so far;
-written every ``--checkpoint-every`` steps, at the end, and on Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
-``--steps`` counts all steps, those before the checkpoint included.
+``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``,
+``wheel_parameters.png`` and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the
+best design so far; written every ``--checkpoint-every`` steps, at the end, and on Ctrl-C).
+``--resume`` continues from the checkpoint in ``--out`` (same settings required); ``--steps`` counts
+all steps, those before the checkpoint included.
 
 Exit status: 0 done, 130 interrupted (Ctrl-C; the best result so far is written).
 """
