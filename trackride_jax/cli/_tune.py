@@ -1,18 +1,19 @@
 """The ``trackride tune`` subcommand: suspension tuning from the command line.
 
     trackride tune [--vehicle FILE] [--speeds 1:18:1] [--sigma2 0.01[,...]] [--alpha 1.5[,...]] [--terrain FILE ...]
-                   [--measure hull|iso|absorbed_power] [--parametrisation independent|shared|grouped]
+                   [--measure hull|iso|absorbed_power|OUTPUT] [--parametrisation independent|shared|grouped]
                    [--groups "1,2;3,4,5;6,7"] [--steps 500] [--optimizer lbfgs|adam]
                    [--travel-limit M] [--load-fraction F] [--out DIR] [--resume]
 
 Wire it into a parser with :func:`add_parser` (``add_parser(subparsers)``). It tunes, prints
-baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), each file
-atomically: ``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`),
-``history.csv``, ``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``,
-``wheel_parameters.png`` and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml``
-(the best design so far; written every ``--checkpoint-every`` steps, at the end, and on
-Ctrl-C). ``--resume`` continues from the checkpoint in ``--out`` (same settings required);
-``--steps`` counts all steps, those before the checkpoint included.
+baseline vs tuned cost and metrics, and writes into ``--out`` (default ``tuning``), as one set (all
+renamed into place once all are written: a failure in the middle leaves the previous set):
+``tuned_vehicle.toml`` (readable by :func:`trackride_jax.io.load_vehicle`), ``history.csv``,
+``metrics.csv``, ``summary.txt``, ``cost_history.png``, ``rms_vs_speed.png``,
+``wheel_parameters.png`` and the checkpoint ``checkpoint.json`` + ``checkpoint_vehicle.toml`` (the
+best design so far; written every ``--checkpoint-every`` steps, at the end, and on Ctrl-C).
+``--resume`` continues from the checkpoint in ``--out`` (same settings required); ``--steps`` counts
+all steps, those before the checkpoint included.
 
 Exit status: 0 done, 130 interrupted (Ctrl-C; the best result so far is written).
 """
@@ -374,9 +375,11 @@ def _history_rows(problem, history):
 
 
 def _metrics_rows(problem, result):
+    from ..analysis.tuning import measure_unit
     from ..model._terrain import Terrain
+    from ..outputs._registry import _unit_suffix
 
-    unit = "W" if problem.measure == "absorbed_power" else "m_per_s2"
+    unit = _unit_suffix(measure_unit(problem.measure))  # the registry's column rule: m/s^2 -> m_per_s2
     header = ["terrain", "sigma2_m2", "alpha_rad_per_m", "speed_m_per_s", "time_share",
               f"baseline_{problem.measure}_{unit}", f"tuned_{problem.measure}_{unit}",
               "baseline_rms_bounce_m_per_s2", "tuned_rms_bounce_m_per_s2",
@@ -398,11 +401,10 @@ def _metrics_rows(problem, result):
 
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
-    from ..analysis.tuning import measure_unit
+    from ..analysis.tuning import measure_description, measure_unit
 
     unit = measure_unit(problem.measure)
-    what = {"hull": "rms hull acceleration sqrt(bounce^2 + (r pitch)^2)", "iso": "ISO 2631-1 weighted rms",
-            "absorbed_power": "absorbed power"}[problem.measure]
+    what = measure_description(problem.measure, n_stations=len(problem.settings()["stations"]))
     b, m = result.baseline_metrics, result.metrics
     lines = [f"# suspension tuning: measure {problem.measure}, parametrisation {problem.parametrisation}, "
              f"{problem.n_params} parameters, optimizer {result.optimizer}",
@@ -443,7 +445,9 @@ def terrain_labels(args, problem) -> list[str]:
 
 
 def write_outputs(out: Path, problem, result, previous=None, provenance=(), terrain_labels=None) -> dict:
-    """Write every output file of a run (each atomically); returns name -> path.
+    """Write every output file of a run; returns name -> path. Inside :func:`trackride_jax.io.file_set`
+    (``cmd_tune`` writes through ``uninterrupted()``, which is one) the files are renamed into place
+    together once all are written; outside one each file is still written atomically.
 
     ``provenance``: "key: value" lines at the top of the CSV files and of summary.txt;
     ``terrain_labels``: the legend label of each terrain in rms_vs_speed.png (default "terrain 1", ...).
