@@ -175,6 +175,11 @@ def test_metrics_psd_modes_commands(tmp_path, capsys, monkeypatch):
     printed = capsys.readouterr().out
     assert "variance up to 30 Hz (the PSD's integral): " in printed and "(m/s^2)^2/Hz" in printed
     assert "[m/s^2]" in printed and "[rad/s^2]" in printed  # the metrics table's units
+    # a scaled output (dynamic / static wheel load) is dimensionless: its PSD is in 1/Hz, not N^2/Hz
+    assert cli.main(["psd", "--metric", "wheel_load_ratio", "--speed", "8", "--points", "201", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "[1/Hz]" in printed and "N^2" not in printed and " N)" not in printed
+    assert figures["psd_wheel_load_ratio.png"].axes[0].get_ylabel() == "one-sided PSD [1/Hz]"
     assert cli.main(["modes", "--out", str(out)]) == 0
     header, rows = _read_mixed(out / "modes.csv")
     assert len(rows) == 9 and rows[0][1] == "hull pitch"

@@ -178,6 +178,22 @@ def test_header_units_and_the_class_above_h(tmp_path, capsys):
     path = tmp_path / "course.csv"
     np.savetxt(path, np.c_[s, 1e3 * h], delimiter=",", header="distance_m,elevation_mm", comments="")
     assert main(["terrain", "fit", str(path), "--out", str(tmp_path / "o")]) == 0
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
+    err = captured.err
     assert "warning: the profile's elevation column 'elevation_mm' names the unit mm" in err
     assert "above ISO 8608 class H" in err and "--elevation-unit" in err
+    # the summary line agrees with the warning: not "class H" for a fit a million times rougher
+    assert "m^3 (above ISO 8608 class H)" in captured.out and "(ISO 8608 class H)" not in captured.out
+
+
+def test_a_travel_limit_in_mm_is_flagged(capsys):
+    # --travel-limit 300 (mm typed for m) can never bind: one warning line naming the option, no error
+    from argparse import Namespace
+
+    from trackride_jax.cli._common import warn_implausible
+
+    warn_implausible(Namespace(station="cg", travel_limit=300.0, total_travel=None), tr.paper_vehicle())
+    err = capsys.readouterr().err
+    assert "warning: --travel-limit 300 m is more than 1 m of wheel travel" in err and err.count("\n") == 1
+    warn_implausible(Namespace(station="cg", travel_limit=0.3, total_travel=None), tr.paper_vehicle())
+    assert capsys.readouterr().err == ""

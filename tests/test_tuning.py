@@ -628,3 +628,10 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     ref = tu.tune(p, "adam", max_steps=4)
     np.testing.assert_array_equal(res.history.cost, ref.history.cost)
     np.testing.assert_array_equal(res.history.values, ref.history.values)
+
+
+def test_constraint_lines_number_wheels_and_terrains_from_one():
+    # what a person reads counts from 1: the leading wheel is wheel 1, the first terrain terrain 1
+    item = tr.ConstraintStatus("travel", 0, 0.2, 0.25, 0.2, True, 8.0, 0)
+    line, = tr.ConstraintReport((item,), True, ()).lines()
+    assert "wheel 1:" in line and "terrain 1)" in line and "terrain 0" not in line

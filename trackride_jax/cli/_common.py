@@ -100,8 +100,20 @@ def warn_implausible(args, vehicle, what: str | None = None) -> None:
             lines = plausibility_warnings(vehicle, None, travel)
     except InvalidParameterError:
         return
+    if what is None:  # the command's own travel options, once (not per --compare design)
+        for option in ("travel_limit", "total_travel"):
+            value = getattr(args, option, None)
+            if isinstance(value, (int, float)) and value > TRAVEL_PLAUSIBLE_M:
+                name = "--" + option.replace("_", "-")
+                lines = [*lines, f"{name} {value:g} m is more than {TRAVEL_PLAUSIBLE_M:g} m of wheel travel: "
+                                 f"a value in mm? ({name} takes metres)"]
     for line in lines:
         print(f"warning: {what + ': ' if what else ''}{line}", file=sys.stderr)
+
+
+TRAVEL_PLAUSIBLE_M = 1.0
+"""Wheel travel [m] above which ``--travel-limit`` / ``--total-travel`` is flagged as a likely unit slip:
+a tracked vehicle's road wheels travel a few tenths of a metre, rebound stop to bump stop."""
 
 
 def terrain_from_args(args):

@@ -51,8 +51,14 @@ def cmd_psd(args) -> int:
 
     spec = get_output(args.metric)
     unit = m.PSD_METRICS[args.metric][2] if args.metric in m.PSD_METRICS else (spec.signal_unit or spec.unit)
+    if spec.scale is not None:  # a scaled output (wheel load / static load): the PSD is of the output itself
+        unit = spec.unit
     # the PSD's unit: a mean-square output (absorbed power [W]) is the integral itself; else unit^2
-    square = unit if spec.mean_square else (f"{unit}^2" if unit.isalpha() else f"({unit})^2")
+    if unit == "1":  # dimensionless
+        square = "1"
+    else:
+        square = unit if spec.mean_square else (f"{unit}^2" if unit.isalpha() else f"({unit})^2")
+    shown = "" if unit == "1" else f" {unit}"  # a dimensionless value is shown without a unit
     k = psd.shape[1]
     per = {"wheel": "wheel", "station": "station"}.get(spec.per)
     labels = [args.metric if k == 1 else (f"{per} {i + 1}" if per else f"{args.metric} {i + 1}") for i in range(k)]
@@ -62,10 +68,10 @@ def cmd_psd(args) -> int:
     var = np.trapezoid(one_sided, omega / (2 * np.pi), axis=0)
     if spec.mean_square:
         summary = f"{spec.description} up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
-            f"{x:.4g} {unit}" for x in var)
+            f"{x:.4g}{shown}" for x in var)
     else:
         summary = f"variance up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
-            f"{x:.4g} {square} (rms {np.sqrt(x):.4g} {unit})" for x in var)
+            f"{x:.4g}{' ' + square if square != '1' else ''} (rms {np.sqrt(x):.4g}{shown})" for x in var)
     print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
     if default_terrain_note(terrain):
         print(f"# note: {default_terrain_note(terrain)}")
@@ -90,7 +96,8 @@ def add_parser(subparsers):
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
     p.add_argument("--metric", default="station_acceleration",
                    help="station_acceleration|wk_vertical|absorbed_power|pitch_acceleration|we_pitch|"
-                        "suspension_deflection|dynamic_wheel_load|wheel_acceleration")
+                        "suspension_deflection|dynamic_wheel_load|wheel_acceleration, or any output of the "
+                        "registry that is not a maximum (bounce, pitch, wheel_load_ratio, ...)")
     p.add_argument("--station", default="cg", help="station for the station metrics (default cg)")
     p.add_argument("--fmax", type=float, default=30.0, help="highest frequency [Hz] (default 30)")
     p.add_argument("--points", type=int, default=3001, help="frequency points (default 3001)")

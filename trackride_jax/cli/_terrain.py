@@ -64,8 +64,12 @@ def cmd_terrain(args) -> int:
         tio.save_figure(fit.plot(), out / f"{name}_psd_fit.png")
     print(f"# {args.profile}: {fit.length:g} m at {fit.spacing:g} m spacing; fitted over "
           f"{fit.band[0]:.4g}-{fit.band[1]:.4g} cycles/m with {len(fit.terrain.a)} "
-          f"{'correlated (steeper than n^-2)' if fit.terrain.noise_intensity() is not None else 'independent'} components")
-    print(f"# G(n0 = 0.1 cycles/m) = {fit.gd_n0:.4g} m^3 (ISO 8608 class {fit.iso_class}); rms relative fit error "
+          f"{'correlated (signed, with their noise intensity)' if fit.terrain.noise_intensity() is not None else 'independent'} components")
+    from ..model._iso8608 import ISO_CLASSES
+
+    above_h = fit.gd_n0 >= 2.0 * ISO_CLASSES["H"]  # rougher than the roughest class (see the warning)
+    class_words = "above ISO 8608 class H" if above_h else f"ISO 8608 class {fit.iso_class}"
+    print(f"# G(n0 = 0.1 cycles/m) = {fit.gd_n0:.4g} m^3 ({class_words}); rms relative fit error "
           f"{fit.fit_error:.3g} against a Welch scatter of {fit.scatter:.3g}")
     w_lo, w_hi = fit.edge_slopes
     print(f"# outside the band the fit continues at its edge slopes (n^-{w_lo:.2f} down to {fit.flat_below:.3g} "

@@ -412,7 +412,8 @@ def summary_text(problem, result) -> str:
              f"{problem.mission.speeds.min():g}-{problem.mission.speeds.max():g} m/s; "
              f"stopped ({result.stopped_by}) after {result.steps} steps (best at step {result.best_step})",
              f"cost:    baseline {result.baseline_cost:.6g}  tuned {result.cost:.6g}",
-             f"comfort: baseline {b.comfort_cost:.6g}  tuned {m.comfort_cost:.6g} (C / C_baseline)",
+             f"comfort: baseline {b.comfort_cost:.6g}  tuned {m.comfort_cost:.6g} (C / C_baseline, a ratio of "
+             f"mean squares: rms ratio {float(np.sqrt(m.comfort_cost / b.comfort_cost)):.4g})",
              f"mission {what}: baseline {b.mission_comfort:.6g} {unit}  tuned {m.mission_comfort:.6g} {unit} "
              f"({100 * (m.mission_comfort / b.mission_comfort - 1):+.2f} %)",
              f"worst rms bounce: baseline {b.bounce.max():.4g}  tuned {m.bounce.max():.4g} m/s^2; "

@@ -84,7 +84,8 @@ class ConstraintStatus(NamedTuple):
         value, limit: worst value and its limit (units as ``kind``).
         margin: 1 - value / limit (positive: met, with that relative room; negative: violated).
         met: value <= limit.
-        speed: speed of the worst value [m/s]; terrain: index of its terrain.
+        speed: speed of the worst value [m/s]; terrain: index of its terrain (0-based; printed as
+            terrain index + 1).
     """
 
     kind: str
@@ -133,7 +134,8 @@ class ConstraintReport(NamedTuple):
     sigmas: tuple = (3.0, 3.0)
 
     def lines(self) -> list[str]:
-        """Human-readable lines (one per constraint)."""
+        """Human-readable lines (one per constraint); wheels and terrains numbered from 1 (wheel 1 the
+        leading wheel, terrain 1 the problem's first), as everything a person reads."""
         units = {"travel": "m", "wheel_load": ""}
         out = []
         for it in self.items:
@@ -148,7 +150,7 @@ class ConstraintReport(NamedTuple):
                         else f"{z} travel to the rebound stop (static position)")
                 out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}m <= "
                            f"{it.limit:.4g}m, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
-                           f"terrain {it.terrain}){_binding(it)}")
+                           f"terrain {it.terrain + 1}){_binding(it)}")
                 continue
             if it.kind in ("hull_frequency", "wheel_damping"):
                 what = ("lowest hull-mode frequency", " Hz") if it.kind == "hull_frequency" else (
@@ -160,7 +162,7 @@ class ConstraintReport(NamedTuple):
             unit = units[it.kind]
             out.append(f"{'met     ' if it.met else 'VIOLATED'} wheel {it.wheel + 1}: {what} {it.value:.4g}{unit} "
                        f"<= {it.limit:.4g}{unit}, margin {100 * it.margin:+.2f} % (worst at {it.speed:g} m/s, "
-                       f"terrain {it.terrain}){_binding(it)}")
+                       f"terrain {it.terrain + 1}){_binding(it)}")
         if not self.items:
             out.append("no constraints")
         for name in self.at_bounds:
