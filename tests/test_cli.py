@@ -179,6 +179,12 @@ def test_metrics_psd_modes_commands(tmp_path, capsys, monkeypatch):
     assert cli.main(["psd", "--metric", "wheel_load_ratio", "--speed", "8", "--points", "201", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "[1/Hz]" in printed and "N^2" not in printed and " N)" not in printed
+    # its spectrum is still high at 30 Hz: the integral misses variance, against the exact rms, and says so
+    _, ratio_psd = _read(out / "psd_wheel_load_ratio.csv")
+    integral = np.trapezoid(ratio_psd[:, 1:], ratio_psd[:, 0], axis=0)
+    exact = np.asarray(tr.ride_metric(tr.paper_vehicle(), tr.Terrain(0.01, 1.5), [8.0], "wheel_load_ratio"))[0] ** 2
+    assert np.max(1 - integral / exact) > 0.05
+    assert "# note: at --fmax 30 Hz the PSD still carries" in printed
     assert figures["psd_wheel_load_ratio.png"].axes[0].get_ylabel() == "one-sided PSD [1/Hz]"
     assert cli.main(["modes", "--out", str(out)]) == 0
     header, rows = _read_mixed(out / "modes.csv")

@@ -259,6 +259,7 @@ def test_cli_mobility_warns_once_on_stderr_for_a_banded_terrain(tmp_path, capsys
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "warning" in line]
     assert len(lines) == 1 and "--band 0.05,3" in lines[0] and "--detrend-length" in lines[0], err
+    assert lines[0].startswith("warning: ")  # as every other warning on stderr
     assert "Warning:" not in err  # the library's warning is not shown a second time
     assert "# warning: " in (out / "mobility.csv").read_text()
     assert main(args + ["--band", "0.05,3"]) == 0

@@ -78,7 +78,7 @@ def cmd_mobility(args) -> int:
         n1, n2 = shape.band
         caution = (f"{all_wavelength_words(shape)}; use --band {n1:.4g},{n2:.4g} or --detrend-length M "
                    f"(e.g. 6.1 for 20 ft)")
-        print(f"# warning: {caution}", file=sys.stderr)
+        print(f"warning: {caution}", file=sys.stderr)  # as every warning on stderr
     curves = []
     with warnings.catch_warnings():  # said once on stderr above, in the command's words
         warnings.simplefilter("ignore", AllWavelengthRoughnessWarning)

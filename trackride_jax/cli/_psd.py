@@ -73,6 +73,15 @@ def cmd_psd(args) -> int:
         summary = f"variance up to {args.fmax:g} Hz (the PSD's integral): " + ", ".join(
             f"{x:.4g}{' ' + square if square != '1' else ''} (rms {np.sqrt(x):.4g}{shown})" for x in var)
     print(f"# one-sided PSD of {args.metric} ({spec.description}) [{square}/Hz] at V = {args.speed:g} m/s; {summary}")
+    # the variance above --fmax, by the PSD's last decade: a spectrum still high at fmax leaves part of
+    # the output's variance out of the integral (the exact rms is `trackride metrics`')
+    tail = one_sided[-1] * args.fmax  # f G(f) at fmax: the variance per unit of ln f there
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(var > 0, tail / var, 0.0)
+    if np.nanmax(share) > TAIL_NOTE_SHARE:
+        print(f"# note: at --fmax {args.fmax:g} Hz the PSD still carries {100 * float(np.nanmax(share)):.2g} % of "
+              f"the variance per unit of ln f: the integral above leaves part of the variance out (raise --fmax, "
+              f"or see `trackride metrics` for the exact rms)")
     if default_terrain_note(terrain):
         print(f"# note: {default_terrain_note(terrain)}")
     out = Path(args.out)
@@ -85,6 +94,10 @@ def cmd_psd(args) -> int:
                         out / f"psd_{args.metric}.png")
     print(f"# written to {out}/psd_{args.metric}.csv and .png")
     return 0
+
+
+TAIL_NOTE_SHARE = 0.02
+"""f G(f) / variance at --fmax above which ``psd`` notes that its integral misses variance above fmax."""
 
 
 def add_parser(subparsers):
