@@ -8,8 +8,10 @@ differences, not against the tuning code itself.
 import argparse
 import csv
 import json
+from typing import NamedTuple
 
 import numpy as np
+import optax
 import pytest
 from scipy.optimize import minimize
 
@@ -529,14 +531,62 @@ def test_tune_takes_the_full_step_from_where_the_modal_form_refuses(monkeypatch)
     np.testing.assert_array_equal(np.asarray(grad), np.asarray(full[1]))
     res = tu.tune(p, "adam", max_steps=4)
     assert res.stopped_by == "max_steps" and np.all(np.isfinite(res.history.cost))  # the first step rerun
-    # the step's own evaluation reports a refusal in its outputs; an L-BFGS line-search trial by a callback
+    # an evaluation reports a refusal in its outputs (its value NaN); an L-BFGS step ORs in its line-search
+    # trials' (test_lbfgs_step_reports_a_refusal_in_any_line_search_trial)
     fast = _cost.optimistic_static(p.static, p.vehicle, p.data["stations"])
     u = jnp.asarray(p.initial_position())
-    assert bool(_cost._objective_jit(fast, p.data, u)[1].refused)
-    before = _cost.modal_refusals()
-    assert not np.isfinite(float(_cost._objective_jit(fast._replace(report_refusals=True), p.data, u)[0]))
-    assert _cost.modal_refusals() == before + 1
+    cost, parts = _cost._objective_jit(fast, p.data, u)
+    assert bool(parts.refused) and not np.isfinite(float(cost))
     monkeypatch.setattr(p, "_fast_static", None)  # the full step throughout
     ref = tu.tune(p, "adam", max_steps=4)
     np.testing.assert_array_equal(res.history.cost, ref.history.cost)
     np.testing.assert_array_equal(res.history.values, ref.history.values)
+
+
+def test_the_tuning_step_has_no_host_callback(problem):
+    """JAX keeps no program with a host callback in its persistent compilation cache, so a repeated
+    ``trackride tune`` would compile its step again: the L-BFGS step of the modal-only structure
+    (the default's on the CPU; the full one never had a callback) lowers to a pure program."""
+    from trackride_jax.analysis.tuning import _optimiser
+
+    assert problem._fast_static is not None
+    u = jnp.asarray(problem.initial_position())
+    hyper = {k: jnp.asarray(1.0) for k in ("lr", "final_fraction", "total", "offset")}
+    state = _optimiser._strong(optax.lbfgs(memory_size=10).init(u))
+    text = _optimiser._step.lower(problem._fast_static, "lbfgs", 10, problem.data, hyper, u, state).as_text()
+    assert "callback" not in text and "stablehlo.while" in text  # the line search is in it
+
+
+class _TrialParts(NamedTuple):
+    refused: jax.Array
+
+
+def test_lbfgs_step_reports_a_refusal_in_any_line_search_trial():
+    """optax's line search keeps its trials to itself; the step's update reports whether any trial
+    was refused, against the trial points themselves recorded on the host (a test-only callback)."""
+    from trackride_jax.analysis.tuning._optimiser import _lbfgs_update
+
+    trials = []
+
+    def fun(x):  # a quadratic whose designs with x[0] > 2.5 count as refused (values untouched)
+        jax.debug.callback(lambda v: trials.append(np.asarray(v)), x)
+        return jnp.sum((x - jnp.array([3.0, 1.0])) ** 2), _TrialParts(x[0] > 2.5)
+
+    opt = optax.lbfgs(memory_size=10)
+
+    @jax.jit
+    def update(u, state):
+        value, grad = jax.value_and_grad(lambda x: fun(x)[0])(u)
+        updates, state, refused = _lbfgs_update(opt, grad, state, u, value, fun)
+        return optax.apply_updates(u, updates), state, refused
+
+    u, state, seen = jnp.zeros(2), opt.init(jnp.zeros(2)), []
+    for _ in range(3):
+        trials.clear()
+        own = bool(u[0] > 2.5)
+        u, state, refused = update(u, state)
+        jax.effects_barrier()
+        expected = any(t[0] > 2.5 for t in trials[1:])  # trials[0]: the step's own point
+        assert bool(refused) == expected
+        seen.append((own, expected))
+    assert (False, True) in seen and (False, False) in seen  # a trial alone refused; none refused

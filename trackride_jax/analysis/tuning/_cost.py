@@ -37,7 +37,6 @@ class _Static(NamedTuple):
     one_component: bool = True  # every terrain has one exponential component (a gather, no weight matrix)
     modal: bool = False  # a modal constraint is set: the modes are computed (an eigen-decomposition per design)
     static_limits: bool = False  # a travel-from-static-position, sag or trim limit is set
-    report_refusals: bool = True  # tune's modal-only solver: report refusals to the host (line-search trials)
 
 
 def _output_blocks(static, vehicle, stations):
@@ -97,8 +96,6 @@ def _variances(static, data, vehicle):
 
     unit, status = jax.vmap(per_alpha)(data["alphas"])  # (A, S, O): unit components, one per distinct wave-number
     refused = jnp.any(status == MODAL_ILL_CONDITIONED) if _is_optimistic(solver) else jnp.asarray(False)
-    if _is_optimistic(solver) and static.report_refusals:  # an evaluation whose outputs the caller never sees
-        jax.debug.callback(_count_modal_refusals, refused)
     if static.one_component:
         var = data["sigma2s"][:, None, None] * unit[data["alpha_index"]]
     else:  # terrain t = sum_a W[t, a] (unit component a): the response is linear in the correlation
@@ -114,26 +111,12 @@ def _variances(static, data, vehicle):
 # alone (``Auto(method="modal")``: a design it refuses gives NaN, as in an eager call's first pass)
 # and takes the full step - the one an undecided Auto gives - from the same position and optimiser
 # state whenever a modal evaluation in that step was refused, and for the rest of the run. A
-# refusal inside the line search need not show in the step's outputs (optax treats a NaN trial
-# value as a failed trial and shortens the step): the step's own evaluation reports a refusal in its
-# outputs (``_Parts.refused``), the line search's trials to the host (``jax.debug.callback``; the
-# count is global, so a refusal in another thread's run can only cause a needless rerun, never a
-# missed one). Measured 2026-12-20 (stop 31): the step of
-# a 3-wheel hull problem compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step are the
-# modal branch's, equal to the cond's up to rounding.
-
-_MODAL_REFUSALS = [0]
-
-
-def _count_modal_refusals(refused):
-    if bool(refused):
-        _MODAL_REFUSALS[0] += 1
-
-
-def modal_refusals() -> int:
-    """How many optimistic evaluations so far found a design the modal form refused."""
-    jax.effects_barrier()
-    return _MODAL_REFUSALS[0]
+# refusal inside the line search need not show in the step's value (optax treats a NaN trial value
+# as a failed trial and shortens the step): every evaluation returns its refusal in ``_Parts.refused``,
+# and the step ORs its own with its line-search trials' (``_optimiser._step``), so the step stays a
+# pure program (no host callback: the persistent compilation cache can keep it). Measured on a
+# 3-wheel hull problem: the step compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step
+# are the modal branch's, equal to the cond's up to rounding.
 
 
 def _is_optimistic(solver):
@@ -160,7 +143,7 @@ def optimistic_static(static, vehicle, stations):
     jax.eval_shape(rows_of, vehicle, stations)  # the filters, without computing a row
     if any(f is not None and filters_repeat_modes([(f, 1)]) for f in filters):
         return None  # a filter whose own poles repeat (none of the package's)
-    return static._replace(solver=dataclasses.replace(solver, method="modal"), report_refusals=False)
+    return static._replace(solver=dataclasses.replace(solver, method="modal"))
 
 
 class _Parts(NamedTuple):

@@ -16,7 +16,7 @@ from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
 from ..._validate import check_positive_setting as _positive
 from ...model._vehicle import Vehicle
-from ._cost import _objective_jit, modal_refusals
+from ._cost import _objective_jit
 from ._parametrisation import _position_to_values
 from ._problem import ConstraintReport, TuningMetrics, TuningProblem
 from ._spec import ADAM_B2, OPTIMIZERS
@@ -130,15 +130,38 @@ def _step(static, kind, memory_size, data, hyper, u, opt_state):
     (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
     opt = _make_optimizer(kind, hyper, memory_size)
     if kind == "lbfgs":
-        # the step's own evaluation reports a modal refusal in ``parts``; the line search's trials,
-        # whose outputs it keeps to itself, by a callback (``_cost``: tune's optimistic step)
-        trials = functools.partial(_objective_jit, static._replace(report_refusals=True), data)
-        updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad,
-                                        value_fn=lambda x: trials(x)[0])
+        updates, opt_state, trials_refused = _lbfgs_update(opt, grad, opt_state, u, value, fun)
+        parts = parts._replace(refused=parts.refused | trials_refused)
     else:
         updates, opt_state = opt.update(grad, opt_state, u)
     values = _position_to_values(data, u)
     return optax.apply_updates(u, updates), _strong(opt_state), parts, jnp.linalg.norm(grad), values
+
+
+_HAS_REFS = hasattr(jax, "new_ref")  # JAX's mutable array references
+
+
+def _lbfgs_update(opt, grad, opt_state, u, value, fun):
+    """optax L-BFGS update at u -> (updates, state, whether a line-search trial was refused).
+
+    ``fun(x)`` -> (cost, parts); its line search keeps the trials' outputs to itself, so each
+    trial ORs ``parts.refused`` (a bool: no tangent) into a ref, read after the search (``_cost``:
+    tune's optimistic step). A ref is data flow inside the program, no host callback, so the
+    step is a pure program the persistent compilation cache keeps. A JAX without refs reports
+    False (``tune`` then takes the full step, which refuses nothing, throughout).
+    """
+    if not _HAS_REFS:
+        updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad, value_fn=lambda x: fun(x)[0])
+        return updates, opt_state, jnp.asarray(False)
+    refused = jax.new_ref(jnp.asarray(False))
+
+    def trial_value(x):
+        cost, parts = fun(x)
+        refused[...] = refused[...] | jax.lax.stop_gradient(parts.refused)
+        return cost
+
+    updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad, value_fn=trial_value)
+    return updates, opt_state, refused[...]
 
 
 def _strong(tree):
@@ -242,8 +265,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     static, data = problem.static, problem.data
     # the modal-only step while no design in it is refused, then the full one (``_cost``); the problem
     # computed its modal-only structure once (``optimistic_static``)
-    fast = problem._fast_static
-    refusals = modal_refusals() if fast is not None else 0
+    fast = problem._fast_static if (kind != "lbfgs" or _HAS_REFS) else None
     u = jnp.asarray(u, dtype=jnp.float64)
     opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
     records = []
@@ -257,7 +279,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             out = None
             if fast is not None:
                 out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
-                if bool(out[2].refused) or (kind == "lbfgs" and modal_refusals() != refusals):
+                if bool(out[2].refused):  # the step's own evaluation or, for L-BFGS, a line-search trial
                     out, fast = None, None
             if out is None:
                 out = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
