@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InvalidParameterError, format_value, is_concrete
-from ._terrain import TerrainModel, check_noise_intensity
+from ._terrain import TerrainModel, check_band, check_noise_intensity
 
 
 @jax.tree_util.register_pytree_node_class
@@ -108,12 +108,4 @@ class ExponentialTerrain(TerrainModel):
 
 def _check_band(band):
     """None, or (n1, n2) [cycles/m] as floats with 0 < n1 < n2 < inf (a ValueError naming ``band`` otherwise)."""
-    if band is None:
-        return None
-    try:
-        n1, n2 = (float(b) for b in band)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"band must be None or (n1, n2) [cycles/m], got {band!r}") from None
-    if not (0 < n1 < n2 < np.inf):
-        raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2 < inf, got {band!r}")
-    return (n1, n2)
+    return check_band(band, optional=True)

@@ -68,7 +68,7 @@ import numpy as np
 from .._errors import InvalidParameterError, format_value, is_concrete
 from ._spectral_fit import (atom_psd, component_psd, components_from_atoms, oscillatory_atom_psd,
                             oscillatory_atoms, oscillatory_components, pole_grid, shaping_filter)
-from ._terrain import TerrainModel
+from ._terrain import TerrainModel, check_band
 
 N0 = 0.1  # cycles/m, ISO 8608 reference spatial frequency
 ISO_CLASSES = {k: 16e-6 * 4.0**i for i, k in enumerate("ABCDEFGH")}
@@ -273,12 +273,7 @@ class ISO8608Terrain(TerrainModel):
             raise InvalidParameterError(
                 f"waviness must lie in (0, {MAX_WAVINESS:g}] (ISO 8608: measured w lies between about 1.5 and "
                 f"3.5), got {waviness!r}")
-        try:
-            n1, n2 = (float(b) for b in band)
-        except (TypeError, ValueError):
-            raise InvalidParameterError(f"band must be (n1, n2) [cycles/m], got {band!r}") from None
-        if not (0 < n1 < n2 < math.inf):
-            raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2, got {band!r}")
+        n1, n2 = check_band(band)
         w1, w2 = (float(w[0]), float(w[-1]))
         kinked = w1 != w2 and n1 < N0 < n2
         if tolerance is None:

@@ -193,6 +193,21 @@ def components_or_nan(terrain):
     return c * jnp.where(ok, 1.0, jnp.nan), a
 
 
+def check_band(band, optional: bool = False):
+    """A spatial-frequency band (n1, n2) [cycles/m] as floats with 0 < n1 < n2 < inf; None passes
+    where ``optional``. Anything else is a ValueError naming ``band`` and its value."""
+    if band is None and optional:
+        return None
+    form = "None or (n1, n2)" if optional else "(n1, n2)"
+    try:
+        n1, n2 = (float(b) for b in band)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"band must be {form} [cycles/m], got {band!r}") from None
+    if not (0 < n1 < n2 < np.inf):
+        raise InvalidParameterError(f"band must be (n1, n2) cycles/m with 0 < n1 < n2 < inf, got {band!r}")
+    return (n1, n2)
+
+
 def check_noise_intensity(c, a, q, name="terrain"):
     """Raise unless Q [m^2 rad/m] is finite, symmetric positive semi-definite and gives the variances c [m^2]."""
     from ._spectral_fit import variances_from_intensity
