@@ -94,8 +94,8 @@ def file_label(path) -> str:
     (an unreadable file, or one that is not TOML, gives the file name)."""
     path = Path(path)
     try:
-        name = tomllib.loads(path.read_text()).get("name")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        name = tomllib.loads(_read_text(path, "file", InvalidParameterError)).get("name")
+    except (InvalidParameterError, tomllib.TOMLDecodeError):
         name = None
     return name.strip() if isinstance(name, str) and name.strip() else path.stem
 

@@ -144,7 +144,7 @@ def _exponent(fx, dx, beta, delta, h0, balance=None):
 def _exponential_steps(formulation, beta, tau, dtype):
     """(delta, h0) of each forcing exponential at one speed: the lag steps and terrain parts of
     :func:`exact_forcing_blocks`, or the lags behind the leading wheel of :func:`paper_forcing_blocks`."""
-    if formulation == "exact":
+    if formulation == "exact":  # u_h[j, k] = exp(-beta |tau_k - tau_j|), j <= k: terrain part of u_k
         return jnp.diff(tau), jnp.triu(jnp.exp(-beta * _lag_distance(tau)))[:, :-1].T
     return tau[1:] - tau[0], jnp.eye(tau.shape[0], dtype=dtype)[:-1]
 
@@ -176,9 +176,8 @@ def exact_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS,
     """
     q = 2.0 * beta
     gap = _lag_distance(tau)  # |tau_k - tau_j|
-    u_h = jnp.triu(jnp.exp(-beta * gap))  # u_h[j, k], j <= k: terrain part of u_k
-    dtau = jnp.diff(tau)
-    e_x, phi = jax.vmap(lambda d, h0: _propagate(fx, dx, beta, d, h0, max_squarings, balance))(dtau, u_h[:, :-1].T)
+    dtau, h0s = _exponential_steps("exact", beta, tau, fx.dtype)  # h0s[k] = u_h[:, k], its terrain part
+    e_x, phi = jax.vmap(lambda d, h0: _propagate(fx, dx, beta, d, h0, max_squarings, balance))(dtau, h0s)
 
     def step(u_x, inputs):
         e_k, phi_k = inputs
@@ -221,8 +220,7 @@ def paper_forcing_blocks(fx, dx, beta, tau, max_squarings=DEFAULT_MAX_SQUARINGS,
     """
     q = 2.0 * beta
     n = tau.shape[0]
-    t_w = tau[1:] - tau[0]  # lag of wheel i+1 behind wheel 1
-    units = jnp.eye(n, dtype=fx.dtype)[:-1]  # h-part of D_i, i = 0 .. N-2
+    t_w, units = _exponential_steps("paper", beta, tau, fx.dtype)  # lags behind wheel 1; h-parts of D_i
     _, phi = jax.vmap(lambda d, h0: _propagate(fx, dx, beta, d, h0, max_squarings, balance))(t_w, units)
     g_xh = jnp.zeros((fx.shape[0], n), dtype=fx.dtype).at[:, 1:].set(q * phi.T)
     off = q * jnp.exp(-beta * t_w)
