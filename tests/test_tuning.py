@@ -13,7 +13,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import pytest
 from helpers import vehicle_n3
 from scipy.optimize import minimize
@@ -637,50 +636,57 @@ def test_constraint_lines_number_wheels_and_terrains_from_one():
     assert "wheel 1:" in line and "terrain 1)" in line and "terrain 0" not in line
 
 
-def test_the_tuning_step_has_no_host_callback(problem):
+def test_the_tuning_evaluation_has_no_host_callback(problem):
     """JAX keeps no program with a host callback in its persistent compilation cache, so a repeated
-    ``trackride tune`` would compile its step again: the L-BFGS step of the modal-only structure
-    (the default's on the CPU; the full one never had a callback) lowers to a pure program."""
+    ``trackride tune`` would compile its cost again: the value-and-gradient program of the
+    modal-only structure (the default's on the CPU; the full one never had a callback), the one
+    program of the cost a run compiles, lowers to a pure program."""
     from trackride_jax.analysis.tuning import _optimiser
 
     assert problem._fast_static is not None
     u = jnp.asarray(problem.initial_position())
-    hyper = {k: jnp.asarray(1.0) for k in ("lr", "final_fraction", "total", "offset")}
-    state = _optimiser._strong(optax.lbfgs(memory_size=10).init(u))
-    text = _optimiser._step.lower(problem._fast_static, "lbfgs", 10, problem.data, hyper, u, state).as_text()
-    assert "callback" not in text and "stablehlo.while" in text  # the line search is in it
+    text = _optimiser._evaluate_position.lower(problem._fast_static, problem.data, u).as_text()
+    assert "callback" not in text
 
 
 class _TrialParts(NamedTuple):
-    refused: jax.Array
+    cost: float
+    refused: bool
 
 
-def test_lbfgs_step_reports_a_refusal_in_any_line_search_trial():
-    """optax's line search keeps its trials to itself; the step's update reports whether any trial
-    was refused, against the trial points themselves recorded on the host (a test-only callback)."""
-    from trackride_jax.analysis.tuning._optimiser import _lbfgs_update
+def test_lbfgs_line_search_trial_refused_by_the_modal_form_is_evaluated_again_in_full(monkeypatch):
+    """A line-search trial the modal-only structure refuses is evaluated again with the full
+    choice, which serves every later evaluation; the L-BFGS moves reach the quadratic's minimum
+    (its closed form) with every accepted point's value and gradient the full structure's."""
+    from types import SimpleNamespace
 
-    trials = []
+    from trackride_jax.analysis.tuning import _optimiser
 
-    def fun(x):  # a quadratic whose designs with x[0] > 2.5 count as refused (values untouched)
-        jax.debug.callback(lambda v: trials.append(np.asarray(v)), x)
-        return jnp.sum((x - jnp.array([3.0, 1.0])) ** 2), _TrialParts(x[0] > 2.5)
+    target, calls = np.array([3.0, 1.0]), []
 
-    opt = optax.lbfgs(memory_size=10)
+    def fake_evaluate(structure, data, x):  # a quadratic; under "fast", designs with x[0] > 2.5 are refused
+        x = np.asarray(x)
+        calls.append((structure, x.copy()))
+        refused = structure == "fast" and x[0] > 2.5
+        cost = np.nan if refused else float(np.sum((x - target) ** 2 * [1.0, 10.0]))
+        grad = 2 * (x - target) * [1.0, 10.0]
+        return _TrialParts(cost, refused), grad, np.linalg.norm(grad), x
 
-    @jax.jit
-    def update(u, state):
-        value, grad = jax.value_and_grad(lambda x: fun(x)[0])(u)
-        updates, state, refused = _lbfgs_update(opt, grad, state, u, value, fun)
-        return optax.apply_updates(u, updates), state, refused
-
-    u, state, seen = jnp.zeros(2), opt.init(jnp.zeros(2)), []
-    for _ in range(3):
-        trials.clear()
-        own = bool(u[0] > 2.5)
-        u, state, refused = update(u, state)
-        jax.effects_barrier()
-        expected = any(t[0] > 2.5 for t in trials[1:])  # trials[0]: the step's own point
-        assert bool(refused) == expected
-        seen.append((own, expected))
-    assert (False, True) in seen and (False, False) in seen  # a trial alone refused; none refused
+    monkeypatch.setattr(_optimiser, "_evaluate_position", fake_evaluate)
+    evaluate = _optimiser._Evaluator(SimpleNamespace(static="full", _fast_static="fast", data=None))
+    optimizer = _optimiser._make_optimizer("lbfgs", None, 10)
+    u = np.zeros(2)
+    at_u, state = evaluate(u), _optimiser._strong(optimizer.init(jnp.asarray(u)))
+    assert evaluate.fast == "fast"  # the start is not refused
+    for _ in range(20):
+        if at_u.grad_norm < 1e-10:
+            break
+        updates, state = _optimiser._transform("lbfgs", 10, None, jnp.asarray(at_u.grad), state, jnp.asarray(u))
+        u, at_u, restarted = _optimiser._lbfgs_move(evaluate, optimizer, 10, None, u, at_u, np.asarray(updates))
+        state = restarted if restarted is not None else state
+    np.testing.assert_allclose(u, target, atol=1e-9)
+    first_full = next(i for i, (s, _) in enumerate(calls) if s == "full")
+    assert calls[first_full - 1][0] == "fast" and calls[first_full - 1][1][0] > 2.5  # a refused trial...
+    np.testing.assert_array_equal(calls[first_full][1], calls[first_full - 1][1])  # ...evaluated again in full
+    assert all(s == "full" for s, _ in calls[first_full:]) and evaluate.fast is None
+    assert all(not (s == "fast" and x[0] > 2.5) for s, x in calls[:first_full - 1])

@@ -212,19 +212,15 @@ def _linearised_variances(static, data, vehicle, suspension):
     return outputs, (jnp.stack(contact["bump"]), jnp.stack(contact["rebound"])), jnp.stack(means), refused
 
 
-# -- tune's optimistic step ---------------------------------------------------------------------
-# An undecided Auto compiles, in every copy of the cost's value and gradient inside an optimiser
-# step (the step's own, and two in optax's zoom line search), the modal closed form *and* its
-# Bartels-Stewart fallback under a ``cond``. ``tune`` instead compiles the step with the modal form
+# -- tune's optimistic evaluation ---------------------------------------------------------------
+# An undecided Auto compiles, in the cost's value and gradient, the modal closed form *and* its
+# Bartels-Stewart fallback under a ``cond``. ``tune`` instead compiles the cost with the modal form
 # alone (``Auto(method="modal")``: a design it refuses gives NaN, as in an eager call's first pass)
-# and takes the full step - the one an undecided Auto gives - from the same position and optimiser
-# state whenever a modal evaluation in that step was refused, and for the rest of the run. A
-# refusal inside the line search need not show in the step's value (optax treats a NaN trial value
-# as a failed trial and shortens the step): every evaluation returns its refusal in ``_Parts.refused``,
-# and the step ORs its own with its line-search trials' (``_optimiser._step``), so the step stays a
-# pure program (no host callback: the persistent compilation cache can keep it). Measured on a
-# 3-wheel hull problem: the step compiles in 3.0-3.2 s instead of 6.6-9.3 s; the values of a step
-# are the modal branch's, equal to the cond's up to rounding.
+# and evaluates again with the full choice - the one an undecided Auto gives - whenever a modal
+# evaluation (a step's or a line-search trial's) was refused, and for the rest of the run. Every
+# evaluation returns its refusal in ``_Parts.refused`` (``_optimiser._Evaluator``), so the program
+# stays pure (no host callback: the persistent compilation cache can keep it). The values are the
+# modal branch's, equal to the cond's up to rounding.
 
 
 def _is_optimistic(solver):
@@ -331,7 +327,7 @@ def _objective(static, data, u):
 @functools.partial(jax.jit, static_argnums=0)
 def _objective_jit(static, data, u):
     """(cost, parts) at position u: one compiled function whose trace every caller shares (the
-    tuning step's value and gradient, optax's line search, :meth:`TuningProblem.objective`)."""
+    tuning run's value and gradient, :meth:`TuningProblem.objective`)."""
     return _objective(static, data, u)
 
 

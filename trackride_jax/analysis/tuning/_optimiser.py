@@ -1,11 +1,12 @@
-"""The optimiser: optax Adam (cosine schedule) or L-BFGS, one jitted step per iteration,
-stopping rules, Ctrl-C, history."""
+"""The optimiser: optax Adam (cosine schedule) or L-BFGS (optax directions, a strong Wolfe line
+search), one compiled program of the cost, stopping rules, Ctrl-C, history."""
 
 from __future__ import annotations
 
 import functools
 import math
 import time
+import warnings
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -13,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import scipy.optimize
 
 from ..._errors import InvalidParameterError, format_value
 from ..._validate import check_choice as _choice
@@ -93,7 +95,8 @@ class TuningResult(NamedTuple):
         history: :class:`TuningHistory`.
         best_step: step of the best iterate; steps: steps taken in total (with ``step_offset``).
         stopped_by: ``"max_steps"``, ``"gtol"``, ``"ftol"``, ``"callback"``,
-            ``"interrupted"`` (KeyboardInterrupt) or ``"non_finite"``.
+            ``"interrupted"`` (KeyboardInterrupt), ``"non_finite"`` or ``"line_search"`` (no
+            L-BFGS trial lowered the cost, nor after a restart of its memory along the gradient).
         converged: True when a tolerance (gtol, ftol) stopped the run.
         optimizer: name of the optimiser.
     """
@@ -125,74 +128,161 @@ def _cosine(count, hyper):
 
 
 def _make_optimizer(kind, hyper, memory_size):
+    """The optax transformation of a step: Adam with the cosine schedule, the L-BFGS preconditioner
+    (its direction; the step length comes from :func:`_wolfe_step`) or a user's transformation."""
     if kind == "adam":
         return optax.chain(optax.scale_by_adam(b1=0.9, b2=ADAM_B2),
                            optax.scale_by_schedule(lambda c: -_cosine(c, hyper)))
     if kind == "lbfgs":
-        return optax.lbfgs(memory_size=memory_size)
+        return optax.scale_by_lbfgs(memory_size=memory_size)
     return kind  # a user's optax.GradientTransformation
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _step(static, kind, memory_size, data, hyper, u, opt_state):
-    """One optimiser step: value, gradient and diagnostics at u, then the update."""
+@functools.partial(jax.jit, static_argnums=0)
+def _evaluate_position(static, data, u):
+    """The cost's diagnostics (``_Parts``) and gradient at position u, the gradient's norm and u's
+    parameter values: the one compiled program of the cost that a run uses (every optimiser, every
+    line-search trial)."""
     fun = functools.partial(_objective_jit, static, data)
-    (value, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
-    opt = _make_optimizer(kind, hyper, memory_size)
-    if kind == "lbfgs":
-        updates, opt_state, trials_refused = _lbfgs_update(opt, grad, opt_state, u, value, fun)
-        parts = parts._replace(refused=parts.refused | trials_refused)
-    else:
-        updates, opt_state = opt.update(grad, opt_state, u)
-    values = _position_to_values(data, u)
-    return optax.apply_updates(u, updates), _strong(opt_state), parts, jnp.linalg.norm(grad), values
+    (_, parts), grad = jax.value_and_grad(fun, has_aux=True)(u)
+    return parts, grad, jnp.linalg.norm(grad), _position_to_values(data, u)
 
 
-_HAS_REFS = hasattr(jax, "new_ref")  # JAX's mutable array references
-
-
-def _lbfgs_update(opt, grad, opt_state, u, value, fun):
-    """optax L-BFGS update at u -> (updates, state, whether a line-search trial was refused).
-
-    ``fun(x)`` -> (cost, parts); its line search keeps the trials' outputs to itself, so each
-    trial ORs ``parts.refused`` (a bool: no tangent) into a ref, read after the search (``_cost``:
-    tune's optimistic step). A ref is data flow inside the program, no host callback, so the
-    step is a pure program the persistent compilation cache keeps. A JAX without refs reports
-    False (``tune`` then takes the full step, which refuses nothing, throughout).
-    """
-    if not _HAS_REFS:
-        updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad, value_fn=lambda x: fun(x)[0])
-        return updates, opt_state, jnp.asarray(False)
-    refused = jax.new_ref(jnp.asarray(False))
-
-    def trial_value(x):
-        cost, parts = fun(x)
-        refused[...] = refused[...] | jax.lax.stop_gradient(parts.refused)
-        return cost
-
-    updates, opt_state = opt.update(grad, opt_state, u, value=value, grad=grad, value_fn=trial_value)
-    return updates, opt_state, refused[...]
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _transform(kind, memory_size, hyper, grad, opt_state, u):
+    """The optimiser's update from the gradient at u (no evaluation of the cost)."""
+    updates, opt_state = _make_optimizer(kind, hyper, memory_size).update(grad, opt_state, u)
+    return updates, _strong(opt_state)
 
 
 def _strong(tree):
-    """The same PyTree with strongly typed array leaves (so that the jitted step never recompiles)."""
+    """The same PyTree with strongly typed array leaves (so that the jitted programs never recompile)."""
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x).astype(jnp.asarray(x).dtype), tree)
+
+
+class _Evaluation(NamedTuple):
+    parts: object  # _Parts of the cost (numpy scalars)
+    grad: np.ndarray  # d cost / d u
+    grad_norm: float
+    values: np.ndarray  # the parameter values at u
+
+
+class _Evaluator:
+    """The cost at a position (host values), with the modal-only structure first.
+
+    With the default solver (``"auto"``, on the CPU) the cost is compiled with the modal closed form
+    alone (``problem._fast_static``: about half the compile time of the per-design choice with its
+    block-elimination fallback); the first evaluation in which the modal form refuses a design is
+    repeated with the full choice, which then serves the rest of the run.
+    """
+
+    def __init__(self, problem):
+        self.static, self.fast, self.data = problem.static, problem._fast_static, problem.data
+
+    def __call__(self, u) -> _Evaluation:
+        x = jnp.asarray(u, dtype=jnp.float64)
+        if self.fast is not None:
+            out = jax.device_get(_evaluate_position(self.fast, self.data, x))
+            if not bool(out[0].refused):
+                return _Evaluation(out[0], np.asarray(out[1], dtype=float), float(out[2]), np.asarray(out[3]))
+            self.fast = None
+        out = jax.device_get(_evaluate_position(self.static, self.data, x))
+        return _Evaluation(out[0], np.asarray(out[1], dtype=float), float(out[2]), np.asarray(out[3]))
+
+
+LINE_SEARCH_TRIALS = 20
+"""The most trial points of one L-BFGS line search."""
+
+APPROXIMATE_WOLFE_TOL = 1e-6
+"""Relative cost rise the approximate Wolfe conditions allow (Hager & Zhang's epsilon)."""
+
+
+def _wolfe_step(evaluate, u, direction, at_u):
+    """The L-BFGS step along ``direction`` d from u: (u + alpha d, its evaluation), or None where no
+    trial point qualifies.
+
+    alpha is the first step length, tried from 1, that meets the strong Wolfe conditions
+    (sufficient decrease c1 = 1e-4, curvature c2 = 0.9; Nocedal & Wright, Numerical Optimization,
+    2nd ed., algorithms 3.5-3.6, as ``scipy.optimize.line_search`` implements them), each trial one
+    evaluation of the compiled cost. Where no trial meets them within ``LINE_SEARCH_TRIALS`` (near
+    an optimum the cost's rounding, ~1e-14 of it, hides the decrease the conditions ask for while
+    its exact gradient still points the way), the trial that meets the approximate Wolfe conditions
+    (Hager & Zhang, SIAM J. Optim. 16(1), 2005: cost at most ``APPROXIMATE_WOLFE_TOL`` |cost| above
+    the cost at u, c2 phi'(0) <= phi'(alpha) <= (2 c1 - 1) phi'(0)) with the least |phi'(alpha)|,
+    else the trial of least cost below the cost at u. A trial whose cost or gradient is not finite
+    counts as a cost of +inf.
+    """
+    trials = {}
+
+    def at(x):
+        key = x.tobytes()
+        if key not in trials:
+            trials[key] = (x.copy(), evaluate(x))
+        return trials[key][1]
+
+    def value(x):
+        c, g = float(at(x).parts.cost), at(x).grad
+        return c if math.isfinite(c) and np.all(np.isfinite(g)) else math.inf
+
+    def slope(x):
+        g = at(x).grad
+        return g if np.all(np.isfinite(g)) else np.zeros_like(g)
+
+    c1, c2 = 1e-4, 0.9
+    cost0, slope0 = float(at_u.parts.cost), float(at_u.grad @ direction)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # LineSearchWarning, and the interpolation's overflow at +inf trials
+        alpha = scipy.optimize.line_search(value, slope, u, direction, gfk=at_u.grad, old_fval=cost0, c1=c1,
+                                           c2=c2, maxiter=LINE_SEARCH_TRIALS)[0]
+    if alpha is not None and math.isfinite(alpha) and alpha > 0:
+        x = u + alpha * direction
+        return x, at(x)
+    rise = APPROXIMATE_WOLFE_TOL * abs(cost0)
+    approximate = [(abs(float(ev.grad @ direction)), i) for i, (x, ev) in enumerate(trials.values())
+                   if value(x) <= cost0 + rise and c2 * slope0 <= float(ev.grad @ direction) <= (2 * c1 - 1) * slope0]
+    lower = [(value(x), i) for i, (x, _) in enumerate(trials.values()) if value(x) < cost0]
+    if not (approximate or lower):
+        return None
+    return list(trials.values())[min(approximate or lower)[1]]
+
+
+def _lbfgs_move(evaluate, optimizer, memory_size, hyper, u, at_u, preconditioned):
+    """One L-BFGS move from u: the line search (:func:`_wolfe_step`) along -P g (``preconditioned``:
+    optax's P g); where that is no descent direction or finds no lower cost, the memory restarts
+    and the search runs once more along the first step's scaled gradient. -> (position, its
+    evaluation, the restarted optimiser state or None), or None where neither search lowered the
+    cost (the cost does not decrease to its rounding along the gradient)."""
+    direction = -preconditioned
+    if float(direction @ at_u.grad) < 0:
+        moved = _wolfe_step(evaluate, u, direction, at_u)
+        if moved is not None:
+            return moved[0], moved[1], None
+    state = _strong(optimizer.init(jnp.asarray(u)))
+    updates, state = _transform("lbfgs", memory_size, hyper, jnp.asarray(at_u.grad), state, jnp.asarray(u))
+    moved = _wolfe_step(evaluate, u, -np.asarray(updates), at_u)
+    return None if moved is None else (moved[0], moved[1], state)
 
 
 def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, learning_rate: float = 0.1,
          final_lr_fraction: float = 0.02, gtol: float = 1e-7, ftol: float = 1e-11, ftol_patience: int = 10,
          lbfgs_memory: int = 10, start=None, step_offset: int = 0, callback: Callable | None = None) -> TuningResult:
-    """Minimise the problem's cost with optax; deterministic, one jitted step per iteration.
+    """Minimise the problem's cost with optax; deterministic, one compiled program of the cost.
 
-    With the default solver (``"auto"``, on the CPU) the step is compiled with the modal closed
+    Every evaluation of the cost - each step's and each L-BFGS line-search trial's - is one call
+    of a single jitted program (the cost's value, diagnostics and gradient at a position,
+    ``_evaluate_position``); the optimiser's update is a second, small program without the cost.
+    L-BFGS takes its direction from ``optax.scale_by_lbfgs`` and its step length from a strong
+    Wolfe line search run on the host (:func:`_wolfe_step`): the accepted trial is the next
+    step's evaluation, so a step costs one evaluation where the first trial is taken.
+
+    With the default solver (``"auto"``, on the CPU) the cost is compiled with the modal closed
     form alone, about half the compile time of the per-design choice with its block-elimination
-    fallback; the first step in which a modal evaluation (line-search trials included) refuses a
-    design is rerun with the full choice, which then takes the rest of the run. Where output
+    fallback; the first evaluation (line-search trials included) in which the modal form refuses a
+    design is repeated with the full choice, which then serves the rest of the run. Where output
     filters repeat a mode (Wk with We, one filter at several stations), which the modal form
-    cannot take in one system, the modal step solves one system per filter copy (the measure
-    needs no covariance between two filters' outputs; the full step keeps block elimination on
-    the combined system). Measured on the README's ISO problem (2-core CPU): 207 L-BFGS steps in
-    2.4 s instead of 215 in 10.8 s, the step compiling in 8.6 s instead of 5.9 s.
+    cannot take in one system, the modal cost solves one system per filter copy (the measure
+    needs no covariance between two filters' outputs; the full choice keeps block elimination on
+    the combined system). Timings are in benchmarks/RESULTS.md.
 
     The default stops on stationarity: the gradient in the unconstrained position u, which is
     d cost / d log p scaled by span * s (1 - s) (s the sigmoid of the box map), so it is a
@@ -205,8 +295,8 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
 
     Args:
         problem: a :class:`TuningProblem`.
-        optimizer: ``"lbfgs"`` (default; ``optax.lbfgs`` with its zoom line search;
-            ``learning_rate`` unused), ``"adam"`` (b1 = 0.9, b2 = ``ADAM_B2`` = 0.9, learning
+        optimizer: ``"lbfgs"`` (default; ``optax.scale_by_lbfgs`` directions with a strong
+            Wolfe line search, see above; ``learning_rate`` unused), ``"adam"`` (b1 = 0.9, b2 = ``ADAM_B2`` = 0.9, learning
             rate ``learning_rate`` in the unconstrained coordinates, cosine-decayed to
             ``final_lr_fraction`` of it at ``max_steps``) or an
             ``optax.GradientTransformation`` (called as ``update(grad, state, params)``).
@@ -272,38 +362,28 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     name = kind if isinstance(kind, str) else "custom"
     hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=learning_rate, final_fraction=final_lr_fraction,
                                                         total=max_steps, offset=step_offset).items()}
-    static, data = problem.static, problem.data
-    # the modal-only step while no design in it is refused, then the full one (``_cost``); the problem
-    # computed its modal-only structure once (``optimistic_static``)
-    fast = problem._fast_static if (kind != "lbfgs" or _HAS_REFS) else None
-    u = jnp.asarray(u, dtype=jnp.float64)
-    opt_state = _strong(_make_optimizer(kind, hyper, lbfgs_memory).init(u))
+    evaluate = _Evaluator(problem)
+    optimizer = _make_optimizer(kind, hyper, lbfgs_memory)
+    u = np.asarray(u, dtype=float)
+    opt_state = _strong(optimizer.init(jnp.asarray(u)))
     records = []
-    best = (math.inf, int(step_offset), np.asarray(u))
+    best = (math.inf, int(step_offset), u)
     stopped_by, small = "max_steps", 0
     t0 = time.perf_counter()
     step = int(step_offset)
     try:
+        at_u = evaluate(u)
         while True:
-            u_now = u
-            out = None
-            if fast is not None:
-                out = _step(fast, kind, lbfgs_memory, data, hyper, u, opt_state)
-                if bool(out[2].refused):  # the step's own evaluation or, for L-BFGS, a line-search trial
-                    out, fast = None, None
-            if out is None:
-                out = _step(static, kind, lbfgs_memory, data, hyper, u, opt_state)
-            u, opt_state, parts, gnorm, values = out
-            parts, gnorm, values = jax.device_get((parts, gnorm, values))
-            cost, gnorm = float(parts.cost), float(gnorm)
+            parts, gnorm = at_u.parts, at_u.grad_norm
+            cost = float(parts.cost)
             records.append((step, cost, float(parts.comfort), float(parts.penalty), float(parts.travel),
-                            float(parts.load), gnorm, np.asarray(values),
+                            float(parts.load), gnorm, at_u.values,
                             float(parts.stop_contact)))  # one append: safe against Ctrl-C
             if not (math.isfinite(cost) and math.isfinite(gnorm)):
                 stopped_by = "non_finite"
                 break
             if cost < best[0]:
-                best = (cost, step, np.asarray(u_now))
+                best = (cost, step, u)
             if len(records) > 1 and ftol > 0:
                 prev = records[-2][1]
                 small = small + 1 if abs(cost - prev) <= ftol * abs(prev) else 0
@@ -322,6 +402,17 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             if stop is not None:
                 stopped_by = stop
                 break
+            updates, opt_state = _transform(kind, lbfgs_memory, hyper, jnp.asarray(at_u.grad), opt_state,
+                                            jnp.asarray(u))
+            if kind == "lbfgs":
+                moved = _lbfgs_move(evaluate, optimizer, lbfgs_memory, hyper, u, at_u, np.asarray(updates))
+                if moved is None:
+                    stopped_by = "line_search"
+                    break
+                u, at_u, opt_state = moved[0], moved[1], moved[2] if moved[2] is not None else opt_state
+            else:
+                u = np.asarray(optax.apply_updates(jnp.asarray(u), updates))
+                at_u = evaluate(u)
             step += 1
     except KeyboardInterrupt:
         stopped_by = "interrupted"

@@ -3,11 +3,10 @@
 For limits L_1 < ... < L_P of one constraint (the 3-sigma travel limit [m], or the allowed
 rms dynamic / static wheel load), each point is the optimum of the problem with that limit.
 All P problems share the cost's structure and differ only in one array of the compiled data,
-so one compiled L-BFGS step serves every point; the points run from the loosest limit to the
+so one compiled cost serves every point; the points run from the loosest limit to the
 tightest, each starting at its neighbour's optimum (continuation), each stopping on the
-stationarity test of :func:`tune`. (A ``jax.vmap`` of the L-BFGS step over the points was
-tried first: its zoom line search under ``vmap`` runs every point to the slowest one's
-iteration count and compiled for about a minute, so it was slower than this on 2 CPU cores.) The result gives, per limit, the tuned values, the comfort
+stationarity test of :func:`tune`. (A ``jax.vmap`` of an L-BFGS step over the points runs every
+point to the slowest one's line-search iteration count.) The result gives, per limit, the tuned values, the comfort
 (C / C_baseline and in the measure's unit), the worst constrained quantity and whether the
 design meets its limit, so an engineer sees what the last centimetre of travel buys.
 """

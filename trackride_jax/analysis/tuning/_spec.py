@@ -45,7 +45,7 @@ def measure_description(measure, n_stations: int = 1) -> str:
 
 
 ADAM_B2 = 0.9  # short memory of the squared gradient: the huge penalty gradients of an infeasible start fade fast
-STOP_REASONS = ("max_steps", "gtol", "ftol", "callback", "interrupted", "non_finite")
+STOP_REASONS = ("max_steps", "gtol", "ftol", "callback", "interrupted", "non_finite", "line_search")
 
 
 # -- validation helpers -----------------------------------------------------------------------
