@@ -84,16 +84,13 @@ def test_the_cost_is_the_linearised_bounce_and_the_contact_penalty(problem):
 
 
 def test_the_gradient_matches_central_differences_of_the_eager_cost(problem):
-    # the gradient inside tune's own compiled Adam step (the program tune_damper runs below): from zero
-    # moments Adam's first moment after one step is (1 - b1) g exactly, g the gradient in the box map's
-    # unconstrained position u; d cost / d log p = g / (span sigmoid(u) (1 - sigmoid(u)))
+    # the gradient of tune's own compiled evaluation (the program every step of tune_damper below
+    # runs), in the box map's unconstrained position u; d cost / d log p = g / (span sigmoid(u) (1 - sigmoid(u)))
     from trackride_jax.analysis.tuning import _optimiser as opt
 
     u = jnp.asarray(problem.initial_position())
-    hyper = {k: jnp.asarray(float(v)) for k, v in dict(lr=0.1, final_fraction=1.0, total=8, offset=0).items()}
-    state = opt._strong(opt._make_optimizer("adam", hyper, 10).init(u))
-    _, state, parts, gnorm, values = opt._step(problem._fast_static, "adam", 10, problem.data, hyper, u, state)
-    g_u = np.asarray(state[0].mu) / 0.1
+    parts, g_u, gnorm, values = opt._evaluate_position(problem._fast_static, problem.data, u)
+    g_u = np.asarray(g_u)
     assert float(gnorm) == pytest.approx(np.linalg.norm(g_u), rel=1e-12)
     sig = 1.0 / (1.0 + np.exp(-np.asarray(u)))
     grad = g_u / (np.asarray(problem.data["log_span"]) * sig * (1 - sig))
