@@ -152,8 +152,12 @@ def test_travel_limits_add_the_mean_offset_of_the_linearisation(problem):
     sigma = np.array(sigma)
     demand = np.max(np.abs(mu) + 3 * sigma, axis=0)  # per wheel, worst speed
     travel = tr.TravelLimit(0.2, n_wheels=3)
-    for it, want in zip(travel.report(m, np.asarray(SPEEDS)), demand):
+    worst = np.argmax(np.abs(mu) + 3 * sigma, axis=0)
+    for i, (it, want) in enumerate(zip(travel.report(m, np.asarray(SPEEDS)), demand)):
         assert it.value == pytest.approx(want, rel=1e-8)
+        assert it.offset == pytest.approx(mu[worst[i], i], rel=1e-9)  # the mean the value includes
+        line = tr.ConstraintReport((it,), True, ()).lines()[0]
+        assert f"|mean| + 3-sigma travel (mean {mu[worst[i], i]:+.3g} m)" in line, line
     design = Design(VEHICLE, jnp.asarray(m.deflection), jnp.asarray(m.load_ratio), jnp.asarray(m.static_load),
                     mean_deflection=jnp.asarray(m.mean_deflection))
     ratio = np.asarray(travel.ratios(travel.arrays(), design)[0])[0]

@@ -284,3 +284,56 @@ def test_a_per_side_suspension_round_trips_through_a_vehicle_file(tmp_path):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     rows = np.asarray(back.per_unit(v).damper.c_bump).reshape(n, 2).T  # contact order -> (left row, right row)
     np.testing.assert_array_equal(rows, c_bump)
+
+
+# -- tuning a damper curve on the two-track model ----------------------------------------------------
+
+def test_a_damper_curve_is_tuned_on_two_tracks_through_the_public_linearisation():
+    """TuningProblem with a nonlinear suspension on the two-track model: the baseline's per-speed
+    roll comfort, rms and mean deflections and stop-contact probabilities against the public
+    linearisation and ``ride_metric`` of its equivalent vehicles, with one curve per station on
+    both sides (the symmetric split) and per side (the general solve); for the symmetric problem
+    the gradient in the unconstrained position against central differences of the eager cost, and
+    a short run that lowers the cost and keeps both sides alike."""
+    from trackride_jax.analysis.tuning import _optimiser
+
+    speeds = np.asarray(SPEEDS)
+    for susp, sides in ((SYMMETRIC, "symmetric"), (ASYMMETRIC, "per_side")):
+        problem = tr.TuningProblem(VEHICLE, INDEPENDENT, SPEEDS, suspension=susp, sides=sides, measure="roll",
+                                   max_stop_contact=0.05, min_hull_frequency=None)
+        m = problem.baseline_metrics
+        lin = tr.linearise(VEHICLE, susp, INDEPENDENT, speeds)
+        roll = [float(np.asarray(tr.ride_metric(eq, INDEPENDENT, v, "roll")).reshape(-1)[0])
+                for eq, v in zip(tr.unstack_vehicles(lin.equivalent_vehicle), SPEEDS)]
+        np.testing.assert_allclose(m.comfort[0], roll, rtol=1e-8)
+        np.testing.assert_allclose(m.deflection[0], lin.rms_deflection, rtol=1e-8)
+        np.testing.assert_allclose(m.mean_deflection[0], lin.mean_deflection, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(m.bump_contact[0], lin.bump_contact_probability, rtol=1e-7, atol=1e-14)
+        np.testing.assert_allclose(m.rebound_contact[0], lin.rebound_contact_probability, rtol=1e-7, atol=1e-14)
+        assert float(np.max(lin.bump_contact_probability)) > 0.05  # the contact limit binds at the baseline
+    assert problem.parameter_names[:2] == ("k_s[L1]", "k_s[R1]") and problem.n_params == 18
+    assert not problem.static.split  # the per-side curve: the general solve
+
+    problem = tr.TuningProblem(VEHICLE, INDEPENDENT, SPEEDS, suspension=SYMMETRIC, measure="roll",
+                               max_stop_contact=0.05, min_hull_frequency=None)
+    assert problem.static.split and problem.parameter_names[0] == "k_s[1]" and problem.n_params == 9
+    fast = problem._fast_static
+    u = np.asarray(problem.initial_position())
+    parts, grad, _, _ = _optimiser._evaluate_position(fast, problem.data, jnp.asarray(u))
+
+    def eager(x):
+        values = problem.values_in_bounds(x)
+        return problem.evaluate(problem.vehicle_from_values(values), problem.suspension_from_values(values)).cost
+
+    assert float(parts.cost) == pytest.approx(eager(u), rel=1e-9)
+    h = 1e-4
+    for i in range(problem.n_params):
+        e = np.zeros(problem.n_params)
+        e[i] = h
+        fd = (eager(u + e) - eager(u - e)) / (2 * h)
+        assert float(grad[i]) == pytest.approx(fd, rel=1e-5, abs=1e-6 * float(parts.cost)), (i, float(grad[i]), fd)
+    result = tr.tune(problem, max_steps=8)
+    assert result.cost < problem.baseline_metrics.cost
+    d = result.suspension.damper
+    np.testing.assert_array_equal(np.asarray(d.c_bump)[0::2], np.asarray(d.c_bump)[1::2])
+    np.testing.assert_array_equal(np.asarray(d.c_rebound)[0::2], np.asarray(d.c_rebound)[1::2])

@@ -71,6 +71,9 @@ class ConstraintStatus(NamedTuple):
         label: the wheel's label where the model names its wheels (a two-track vehicle's ``"L1"``,
             ``"R1"``, ...: side and station, 1 = leading), printed instead of wheel index + 1; ``""``
             otherwise.
+        offset: the travel kinds' mean deflection offset mu_d [m] at the worst speed and terrain
+            (a nonlinear suspension's linearisation; 0 for linear springs and dampers), which the
+            value includes.
     """
 
     kind: str
@@ -82,6 +85,7 @@ class ConstraintStatus(NamedTuple):
     speed: float
     terrain: int
     label: str = ""
+    offset: float = 0.0
 
 
 BINDING_MARGIN = 0.02  # a met constraint with less relative room than this is reported as binding
@@ -170,9 +174,9 @@ def lowest_modes(model):
 
 # -- the base ------------------------------------------------------------------------------------
 
-def _status(kind, wheel, value, limit, margin, met, speed, terrain):
+def _status(kind, wheel, value, limit, margin, met, speed, terrain, offset=0.0):
 
-    return ConstraintStatus(kind, wheel, value, limit, margin, met, speed, terrain)
+    return ConstraintStatus(kind, wheel, value, limit, margin, met, speed, terrain, offset=offset)
 
 
 def _state(it):
@@ -184,11 +188,13 @@ def _binding(it) -> str:
     return " (binding)" if it.met and it.margin < BINDING_MARGIN else ""
 
 
-def _worst(arr, i, speeds):
-    """(worst value over terrains and speeds of column i, its speed [m/s], its terrain index)."""
+def _worst(arr, i, speeds, at=None):
+    """(worst value over terrains and speeds of column i, its speed [m/s], its terrain index), and
+    where ``at`` (an array of the same shape) is given, its value there."""
     flat = arr[..., i]
     t, s = np.unravel_index(int(np.argmax(flat)), flat.shape)
-    return float(flat[t, s]), float(speeds[s]), int(t)
+    out = float(flat[t, s]), float(speeds[s]), int(t)
+    return out if at is None else (*out, float(np.asarray(at)[t, s, i]))
 
 
 KINDS: dict = {}
@@ -330,16 +336,18 @@ class TravelLimit(Constraint):
 
     def report(self, metrics, speeds):
         out = []
-        demand = np.abs(_mean_offset(metrics)) + self.sigmas * np.asarray(metrics.deflection)
+        mu = _mean_offset(metrics)
+        demand = np.abs(mu) + self.sigmas * np.asarray(metrics.deflection)
         for i in range(self.limit.size):
-            v, sp, t = _worst(demand, i, speeds)
+            v, sp, t, offset = _worst(demand, i, speeds, mu)
             lim = float(self.limit[i])
-            out.append(_status("travel", i, v, lim, 1.0 - v / lim, v <= lim, sp, t))
+            out.append(_status("travel", i, v, lim, 1.0 - v / lim, v <= lim, sp, t, offset))
         return out
 
     @classmethod
     def line(cls, it, sigmas):
-        return _wheel_line(f"{sigmas[0]:.3g}-sigma travel", it, "m")
+        z = f"{sigmas[0]:.3g}-sigma travel"
+        return _wheel_line(f"|mean| + {z} (mean {it.offset:+.3g} m)" if it.offset else z, it, "m")
 
 
 class WheelLoadLimit(Constraint):
@@ -466,18 +474,20 @@ class StopTravel(Constraint):
         z, mu = self.sigmas, _mean_offset(metrics)
         for i in range(self.limit.size):
             tt = float(self.limit[i])
-            v, sp, t = _worst(mu + z * metrics.deflection + s_pos, i, speeds)  # bump side: mu + z sigma + s <= T
-            out.append(_status("bump", i, v, tt, 1.0 - v / tt, v <= tt, sp, t))
-            v, sp, t = _worst(z * metrics.deflection - mu, i, speeds)  # rebound side: z sigma - mu <= s
+            # bump side: mu + z sigma + s <= T
+            v, sp, t, offset = _worst(mu + z * metrics.deflection + s_pos, i, speeds, mu)
+            out.append(_status("bump", i, v, tt, 1.0 - v / tt, v <= tt, sp, t, offset))
+            v, sp, t, offset = _worst(z * metrics.deflection - mu, i, speeds, mu)  # rebound side: z sigma - mu <= s
             lim = float(s_pos[i])
-            out.append(_status("rebound", i, v, lim, (lim - v) / tt, v <= lim, sp, t))
+            out.append(_status("rebound", i, v, lim, (lim - v) / tt, v <= lim, sp, t, offset))
         return out
 
     @classmethod
     def line(cls, it, sigmas):
         z = f"{sigmas[1]:.3g}-sigma"
-        what = (f"{z} + static position (bump stop)" if it.kind == "bump"
-                else f"{z} travel to the rebound stop (static position)")
+        mean = f" (mean {it.offset:+.3g} m)" if it.offset else ""
+        what = (f"{'mean + ' if it.offset else ''}{z} + static position (bump stop){mean}" if it.kind == "bump"
+                else f"{z}{' - mean' if it.offset else ''} travel to the rebound stop (static position){mean}")
         return _wheel_line(what, it, "m")
 
 

@@ -165,6 +165,10 @@ def _variances(static, data, vehicle):
 def _terrain_data(static, data, t, speed):
     """The problem's data for terrain t alone at one speed [m/s] (the variances of one linearised design)."""
     out = dict(data, speeds=speed[None])
+    if static.two_track:  # each profile's terrain weights (T, K)
+        for name in ("mean_weights", "difference_weights"):
+            if name in data:
+                out[name] = data[name][t:t + 1]
     if static.one_component:
         out["sigma2s"], out["alpha_index"] = data["sigma2s"][t:t + 1], data["alpha_index"][t:t + 1]
     else:
@@ -192,7 +196,7 @@ def _linearised_variances(static, data, vehicle, suspension):
     means = []
     for t, terrain in enumerate(data["terrains"]):
         eq, mu_d, status = jax.vmap(lambda v: equivalent_design(vehicle, suspension, terrain, v, static.solver, tol,
-                                                                max_iterations))(speeds)
+                                                                max_iterations, static.split))(speeds)
 
         def at_speed(eq, v, t=t):
             out, ref = _variances(static, _terrain_data(static, data, t, v), eq)

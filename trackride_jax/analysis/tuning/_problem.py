@@ -21,7 +21,7 @@ from ...model._suspension_elements import NonlinearSuspension
 from ...model._terrain import Terrain, TerrainModel, check_terrain_model
 from ...model._two_track_terrain import TwoTrackTerrain
 from ...model._vehicle import Vehicle
-from ...outputs._linearisation import DEFAULT_MAX_ITERATIONS, DEFAULT_TOL
+from ...outputs._linearisation import DEFAULT_MAX_ITERATIONS, DEFAULT_TOL, symmetric_split
 from ...outputs._registry import FILTERS, resolve_stations
 from ...outputs._two_track import terrain_for_two_track, two_track_sizer
 from ...solvers._covariance import check_stationary
@@ -264,7 +264,8 @@ class TuningProblem:
             keywords ``travel_limit`` ... ``max_pitch_trim`` build the same objects
             (``travel_exceedance`` sets their z), so both spell one problem.
         suspension: a :class:`~trackride_jax.NonlinearSuspension` (a damper curve per wheel, bump
-            and rebound stops) for a pitch-plane :class:`~trackride_jax.Vehicle`: the design's
+            and rebound stops; for a two-track model per unit as its ``unit_value_shapes`` say,
+            tuned per station on both sides or per side as ``sides``): the design's
             damper is then the curve (the vehicle's ``c_s`` is unused and reported as the curve's
             mean low-speed slope (c_bump + c_rebound) / 2), and every response quantity of the
             measure and the response constraints is that of its statistical linearisation
@@ -558,6 +559,8 @@ class TuningProblem:
         check_stationary(base_design)
         if two_track:  # the split where every design is symmetric: symmetric parameters on a symmetric baseline
             split = self.sides == "symmetric" and bool(base_design.is_symmetric())
+            if split and self.suspension is not None:  # and the curve's and stops' fields not tuned alike on both sides
+                split = symmetric_split(base_design, jax.device_get(self.suspension_from_values(self.initial_values)))
             self._static = self._static._replace(split=split)
             squarings = self._two_track_squarings(tracks, stations, split)
         else:
@@ -646,11 +649,11 @@ class TuningProblem:
         if not isinstance(suspension, NonlinearSuspension) or not is_concrete(suspension):
             raise InvalidParameterError(f"suspension must be a concrete trackride_jax.NonlinearSuspension, got "
                                         f"{type(suspension).__name__}")
-        if type(vehicle) is not Vehicle:
-            raise InvalidParameterError(f"suspension: the statistical linearisation takes the pitch-plane Vehicle, got "
-                                        f"{type(vehicle).__name__}")
-        suspension.check_wheels(vehicle.n_wheels)
-        n = vehicle.n_wheels  # one value per wheel in every field: one structure and shape for every design
+        suspension.check_wheels(vehicle)
+        # one value per suspension unit in every field, in the model's contact order: one structure and shape
+        # for every design
+        suspension = suspension.per_unit(vehicle)
+        n = vehicle.n_wheels
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (n,)), suspension)
 
     @staticmethod
@@ -698,13 +701,12 @@ class TuningProblem:
         """The parameter wheels (0..n-1) without a damper; ``units``: each one's suspension units
         (default one unit each); by default those whose units all have c_s = 0."""
         if undamped is None:
-            if suspension is not None:  # no damper: both low-speed slopes 0
-                d = suspension.damper
-                zero = (np.broadcast_to(np.asarray(d.c_bump), (n,)) == 0) & (
-                    np.broadcast_to(np.asarray(d.c_rebound), (n,)) == 0)
-                return tuple(int(i) for i in np.nonzero(zero)[0])
-            damping = np.asarray(getattr(vehicle, _suspension_names(vehicle)[0][1]))
             units = [[i] for i in range(n)] if units is None else units
+            if suspension is not None:  # no damper: both low-speed slopes 0 (per unit, the problem's suspension)
+                d = suspension.damper
+                zero = (np.asarray(d.c_bump) == 0) & (np.asarray(d.c_rebound) == 0)
+                return tuple(i for i in range(n) if np.all(zero[units[i]]))
+            damping = np.asarray(getattr(vehicle, _suspension_names(vehicle)[0][1]))
             return tuple(i for i in range(n) if np.all(damping[units[i]] == 0))
         try:
             undamped = sorted({int(i) for i in undamped})
