@@ -280,6 +280,27 @@ def test_undamped_vehicle_is_refused_eagerly_and_nan_under_jit():
     assert np.all(np.asarray(solution.status) == int(tr.Status.OK))
     np.testing.assert_allclose(np.asarray(solution.value) ** 2,
                                np.asarray(two_track_output_variance(good, terrain, SPEEDS, rows)), rtol=1e-12)
+    # the registry functions too (they raised whatever throw said)
+    metric = tr.ride_metric(v, terrain, SPEEDS, "bounce", throw=False)
+    assert np.all(np.isnan(np.asarray(metric.value)))
+    assert np.all(np.asarray(metric.status) == int(tr.Status.NOT_STATIONARY))
+    with pytest.raises(tr.NotStationaryError):
+        tr.ride_metric(v, terrain, SPEEDS, "bounce")
+
+
+def test_a_fitted_coherence_the_modal_form_cannot_take_is_solved_by_block_elimination():
+    """Isotropic tracks fitted to 30 cycles/m (steep components of decay rates up to 600 rad/m): the
+    modal closed form's result is not finite, and the default reruns the design by block
+    elimination (it raised SolveInaccurateError) - the values Bartels-Stewart gives by itself."""
+    v = from_pitch_plane(vehicle_n3(), GAUGE, 20000.0)
+    terrain = TwoTrackTerrain(tr.ISO8608Terrain("D"), "isotropic", gauge=GAUGE, band=(0.01, 30.0))
+    rows = output_rows(v)
+    modal = two_track_output_variance(v, terrain, SPEEDS, rows, solver="modal", throw=False)
+    assert np.all(np.asarray(modal.status) == int(tr.Status.SOLVE_INACCURATE))  # the case the default must rerun
+    assert np.all(np.isnan(np.asarray(modal.value)))
+    reference = two_track_output_variance(v, terrain, SPEEDS, rows, solver="bartels-stewart")
+    np.testing.assert_allclose(np.asarray(two_track_output_variance(v, terrain, SPEEDS, rows)), np.asarray(reference),
+                               rtol=1e-10)
 
 
 def test_split_refuses_an_asymmetric_vehicle():

@@ -30,7 +30,6 @@ from ..model._protocol import state_space_of
 from ..model._system import filtered_system, per_static_load, static_wheel_loads
 from ..model._terrain import components_or_nan
 from ..model._two_track_terrain import TwoTrackTerrain
-from ..solvers._auto import NOT_STATIONARY, OK
 from ..solvers._covariance import (
     check_inputs,
     check_system,
@@ -133,10 +132,14 @@ def _two_track_variances(vehicle, terrain, speeds, specs, station, formulation, 
     groups: dict = {}
     for spec in specs:
         groups.setdefault(spec.filter, []).append(spec)
-    out = {}
+    out, statuses = {}, []
     for filt, group in groups.items():
         rows = _group_rows(vehicle, stations, tuple(group))
-        var = two_track_output_variance(vehicle, terrain, speeds.reshape(-1), rows, filter=filt, solver=solver)
+        var = two_track_output_variance(vehicle, terrain, speeds.reshape(-1), rows, filter=filt, solver=solver,
+                                        throw=throw)
+        if not throw:  # the worst status of the filters' solves, per speed
+            var, status = var
+            statuses.append(jnp.reshape(status, speeds.shape))
         var = var.reshape(speeds.shape + (rows.shape[0],))
         start = 0
         for spec in group:
@@ -145,8 +148,7 @@ def _two_track_variances(vehicle, terrain, speeds, specs, station, formulation, 
             start += k
     if throw:
         return out
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v), axis=-1) for v in out.values()]), axis=0)
-    return Solution(out, jnp.where(finite, OK, NOT_STATIONARY))
+    return Solution(out, jnp.max(jnp.stack(statuses), axis=0))
 
 
 def _variances(vehicle, terrain, speeds, specs, station=0.0, formulation="exact", solver="auto", throw=True):

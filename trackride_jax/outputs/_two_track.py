@@ -63,6 +63,7 @@ from ..solvers._covariance import (
 )
 from ..solvers._forcing import DEFAULT_MAX_SQUARINGS, FILTERED_MAX_SQUARINGS
 from ..solvers._lyapunov import Auto, get_solver
+from ..solvers._solution import Solution
 
 TWO_TRACK_FILTERS = {"wk": WK, "wd": WD, "we": WE, "wf": WF, "absorbed_power": ABSORBED_POWER}
 """Weighting filters by name: ISO 2631-1 Wk (vertical), Wd (horizontal), We (rotational), Wf (vertical,
@@ -284,7 +285,7 @@ def terrain_for_two_track(vehicle, terrain, formulation="exact") -> TwoTrackTerr
 
 
 def two_track_output_variance(vehicle: TwoTrackVehicle, terrain: TwoTrackTerrain, speeds, rows, *, filter=None,
-                              solver="auto", split=None) -> jax.Array:
+                              solver="auto", split=None, throw: bool = True):
     """Stationary variances of outputs rows @ X_a of a two-track vehicle on a two-track terrain.
 
     Args:
@@ -302,10 +303,14 @@ def two_track_output_variance(vehicle: TwoTrackVehicle, terrain: TwoTrackTerrain
         split: True: the symmetric split (two half-size problems; for a left/right-symmetric
             vehicle only); False: the general solve of the whole vehicle; None (default): the
             split when the vehicle is concrete and symmetric, the general solve otherwise.
+        throw: True (default): an eager call raises the diagnosis of a design without an exact
+            result; False: a :class:`~trackride_jax.Solution` of the variances (NaN there) and the
+            status per speed (the worst over the systems solved).
 
     Returns:
-        var, shape (S, k) [output units squared, or their filtered counterparts]. Inside ``jit`` a
-        design without a stationary response gives NaN.
+        var, shape (S, k) [output units squared, or their filtered counterparts]; with
+        ``throw=False`` inside a :class:`~trackride_jax.Solution`. Inside ``jit`` a design without
+        a stationary response gives NaN.
 
     Raises:
         InvalidParameterError: bad arguments; ``split=True`` for a concrete asymmetric vehicle.
@@ -339,11 +344,15 @@ def two_track_output_variance(vehicle: TwoTrackVehicle, terrain: TwoTrackTerrain
         solver = resolve_auto(solver)  # the modal form first on the CPU; refused designs again below
         solver = _sized(solver, vehicle, terrain, speeds, bool(split), filter)
     out, status = _kernel(vehicle, terrain, speeds, rows, bool(split), solver, filter)
-    if eager and isinstance(solver, Auto) and solver.method == "modal" and int(np.max(np.asarray(status))) == \
-            MODAL_ILL_CONDITIONED:  # e.g. the paired left/right wheel-hop modes of the general solve
+    # the modal form refused the design (e.g. the paired left/right wheel-hop modes of the general solve) or
+    # gave a non-finite result (a fitted coherence's steep components of large decay rate): block elimination
+    if eager and isinstance(solver, Auto) and solver.method == "modal" and int(np.max(np.asarray(status))) in (
+            MODAL_ILL_CONDITIONED, SOLVE_INACCURATE):
         solver = _sized(dataclasses.replace(solver, method="elimination"), vehicle, terrain, speeds, bool(split),
                         filter)
         out, status = _kernel(vehicle, terrain, speeds, rows, bool(split), solver, filter)
+    if not throw:
+        return Solution(out, jnp.broadcast_to(jnp.asarray(status), speeds.shape))
     if is_concrete(status):
         _raise_for(int(np.max(np.asarray(status))))
     return out
