@@ -288,19 +288,29 @@ def test_undamped_vehicle_is_refused_eagerly_and_nan_under_jit():
         tr.ride_metric(v, terrain, SPEEDS, "bounce")
 
 
-def test_a_fitted_coherence_the_modal_form_cannot_take_is_solved_by_block_elimination():
-    """Isotropic tracks fitted to 30 cycles/m (steep components of decay rates up to 600 rad/m): the
-    modal closed form's result is not finite, and the default reruns the design by block
-    elimination (it raised SolveInaccurateError) - the values Bartels-Stewart gives by itself."""
+def test_short_wave_terrain_components_in_the_modal_form_against_block_elimination():
+    """Isotropic tracks fitted to 30 cycles/m: steep components of decay rates up to 600 rad/m, so
+    e^{-alpha (lag step)} underflows while e^{(lambda + beta) delta} overflows (0 x inf: the modal
+    form's step factors take the direct form there). The modal closed form, the default and
+    Bartels-Stewart (block elimination, no step factors) give the same variances, values and
+    gradients."""
     v = from_pitch_plane(vehicle_n3(), GAUGE, 20000.0)
     terrain = TwoTrackTerrain(tr.ISO8608Terrain("D"), "isotropic", gauge=GAUGE, band=(0.01, 30.0))
+    alpha = float(np.max(np.asarray(terrain.mean_terrain().exponential_components()[1])))
+    assert alpha * float(np.max(np.asarray(v.lag_distances))) > 745.0  # e^{-alpha lag} underflows
     rows = output_rows(v)
-    modal = two_track_output_variance(v, terrain, SPEEDS, rows, solver="modal", throw=False)
-    assert np.all(np.asarray(modal.status) == int(tr.Status.SOLVE_INACCURATE))  # the case the default must rerun
-    assert np.all(np.isnan(np.asarray(modal.value)))
-    reference = two_track_output_variance(v, terrain, SPEEDS, rows, solver="bartels-stewart")
-    np.testing.assert_allclose(np.asarray(two_track_output_variance(v, terrain, SPEEDS, rows)), np.asarray(reference),
-                               rtol=1e-10)
+    reference = np.asarray(two_track_output_variance(v, terrain, SPEEDS, rows, solver="bartels-stewart"))
+    for solver in ("modal", "auto"):
+        got = two_track_output_variance(v, terrain, SPEEDS, rows, solver=solver, throw=False)
+        assert np.all(np.asarray(got.status) == int(tr.Status.OK))
+        np.testing.assert_allclose(np.asarray(got.value), reference, rtol=1e-10)
+
+    def bounce(k):
+        return two_track_output_variance(v.replace(k_s=k * v.k_s), terrain, SPEEDS, rows[:1], solver="modal")[1, 0]
+
+    h = 1e-6
+    fd = (float(bounce(1.0 + h)) - float(bounce(1.0 - h))) / (2 * h)
+    assert float(jax.grad(bounce)(1.0)) == pytest.approx(fd, rel=1e-6)
 
 
 def test_split_refuses_an_asymmetric_vehicle():

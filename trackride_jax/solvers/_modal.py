@@ -116,6 +116,10 @@ def modal_covariance_unit(fx, dx, lags, alpha, speeds, decomposition=None):
     return 0.5 * (z + jnp.swapaxes(z, -1, -2))
 
 
+_EXPM1_REACH = 1.0
+"""|Re (lambda + beta) delta| up to which the step factors take the expm1 form (below: the direct one)."""
+
+
 def _step_factors(lam, beta, delta, decay):
     """e^{lambda delta} and psi(lambda, delta) for lag steps delta >= 0 (shapes broadcast).
 
@@ -124,30 +128,45 @@ def _step_factors(lam, beta, delta, decay):
 
     psi = (e^{lambda delta} - e^{-beta delta}) / (lambda + beta) = e^{-beta delta} expm1(x) / (lambda + beta)
     with x = (lambda + beta) delta. The difference cancels for small |x| (a mode near -beta), so
-    expm1 of the complex x is built from real functions without cancellation:
+    there expm1 of the complex x is built from real functions without cancellation:
     expm1(a + ib) = expm1(a) cos b - 2 sin^2(b/2) + i e^a sin b (cos b = 1 - 2 sin^2(b/2),
-    sin b = 2 sin(b/2) cos(b/2)); then e^{lambda delta} = e^{-beta delta} (1 + expm1(x)).
-    Three real transcendental calls per element and no complex division or ``abs`` (both slow
-    in XLA on CPU); psi -> delta e^{-beta delta} as lambda + beta -> 0.
+    sin b = 2 sin(b/2) cos(b/2)); then e^{lambda delta} = e^{-beta delta} (1 + expm1(x)). Where
+    |a| > ``_EXPM1_REACH`` nothing cancels, and the product e^{-beta delta} e^{a} would underflow
+    times overflow (0 x inf) once beta delta passes ~745 (a short-wave terrain component, alpha
+    times a lag of hundreds): there e^{lambda delta} = e^{Re lambda delta} (cos + i sin)(Im lambda
+    delta) directly and psi is the plain difference over lambda + beta. Real transcendental calls
+    only and no complex division or ``abs`` (both slow in XLA on CPU); psi -> delta e^{-beta delta}
+    as lambda + beta -> 0.
     """
     lb = lam + beta
     a, b = jnp.real(lb) * delta, jnp.imag(lb) * delta
-    em1_a = jnp.expm1(a)
+    near = jnp.abs(a) <= _EXPM1_REACH
+    a_near = jnp.where(near, a, 0.0)  # the expm1 form's argument kept finite where it is not used (gradients)
+    em1_a = jnp.expm1(a_near)
     s, c = jnp.sin(0.5 * b), jnp.cos(0.5 * b)
     two_s2 = 2.0 * s * s
     em1 = jax.lax.complex(em1_a * (1.0 - two_s2) - two_s2, (1.0 + em1_a) * (2.0 * s * c))
     nonzero = jnp.real(lb) ** 2 + jnp.imag(lb) ** 2 > 0
     inv_lb = 1.0 / jnp.where(nonzero, lb, 1.0)  # one reciprocal per mode, not one division per element
-    psi = jnp.where(nonzero, (decay * em1) * inv_lb, delta * decay)
-    return decay * (1.0 + em1), psi
+    theta = jnp.imag(lam) * delta
+    e_lam_far = jnp.exp(jnp.real(lam) * delta) * jax.lax.complex(jnp.cos(theta), jnp.sin(theta))
+    e_lam = jnp.where(near, decay * (1.0 + em1), e_lam_far)
+    psi = jnp.where(nonzero, jnp.where(near, decay * em1, e_lam_far - decay) * inv_lb, delta * decay)
+    return e_lam, psi
 
 
 def _step_factors_real(lam, beta, delta, decay):
-    """:func:`_step_factors` for real modes: e^{lambda delta} and psi = e^{-beta delta} expm1(x) / (lambda + beta)."""
+    """:func:`_step_factors` for real modes: e^{lambda delta} and psi = e^{-beta delta} expm1(x) / (lambda + beta),
+    the plain difference (e^{lambda delta} - e^{-beta delta}) / (lambda + beta) where |x| > ``_EXPM1_REACH``."""
     lb = lam + beta
+    x = lb * delta
+    near = jnp.abs(x) <= _EXPM1_REACH
+    e_lam = jnp.exp(lam * delta)
     nonzero = lb != 0
-    psi = jnp.where(nonzero, decay * jnp.expm1(lb * delta) / jnp.where(nonzero, lb, 1.0), delta * decay)
-    return jnp.exp(lam * delta), psi
+    inv_lb = 1.0 / jnp.where(nonzero, lb, 1.0)
+    psi = jnp.where(nonzero, jnp.where(near, decay * jnp.expm1(jnp.where(near, x, 0.0)), e_lam - decay) * inv_lb,
+                    delta * decay)
+    return e_lam, psi
 
 
 def modal_output_variance_unit(fx, dx, lags, alpha, speeds, rows, decomposition=None):
