@@ -224,6 +224,17 @@ def test_isotropic_against_frequency_integral_with_true_coherence(isotropic, iso
         np.testing.assert_allclose(np.sqrt(general[i]), np.sqrt(ref), rtol=0.01)
 
 
+def test_isotropic_wheel_loads_at_walking_pace_against_frequency_integral_with_true_coherence(isotropic):
+    """At 1 m/s a wheel's load reads the terrain up to tens of cycles/m, far above the single track's
+    3 cycles/m: the fits keep G_m + G_d = G there (their default band reaches 100 cycles/m), so the
+    wheel loads, deflections and hull rates agree with the integral of the true coherence (1 %)."""
+    v = symmetric_vehicle()
+    rows = jnp.concatenate([hull_rate_rows(v), two_track_deflection_rows(v), two_track_wheel_load_rows(v)])
+    var = np.asarray(two_track_output_variance(v, isotropic, jnp.array([1.0]), rows))[0]
+    ref = two_track_frequency_variance(v, isotropic, 1.0, rows)
+    np.testing.assert_allclose(np.sqrt(var), np.sqrt(ref), rtol=0.01)
+
+
 def test_independent_tracks_asymmetric_vehicle_against_frequency_integral():
     """An asymmetric vehicle through the general solve (auto), independent tracks: no fit, so the
     integral agrees to its quadrature accuracy."""

@@ -34,10 +34,15 @@ Coherence models (rho over Omega [rad/m] at gauge B [m]):
 Identical and independent tracks are exact transformations of the single track's components
 (no fit). The other models multiply G by a function of Omega B that is not a sum of
 Lorentzians, so G_m and G_d are fitted by non-negative spectral atoms exactly as
-:class:`~trackride_jax.ISO8608Terrain` fits its spectrum (``model._iso8608``), over the single
-track's band, and the largest relative PSD error over that band is reported (``fit_errors``).
-Outside the band the fits extend as every fitted terrain does (not constrained; the single
-track's own spectrum is a fit's extension there too). The atoms are low-pass, so a G_d that
+:class:`~trackride_jax.ISO8608Terrain` fits its spectrum (``model._iso8608``), to the single
+track's spectrum (its components' PSD) times (1 +- rho) / 2, and the largest relative PSD error
+over the band is reported (``fit_errors``). The default band is the single track's own with its
+upper end raised to at least ``FIT_UPPER_MIN`` = 100 cycles/m: the fits' atoms are free beyond
+their band (steeper ones fall as Omega^-4), so a band that ended at the single track's 3 cycles/m
+lost G_m + G_d = G above it (to 1 % of G at 100 cycles/m), which a wheel's response at low speed
+reads (wheel loads 13 % and accelerations 45 % low at 0.5 m/s on ISO class D, 1.5 % at 10 m/s,
+against the frequency-domain integral with the true coherence); to 100 cycles/m those agree to
+0.05 % (tests/test_two_track.py). Above 100 cycles/m the fits extend as every fitted terrain does. The atoms are low-pass, so a G_d that
 rises with Omega over the band (a single track that is flat at long wavelengths, such as the
 first-order terrain, whose G_d grows as Omega^2 there) cannot be fitted: the model refuses it
 (``tolerance``) rather than return a worse fit. The fit is made for the single terrain's
@@ -234,12 +239,19 @@ def single_track_psd(terrain, n) -> np.ndarray:
     return np.real(component_psd(n, c, a))
 
 
+FIT_UPPER_MIN = 100.0
+"""The least upper end [cycles/m] of a fitted coherence's default band (a wavelength of 1 cm)."""
+
+
 def _band_of(terrain, band):
+    """The band of the fits: ``band`` as given, else the single terrain's own band (or ``DEFAULT_BAND``)
+    with its upper end raised to at least ``FIT_UPPER_MIN`` (module docstring)."""
     if band is not None:
         from ._terrain import check_band
         return check_band(band)
     own = getattr(terrain, "band", None)
-    return tuple(float(b) for b in own) if own is not None else DEFAULT_BAND
+    n1, n2 = tuple(float(b) for b in own) if own is not None else DEFAULT_BAND
+    return n1, max(n2, FIT_UPPER_MIN)
 
 
 _FITS = {}
@@ -272,7 +284,8 @@ class TwoTrackTerrain:
         gauge: track gauge B [m] (> 0), the distance between the track centre lines; the
             vehicle's ``gauge`` should be the same.
         band: (n1, n2) [cycles/m] of the fit (fitted coherences only); None: the single
-            terrain's ``band`` (or ``DEFAULT_BAND``).
+            terrain's ``band`` (or ``DEFAULT_BAND``) with its upper end raised to at least
+            ``FIT_UPPER_MIN`` = 100 cycles/m (module docstring).
         tolerance: largest relative PSD error of the fits accepted over that band (default 0.5 %).
 
     Attributes:
