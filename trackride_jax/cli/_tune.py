@@ -513,6 +513,14 @@ def _stop_contact(metrics):
     return np.maximum(np.max(metrics.bump_contact, axis=-1), np.max(metrics.rebound_contact, axis=-1))
 
 
+STOP_NOTES = {
+    "line_search": "\n# line_search: no step along the L-BFGS direction, nor along the gradient after a restart, "
+                   "lowered the cost: it is not smooth at this design at the scale of the step (e.g. lightly damped "
+                   "wheels on a bound), or it is at its rounding; the design is the best found",
+}
+"""What a person reads under the stopping reason where the reason alone does not say it."""
+
+
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
     from ..analysis.tuning import measure_description, measure_unit
@@ -528,7 +536,8 @@ def summary_text(problem, result) -> str:
              f"{problem.n_params} parameters, optimizer {result.optimizer}{damper}",
              f"# {len(problem.terrains)} terrain(s), {problem.mission.speeds.size} speeds "
              f"{problem.mission.speeds.min():g}-{problem.mission.speeds.max():g} m/s; "
-             f"stopped ({result.stopped_by}) after {result.steps} steps (best at step {result.best_step})",
+             f"stopped ({result.stopped_by}) after {result.steps} steps (best at step {result.best_step})"
+             + (STOP_NOTES.get(result.stopped_by, "")),
              f"cost:    baseline {result.baseline_cost:.6g}  tuned {result.cost:.6g}",
              f"comfort: baseline {b.comfort_cost:.6g}  tuned {m.comfort_cost:.6g} (C / C_baseline, a ratio of "
              f"mean squares: rms ratio {float(np.sqrt(m.comfort_cost / b.comfort_cost)):.4g})",
