@@ -207,6 +207,7 @@ from .io import load_suspension as load_suspension
 
 # -- The two-track model: roll and two profiles ------------------------------------------------
 from .model._two_track import TwoTrackVehicle as TwoTrackVehicle
+from .model._two_track import from_pitch_plane as from_pitch_plane
 from .model._two_track import two_track_paper_vehicle as two_track_paper_vehicle
 from .model._two_track import iso2631_vector_sum as iso2631_vector_sum
 from .model._two_track_terrain import TwoTrackTerrain as TwoTrackTerrain
@@ -274,7 +275,7 @@ __all__ = [
     "LinearisationNotConvergedError", "deflection_rate_rows", "tune_damper", "DamperTuning",
     "simulate_nonlinear", "NonlinearSimulation", "load_suspension",
     # The two-track model: roll and two profiles
-    "TwoTrackVehicle", "two_track_paper_vehicle", "iso2631_vector_sum", "TwoTrackTerrain", "Coherence",
+    "TwoTrackVehicle", "two_track_paper_vehicle", "from_pitch_plane", "iso2631_vector_sum", "TwoTrackTerrain", "Coherence",
     "IdenticalTracks", "IndependentTracks", "IsotropicCoherence", "AmmonBormannCoherence",
     "two_track_output_variance",
 ]

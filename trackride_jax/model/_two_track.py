@@ -502,13 +502,21 @@ def from_pitch_plane(vehicle, gauge, hull_roll_inertia) -> TwoTrackVehicle:
     The 2+N vehicle is one side (its hull mass and pitch inertia are that side's share), so the
     whole hull has mass 2 m_h and pitch inertia 2 I_h; each side gets the 2+N wheels, springs,
     dampers, pads, track tension, lags and preload. On identical tracks the result moves exactly
-    as the 2+N model (the symmetric problem of :func:`~trackride_jax.model._two_track_split` is
-    that model), with no roll.
+    as the 2+N model (the symmetric half of the left/right split is that model), with no roll.
 
     Args:
         vehicle: a 2+N :class:`~trackride_jax.Vehicle` (one design).
         gauge: track gauge B [m], > 0.
         hull_roll_inertia: hull roll inertia about the C.G. [kg m^2], > 0.
+
+    Returns:
+        :class:`~trackride_jax.TwoTrackVehicle`, symmetric (one value per station on both sides).
+
+    Example:
+        >>> import trackride_jax as tr
+        >>> v = tr.from_pitch_plane(tr.paper_vehicle(), gauge=2.7, hull_roll_inertia=59333.0)
+        >>> v.wheel_labels[:2], float(v.hull_mass)
+        (('L1', 'R1'), 50000.0)
     """
     return TwoTrackVehicle(hull_mass=2.0 * vehicle.hull_mass, hull_pitch_inertia=2.0 * vehicle.hull_pitch_inertia,
                            hull_roll_inertia=hull_roll_inertia, gauge=gauge, wheel_x=vehicle.wheel_x,

@@ -129,7 +129,7 @@ def _cosine(count, hyper):
 
 def _make_optimizer(kind, hyper, memory_size):
     """The optax transformation of a step: Adam with the cosine schedule, the L-BFGS preconditioner
-    (its direction; the step length comes from :func:`_wolfe_step`) or a user's transformation."""
+    (its direction; the step length comes from ``_wolfe_step``) or a user's transformation."""
     if kind == "adam":
         return optax.chain(optax.scale_by_adam(b1=0.9, b2=ADAM_B2),
                            optax.scale_by_schedule(lambda c: -_cosine(c, hyper)))
@@ -247,7 +247,7 @@ def _wolfe_step(evaluate, u, direction, at_u):
 
 
 def _lbfgs_move(evaluate, optimizer, memory_size, hyper, u, at_u, preconditioned):
-    """One L-BFGS move from u: the line search (:func:`_wolfe_step`) along -P g (``preconditioned``:
+    """One L-BFGS move from u: the line search (``_wolfe_step``) along -P g (``preconditioned``:
     optax's P g); where that is no descent direction or finds no lower cost, the memory restarts
     and the search runs once more along the first step's scaled gradient. -> (position, its
     evaluation, the restarted optimiser state or None), or None where neither search lowered the
@@ -272,7 +272,7 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
     of a single jitted program (the cost's value, diagnostics and gradient at a position,
     ``_evaluate_position``); the optimiser's update is a second, small program without the cost.
     L-BFGS takes its direction from ``optax.scale_by_lbfgs`` and its step length from a strong
-    Wolfe line search run on the host (:func:`_wolfe_step`): the accepted trial is the next
+    Wolfe line search run on the host (``_wolfe_step``): the accepted trial is the next
     step's evaluation, so a step costs one evaluation where the first trial is taken.
 
     With the default solver (``"auto"``, on the CPU) the cost is compiled with the modal closed
