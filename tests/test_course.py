@@ -547,3 +547,20 @@ def test_example_courses_are_their_generator_s_output():
     generator = runpy.run_path(str(examples / "make_course.py"))
     for k, (name, g0) in enumerate(generator["COURSES"].items()):
         assert generator["course_csv"](g0, generator["SEED"] + k) == (examples / f"{name}.csv").read_text()
+
+
+def test_profile_units_are_names_or_positive_metres_per_unit(tmp_path):
+    """A unit given as its name reads as the factor of that unit; a bad name or a non-positive factor
+    is refused by name (it was a bare float conversion error, or a silent sign flip)."""
+    from trackride_jax import io as tio
+
+    path = tmp_path / "course.csv"
+    path.write_text("distance_m,elevation_mm\n0,1.5\n0.1,-2.0\n0.2,3.0\n")
+    d, z = tio.load_course_profile(path, elevation_unit="mm")
+    np.testing.assert_array_equal(z, np.array([1.5, -2.0, 3.0]) * 0.001)
+    np.testing.assert_array_equal(d, [0.0, 0.1, 0.2])
+    _, z_in = tio.load_profile(path, elevation_unit="in")
+    np.testing.assert_allclose(z_in, np.array([1.5, -2.0, 3.0]) * 0.0254, rtol=1e-15)
+    for bad in ("furlong", -1.0, 0.0, float("nan"), None):
+        with pytest.raises(ValueError, match="elevation_unit"):
+            tio.load_course_profile(path, elevation_unit=bad)

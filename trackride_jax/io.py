@@ -274,25 +274,52 @@ def profile_header(path) -> list[str]:
     return [p.strip() for p in first.split(",")] if first.strip() else []
 
 
+PROFILE_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "ft": 0.3048}
+"""Length units a profile's columns may be given in, by name -> metres per unit (the inch and the
+foot as defined in 1959: 0.0254 m and 0.3048 m)."""
+
+
+def _metres_per_unit(name, unit) -> float:
+    """A unit as metres per unit: a name of ``PROFILE_UNITS`` or a positive finite number."""
+    if isinstance(unit, str):
+        if unit not in PROFILE_UNITS:
+            raise InvalidParameterError(f"{name} must be a unit name {list(PROFILE_UNITS)} or metres per unit (a "
+                                        f"positive number), got {unit!r}")
+        return PROFILE_UNITS[unit]
+    try:
+        value = float(unit)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a unit name {list(PROFILE_UNITS)} or metres per unit (a "
+                                    f"positive number), got {unit!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidParameterError(f"{name} must be positive and finite (metres per unit, e.g. 1e-3 or 'mm'), "
+                                    f"got {unit!r}")
+    return value
+
+
 def load_profile(path, distance_unit=1.0, elevation_unit=1.0):
     """(distance [m], elevation [m]) from a CSV profile: a header line, then two numeric columns
-    (distance, elevation) in the units given as metres per unit (e.g. 1e-3 for mm).
+    (distance, elevation), each in its unit: a name of ``PROFILE_UNITS`` (``"mm"``) or metres per
+    unit (e.g. 1e-3 for mm).
 
     Raises:
         TerrainFileError: unreadable or not UTF-8 file, wrong column count, non-numeric or missing
             values (the message names the file and the line).
+        InvalidParameterError: a unit that is not a known name or a positive number.
     """
+    factors = _metres_per_unit("distance_unit", distance_unit), _metres_per_unit("elevation_unit", elevation_unit)
     data = _profile_columns(path, (2,))
-    return data[:, 0] * float(distance_unit), data[:, 1] * float(elevation_unit)
+    return data[:, 0] * factors[0], data[:, 1] * factors[1]
 
 
 def load_course_profile(path, distance_unit=1.0, elevation_unit=1.0):
     """(distance [m] (n,), elevation [m] (n,) or (n, 2)) from a CSV course: a header line, then
-    distance and one elevation column (one track) or two (left and right track), in the units
-    given as metres per unit. Raises :class:`TerrainFileError` as :func:`load_profile`."""
+    distance and one elevation column (one track) or two (left and right track), in the units of
+    :func:`load_profile`. Raises as :func:`load_profile`."""
+    factors = _metres_per_unit("distance_unit", distance_unit), _metres_per_unit("elevation_unit", elevation_unit)
     data = _profile_columns(path, (2, 3))
     elevation = data[:, 1] if data.shape[1] == 2 else data[:, 1:]
-    return data[:, 0] * float(distance_unit), elevation * float(elevation_unit)
+    return data[:, 0] * factors[0], elevation * factors[1]
 
 
 def _profile_columns(path, counts):
