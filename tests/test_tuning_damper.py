@@ -275,6 +275,8 @@ def test_cli_tunes_the_damper_curve_of_a_vehicle_file_and_writes_it_back(tmp_pat
     vehicle = tio.load_vehicle(out / "tuned_vehicle.toml")
     ckpt = json.loads((out / "checkpoint.json").read_text())
     np.testing.assert_array_equal(np.concatenate([tuned.damper.c_bump, tuned.damper.c_rebound]), ckpt["values"])
+    ratio = np.asarray(tuned.damper.c_rebound) / np.asarray(tuned.damper.c_bump)  # the range the docs validate: 1-4
+    assert ("outside the 1 to 4" in captured.out) == bool(np.any((ratio > 4) | (ratio < 1))), (ratio, captured.out)
     np.testing.assert_allclose(tuned.damper.c_rebound_blowoff, BLOWOFF * np.asarray(tuned.damper.c_rebound),
                                rtol=1e-14)
     np.testing.assert_allclose(vehicle.c_s, 0.5 * (np.asarray(tuned.damper.c_bump) + tuned.damper.c_rebound),

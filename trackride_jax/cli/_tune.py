@@ -521,6 +521,33 @@ STOP_NOTES = {
 """What a person reads under the stopping reason where the reason alone does not say it."""
 
 
+VALIDATED_DAMPER_RATIO = 4.0
+"""The largest rebound / bump slope ratio of the damper curves the statistical linearisation was
+checked against by nonlinear simulation (docs/nonlinear.md: 1 to 4)."""
+
+
+def damper_ratio_note(problem, result) -> str:
+    """A note where the tuned curve's rebound / bump slope ratio of some wheel lies outside 1 to
+    ``VALIDATED_DAMPER_RATIO`` (the range its accuracy was checked over), else ""."""
+    if result.suspension is None:
+        return ""
+    d = result.suspension.damper
+    bump, rebound = (np.broadcast_to(np.asarray(x, dtype=float), (problem.vehicle.n_wheels,))
+                    for x in (d.c_bump, d.c_rebound))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(bump > 0, rebound / bump, np.inf)
+    damped = (bump > 0) | (rebound > 0)
+    outside = damped & ((ratio > VALIDATED_DAMPER_RATIO) | (ratio < 1.0))
+    if not np.any(outside):
+        return ""
+    i = int(np.argmax(np.where(outside, np.abs(np.log(np.where(np.isfinite(ratio) & (ratio > 0), ratio, 1e300))), -1)))
+    labels = getattr(problem.vehicle, "wheel_labels", None)
+    wheel = labels[i] if labels is not None else str(i + 1)
+    return (f"note: the tuned rebound / bump slope ratio is {ratio[i]:.3g} at wheel {wheel}, outside the 1 to "
+            f"{VALIDATED_DAMPER_RATIO:g} the linearisation was checked against by nonlinear simulation "
+            f"(docs/nonlinear.md); check the tuned design with simulate_nonlinear, or bound the slopes (--c-bounds)")
+
+
 def summary_text(problem, result) -> str:
     """Baseline vs tuned cost, metrics, parameters and constraint report, as text."""
     from ..analysis.tuning import measure_description, measure_unit
@@ -555,6 +582,9 @@ def summary_text(problem, result) -> str:
         demand = [float(np.max(np.abs(x.mean_deflection) + 3 * x.deflection)) for x in (b, m)]
         lines.append(f"worst mean offset + 3-sigma travel: baseline {demand[0]:.4g}  tuned {demand[1]:.4g} m "
                      f"(|mean deflection| of the linearisation + 3 rms)")
+        note = damper_ratio_note(problem, result)
+        if note:
+            lines.append(note)
     lines.append("parameters (baseline -> tuned):")
     base_values = problem.initial_values
     for name, unit_p, v0, v1 in zip(problem.parameter_names, problem.parameter_units, base_values, result.values):
