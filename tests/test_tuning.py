@@ -682,8 +682,7 @@ def test_lbfgs_line_search_trial_refused_by_the_modal_form_is_evaluated_again_in
         if at_u.grad_norm < 1e-10:
             break
         updates, state = _optimiser._transform("lbfgs", 10, None, jnp.asarray(at_u.grad), state, jnp.asarray(u))
-        u, at_u, restarted = _optimiser._lbfgs_move(evaluate, optimizer, 10, None, u, at_u, np.asarray(updates))
-        state = restarted if restarted is not None else state
+        u, at_u, state = _optimiser._lbfgs_move(evaluate, optimizer, 10, None, u, at_u, np.asarray(updates), state)
     np.testing.assert_allclose(u, target, atol=1e-9)
     first_full = next(i for i, (s, _) in enumerate(calls) if s == "full")
     assert calls[first_full - 1][0] == "fast" and calls[first_full - 1][1][0] > 2.5  # a refused trial...

@@ -540,7 +540,8 @@ def damper_ratio_note(problem, result) -> str:
     outside = damped & ((ratio > VALIDATED_DAMPER_RATIO) | (ratio < 1.0))
     if not np.any(outside):
         return ""
-    i = int(np.argmax(np.where(outside, np.abs(np.log(np.where(np.isfinite(ratio) & (ratio > 0), ratio, 1e300))), -1)))
+    with np.errstate(divide="ignore"):
+        i = int(np.argmax(np.where(outside, np.abs(np.log(ratio)), -1.0)))  # the farthest from 1 (in log)
     labels = getattr(problem.vehicle, "wheel_labels", None)
     wheel = labels[i] if labels is not None else str(i + 1)
     return (f"note: the tuned rebound / bump slope ratio is {ratio[i]:.3g} at wheel {wheel}, outside the 1 to "

@@ -42,9 +42,10 @@ their band (steeper ones fall as Omega^-4), so a band that ended at the single t
 lost G_m + G_d = G above it (to 1 % of G at 100 cycles/m), which a wheel's response at low speed
 reads (wheel loads 13 % and accelerations 45 % low at 0.5 m/s on ISO class D, 1.5 % at 10 m/s,
 against the frequency-domain integral with the true coherence); to 100 cycles/m those agree to
-0.05 % (tests/test_two_track.py). Above 100 cycles/m the fits extend as every fitted terrain does. The atoms are low-pass, so a G_d that
-rises with Omega over the band (a single track that is flat at long wavelengths, such as the
-first-order terrain, whose G_d grows as Omega^2 there) cannot be fitted: the model refuses it
+0.05 % (tests/test_two_track.py). Above 100 cycles/m the fits extend as every fitted terrain
+does. The atoms are low-pass, so a G_d that rises with Omega over the band (a single track that
+is flat at long wavelengths, such as the first-order terrain, whose G_d grows as Omega^2 there)
+cannot be fitted: the model refuses it
 (``tolerance``) rather than return a worse fit. The fit is made for the single terrain's
 spectrum *shape* when the model is built; a change of the single terrain's scale (its
 variance, e.g. ISO 8608 G_d(n0) or sigma2) scales the components exactly (and is

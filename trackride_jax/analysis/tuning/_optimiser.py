@@ -182,12 +182,15 @@ class _Evaluator:
     def __call__(self, u) -> _Evaluation:
         x = jnp.asarray(u, dtype=jnp.float64)
         if self.fast is not None:
-            out = jax.device_get(_evaluate_position(self.fast, self.data, x))
-            if not bool(out[0].refused):
-                return _Evaluation(out[0], np.asarray(out[1], dtype=float), float(out[2]), np.asarray(out[3]))
+            out = self._at(self.fast, x)
+            if not bool(out.parts.refused):
+                return out
             self.fast = None
-        out = jax.device_get(_evaluate_position(self.static, self.data, x))
-        return _Evaluation(out[0], np.asarray(out[1], dtype=float), float(out[2]), np.asarray(out[3]))
+        return self._at(self.static, x)
+
+    def _at(self, static, x) -> _Evaluation:
+        parts, grad, gnorm, values = jax.device_get(_evaluate_position(static, self.data, x))
+        return _Evaluation(parts, np.asarray(grad, dtype=float), float(gnorm), np.asarray(values))
 
 
 LINE_SEARCH_TRIALS = 20
@@ -238,29 +241,32 @@ def _wolfe_step(evaluate, u, direction, at_u):
         x = u + alpha * direction
         return x, at(x)
     rise = APPROXIMATE_WOLFE_TOL * abs(cost0)
-    approximate = [(abs(float(ev.grad @ direction)), i) for i, (x, ev) in enumerate(trials.values())
-                   if value(x) <= cost0 + rise and c2 * slope0 <= float(ev.grad @ direction) <= (2 * c1 - 1) * slope0]
-    lower = [(value(x), i) for i, (x, _) in enumerate(trials.values()) if value(x) < cost0]
+    tried = [(x, ev, value(x), float(ev.grad @ direction)) for x, ev in trials.values()]
+    approximate = [(abs(d), i) for i, (_, _, c, d) in enumerate(tried)
+                   if c <= cost0 + rise and c2 * slope0 <= d <= (2 * c1 - 1) * slope0]
+    lower = [(c, i) for i, (_, _, c, _) in enumerate(tried) if c < cost0]
     if not (approximate or lower):
         return None
-    return list(trials.values())[min(approximate or lower)[1]]
+    x, ev, _, _ = tried[min(approximate or lower)[1]]
+    return x, ev
 
 
-def _lbfgs_move(evaluate, optimizer, memory_size, hyper, u, at_u, preconditioned):
+def _lbfgs_move(evaluate, optimizer, memory_size, hyper, u, at_u, preconditioned, state):
     """One L-BFGS move from u: the line search (``_wolfe_step``) along -P g (``preconditioned``:
-    optax's P g); where that is no descent direction or finds no lower cost, the memory restarts
-    and the search runs once more along the first step's scaled gradient. -> (position, its
-    evaluation, the restarted optimiser state or None), or None where neither search lowered the
-    cost (the cost does not decrease to its rounding along the gradient)."""
+    optax's P g, ``state`` the optimiser state after it); where that is no descent direction or
+    finds no lower cost, the memory restarts and the search runs once more along the first step's
+    scaled gradient. -> (position, its evaluation, the optimiser state: ``state`` or the restarted
+    one), or None where neither search lowered the cost (the cost does not decrease to its
+    rounding along the gradient)."""
     direction = -preconditioned
     if float(direction @ at_u.grad) < 0:
         moved = _wolfe_step(evaluate, u, direction, at_u)
         if moved is not None:
-            return moved[0], moved[1], None
+            return (*moved, state)
     state = _strong(optimizer.init(jnp.asarray(u)))
     updates, state = _transform("lbfgs", memory_size, hyper, jnp.asarray(at_u.grad), state, jnp.asarray(u))
     moved = _wolfe_step(evaluate, u, -np.asarray(updates), at_u)
-    return None if moved is None else (moved[0], moved[1], state)
+    return None if moved is None else (*moved, state)
 
 
 def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, learning_rate: float = 0.1,
@@ -405,11 +411,12 @@ def tune(problem: TuningProblem, optimizer="lbfgs", *, max_steps: int = 500, lea
             updates, opt_state = _transform(kind, lbfgs_memory, hyper, jnp.asarray(at_u.grad), opt_state,
                                             jnp.asarray(u))
             if kind == "lbfgs":
-                moved = _lbfgs_move(evaluate, optimizer, lbfgs_memory, hyper, u, at_u, np.asarray(updates))
+                moved = _lbfgs_move(evaluate, optimizer, lbfgs_memory, hyper, u, at_u, np.asarray(updates),
+                                    opt_state)
                 if moved is None:
                     stopped_by = "line_search"
                     break
-                u, at_u, opt_state = moved[0], moved[1], moved[2] if moved[2] is not None else opt_state
+                u, at_u, opt_state = moved
             else:
                 u = np.asarray(optax.apply_updates(jnp.asarray(u), updates))
                 at_u = evaluate(u)
