@@ -148,12 +148,8 @@ def _step_factors(lam, beta, delta, decay):
     em1 = jax.lax.complex(em1_a * (1.0 - two_s2) - two_s2, (1.0 + em1_a) * (2.0 * s * c))
     nonzero = jnp.real(lb) ** 2 + jnp.imag(lb) ** 2 > 0
     inv_lb = 1.0 / jnp.where(nonzero, lb, 1.0)  # one reciprocal per mode, not one division per element
-    if jnp.iscomplexobj(beta):  # an oscillatory terrain component: Im lambda delta is not b
-        theta = jnp.imag(lam) * delta
-        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
-    else:  # Im lambda delta = b: cos b and sin b from the half-angle values above
-        cos_t, sin_t = 1.0 - two_s2, 2.0 * s * c
-    e_lam_far = jnp.exp(jnp.real(lam) * delta) * jax.lax.complex(cos_t, sin_t)
+    theta = jnp.imag(lam) * delta
+    e_lam_far = jnp.exp(jnp.real(lam) * delta) * jax.lax.complex(jnp.cos(theta), jnp.sin(theta))
     e_lam = jnp.where(near, decay * (1.0 + em1), e_lam_far)
     psi = jnp.where(nonzero, jnp.where(near, decay * em1, e_lam_far - decay) * inv_lb, delta * decay)
     return e_lam, psi
